@@ -1,0 +1,1 @@
+"""logs: MCAP flight logs (writing, reading, replay, plots)."""

@@ -1,0 +1,1 @@
+"""vfc: a simulated PX4-like quadcopter autopilot."""

@@ -1,0 +1,68 @@
+"""`vfc` command line: one subcommand per job, each with its own --help."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+
+
+def _cmd_sim_check(args: argparse.Namespace) -> int:
+    """Run the plant's validation cases and print a verdict per requirement."""
+    from sim.check import CASES
+
+    names = args.case or list(CASES)
+    unknown = [n for n in names if n not in CASES]
+    if unknown:
+        print(f"vfc sim-check: unknown case {unknown[0]!r} (cases: {', '.join(CASES)})", file=sys.stderr)
+        return 2
+    results = []
+    failed = 0
+    for name in names:
+        t0 = time.perf_counter()
+        verdicts = CASES[name]()
+        wall = time.perf_counter() - t0
+        for v in verdicts:
+            failed += not v.passed
+            results.append({"case": name, "name": v.name, "value": v.value, "limit": v.limit,
+                            "unit": v.unit, "pass": v.passed, "detail": v.detail})
+            if not args.json:
+                mark = "PASS" if v.passed else "FAIL"
+                unit = f" {v.unit}" if v.unit else ""
+                detail = f"  ({v.detail})" if v.detail else ""
+                print(f"{mark}  {v.name}: {v.value:.3e}{unit} (limit {v.limit:g}){detail}")
+        if not args.json:
+            print(f"      [{name}: {wall:.2f} s]")
+    if args.json:
+        print(json.dumps({"cases": results, "failed": failed}))
+    else:
+        print(f"{len(results) - failed} passed, {failed} failed")
+    return 1 if failed else 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="vfc",
+        description="vfc: a virtual PX4-like quadcopter flight controller and its physics.",
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    p = sub.add_parser("sim-check", help="validate the physics against analytic cases and print verdicts",
+                       description=_cmd_sim_check.__doc__)
+    p.add_argument("--case", action="append", help="run only this case (repeatable)")
+    p.add_argument("--json", action="store_true", help="print the verdicts as one JSON object")
+    p.set_defaults(func=_cmd_sim_check)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 2
+    return args.func(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
