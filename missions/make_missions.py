@@ -83,15 +83,45 @@ def circle() -> Mission:
     )
 
 
+L_LEG_M = 5.0
+L_AVERAGE_M_S = 1.0
+L_ACC_HOR = 3.0  # MPC_ACC_HOR's default, m/s^2
+L_JERK = 4.0  # MPC_JERK_AUTO's default, m/s^3
+L_DESCENT_M_S = 0.009  # "no more than 1 cm/s", with a 10 % margin for tracking
+L_MOVING_M_S = 0.01  # a leg lasts while the vehicle moves at 1 cm/s or more (as vfc's report measures it)
+
+
+def l_cruise_speed(leg: float = L_LEG_M, average: float = L_AVERAGE_M_S, accel: float = L_ACC_HOR,
+                   jerk: float = L_JERK) -> float:
+    """The cruise speed whose rest-to-rest leg, as vfc flies it, averages `average` while moving.
+
+    vfc ramps speed with a jerk- and acceleration-limited cosine (vfc.trajectory),
+    so a leg takes longer than leg / cruise; bisect for the cruise speed whose time
+    spent at >= 1 cm/s is leg / average.
+    """
+    from vfc.trajectory import leg_time
+
+    lo, hi = average, 3.0 * average
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if leg_time(leg, mid, accel, jerk, L_MOVING_M_S) > leg / average else (lo, mid)
+    return hi
+
+
 def l_flight() -> Mission:
-    """Seed 001 mission 3: 5 m north, stop, yaw 90 deg left, 5 m west, stop, land vertically."""
+    """Seed 001 mission 3: 5 m north, stop, yaw 90 deg left, 5 m west, stop, land vertically.
+
+    The cruise speed (1.30 m/s) makes each 5 m leg average 1.0 m/s while moving, with its
+    jerk-limited ramps; the descent speed (DO_CHANGE_SPEED type 3) sets the landing.
+    """
     return mission(
         nav(CMD_NAV_TAKEOFF, 0.0, 0.0, 1.0, p4=0.0),
-        change_speed(1.0),
+        change_speed(round(l_cruise_speed(), 3)),
         nav(CMD_NAV_WAYPOINT, 5.0, 0.0, 1.0, p1=2.0, p4=0.0),
         MissionItem(0, FRAME_MISSION, CMD_CONDITION_YAW, 0, 1,
                     90.0, 0.0, YAW_COUNTER_CLOCKWISE, YAW_RELATIVE),
         nav(CMD_NAV_WAYPOINT, 5.0, -5.0, 1.0, p1=2.0, p4=270.0),
+        MissionItem(0, FRAME_MISSION, CMD_DO_CHANGE_SPEED, 0, 1, 3.0, L_DESCENT_M_S, -1.0, 0.0),
         nav(CMD_NAV_LAND, 5.0, -5.0, 0.0),
     )
 

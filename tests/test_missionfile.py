@@ -105,10 +105,15 @@ def test_circle_plan_lasts_at_least_a_minute() -> None:
 
 def test_l_flight_plan_geometry() -> None:
     mission = load_shipped("l-flight.plan")
-    assert commands(mission) == [22, 178, 16, 115, 16, 21]
-    takeoff, speed, wp1, yaw, wp2, land = mission.items
+    assert commands(mission) == [22, 178, 16, 115, 16, 178, 21]
+    takeoff, speed, wp1, yaw, wp2, descent, land = mission.items
     assert (takeoff.z, takeoff.param4) == (1.0, 0.0)
-    assert (speed.param1, speed.param2) == (1.0, 1.0)
+    # cruise such that a 5 m rest-to-rest leg (jerk 4 m/s^3, acceleration 3 m/s^2) averages
+    # 1.0 m/s over the time it moves at >= 1 cm/s
+    from vfc.trajectory import leg_time
+    assert speed.param1 == 1.0
+    assert 5.0 / leg_time(5.0, speed.param2, 3.0, 4.0, 0.01) == pytest.approx(1.0, abs=1e-3)
+    assert (descent.param1, descent.param2) == (3.0, 0.009)
     north, east = local(wp1)
     assert north == pytest.approx(5.0, abs=MM) and east == pytest.approx(0.0, abs=MM)
     assert (wp1.param1, wp1.param4, wp1.z) == (2.0, 0.0, 1.0)

@@ -191,7 +191,7 @@ def test_registry_refuses_a_table_with_a_duplicate_name() -> None:
     ("name", "value", "message"),
     [
         ("MPC_XY_CRUISE", 55.0, "MPC_XY_CRUISE: 55.0 is above the maximum 20.0 m/s"),
-        ("MPC_XY_CRUISE", 2.0, "MPC_XY_CRUISE: 2.0 is below the minimum 3.0 m/s"),
+        ("MPC_XY_CRUISE", 0.05, "MPC_XY_CRUISE: 0.05 is below the minimum 0.1 m/s"),
         ("MC_ROLL_P", 12.5, "MC_ROLL_P: 12.5 is above the maximum 12.0"),
         ("COM_DL_LOSS_T", 400, "COM_DL_LOSS_T: 400 is above the maximum 300 s"),
         ("MC_ROLL_P", math.nan, "MC_ROLL_P: NaN is not a valid value"),

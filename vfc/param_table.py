@@ -162,7 +162,8 @@ PARAMS: tuple[ParamDef, ...] = (
     _real("NAV_LOITER_RAD", 80.0, -10000.0, 10000.0, "m",
           "Default loiter radius (fixed-wing); negative loiters counter-clockwise"),
     # --- Multicopter position control: limits and autonomous speeds ---
-    _real("MPC_XY_CRUISE", 5.0, 3.0, 20.0, "m/s",
+    _real("MPC_XY_CRUISE", 5.0, 0.1, 20.0, "m/s",  # vfc: PX4 min 3; the seed missions fly at 0.5-1 m/s
+         
           "Default horizontal speed in missions, RTL and goto unless an item sets one"),
     _real("MPC_XY_VEL_MAX", 12.0, 0.0, 20.0, "m/s",
           "Absolute maximum horizontal speed in every velocity-controlled mode"),
@@ -237,10 +238,10 @@ PARAMS: tuple[ParamDef, ...] = (
     _real("MC_YR_INT_LIM", 0.3, 0.0, 1.0, "",  # vfc: PX4 gives no max; torque saturates at 1
           "Yaw rate integrator limit (normalized torque)"),
     # --- vfc only: no PX4 equivalent ---
-    _real("VFC_SLUNG_DAMP", 0.0, 0.0, 10.0, "",
-          "vfc only (no PX4 equivalent): slung-load swing damping gain fed into the position loop; 0 = off"),
+    _real("VFC_SLUNG_DAMP", 0.0, 0.0, 20.0, "1/s",
+          "vfc only: acceleration (m/s^2) per m/s of the load's horizontal swing velocity; 0 = off"),
     _real("VFC_POS_TANH_S", 1.0, 0.01, 10.0, "1/m",
-          "vfc only (no PX4 equivalent): sigma of seed 000's position loop f = kp*tanh(sigma*e) - kv*v"),
+          "vfc only: seed 000's tanh sigma; position feedback is MPC_XY_P*tanh(sigma*e)/sigma"),
     # --- Commander: arming, disarming, failsafes ---
     _real("COM_DISARM_LAND", 2.0, -1.0, 20.0, "s",  # vfc: bounds are PX4's older ones; PX4 main has none
           "Disarm this long after landing is detected; 0 or less disables"),
@@ -257,7 +258,8 @@ PARAMS: tuple[ParamDef, ...] = (
          {0: "RC only", 1: "MAVLink only", 2: "RC or MAVLink with fallback", 3: "RC or MAVLink keep first",
           4: "Disable manual control", 5: "Prio: RC > MAVL 1 > MAVL 2", 6: "Prio: MAVL 1 > MAVL 2 > RC",
           7: "Prio: RC > MAVL 2 > MAVL 1", 8: "Prio: MAVL 2 > MAVL 1 > RC"}),
-    _int("COM_LOW_BAT_ACT", 0, 0, 3, "", "Action at critical and emergency battery levels",
+    _int("COM_LOW_BAT_ACT", 3, 0, 3, "",  # vfc: PX4 0; return at critical, land at emergency
+         "Action at critical and emergency battery levels",
          {0: "Warning", 2: "Land mode", 3: "Return at critical level, land at emergency level"}),
     _int("COM_ARM_WO_GPS", 1, 0, 2, "", "Whether arming is allowed without GNSS for modes that need a position",
          {0: "Deny arming", 1: "Allow arming (with warning)", 2: "Allow arming (no warning)"}),
@@ -290,9 +292,9 @@ PARAMS: tuple[ParamDef, ...] = (
     _real("BAT1_R_INTERNAL", -1.0, -1.0, 0.2, "Ohm",
           "Per-cell internal resistance of battery 1; negative means estimate it"),
     # --- Return mode ---
-    _real("RTL_RETURN_ALT", 60.0, 0.0, 150.0, "m",  # vfc: max is PX4's older bound; PX4 main has none
+    _real("RTL_RETURN_ALT", 5.0, 0.0, 150.0, "m",  # vfc: PX4 60; a small-field default; max is PX4's older bound
           "Minimum altitude above home for the flight back in Return mode"),
-    _real("RTL_DESCEND_ALT", 30.0, 0.0, 100.0, "m",  # vfc: max is PX4's older bound
+    _real("RTL_DESCEND_ALT", 2.0, 0.0, 100.0, "m",  # vfc: PX4 30; a small-field default
           "Altitude above home to descend to and wait at before landing"),
     _real("RTL_LAND_DELAY", 0.0, -1.0, 300.0, "s",  # vfc: max is PX4's older bound
           "Wait at RTL_DESCEND_ALT before landing; -1 loiters there and never lands"),
@@ -323,5 +325,10 @@ PARAMS: tuple[ParamDef, ...] = (
     _int("LND_FLIGHT_T_HI", 0, 0, INT32_MAX, "", "Total flight time in microseconds, upper 32 bits"),
     _int("LND_FLIGHT_T_LO", 0, INT32_MIN, INT32_MAX, "",  # vfc: raw low 32 bits, may read negative
          "Total flight time in microseconds, lower 32 bits"),
+    # --- Manual (stick) modes ---
+    _real("MPC_VEL_MANUAL", 10.0, 3.0, 20.0, "m/s", "Horizontal speed at full stick in Position mode"),
+    _real("MPC_MAN_TILT_MAX", 35.0, 1.0, 90.0, "deg", "Tilt at full stick in Altitude mode"),
+    _real("MC_YAW_WEIGHT", 0.4, 0.0, 1.0, "",
+          "How much the attitude loop weighs yaw against roll and pitch errors"),
 )
 # fmt: on

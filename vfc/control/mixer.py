@@ -1,0 +1,65 @@
+"""Mixer: thrust and normalized torques -> rotor speed commands, attitude before thrust.
+
+Inverse allocation (seed 001 eq. 30-31) W = A^-1 [T, tau], then, when a rotor
+would leave [w_min^2, w_max^2]: roll/pitch first (scaled down only if they alone
+do not fit), the collective shifted to make room for them (thrust gives way),
+and yaw last, scaled into what headroom is left, as PX4's mixer prioritises.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class MixerConfig:
+    a_inv: tuple[tuple[float, ...], ...]  # 4x4 inverse allocation
+    w2_min: float
+    w2_max: float
+    torque_max: tuple[float, float, float]  # N m at |u| = 1, per axis
+
+    @classmethod
+    def from_allocation(cls, a: np.ndarray, w_min: float, w_max: float) -> "MixerConfig":
+        a_inv = np.linalg.inv(a)
+        # the torque one axis gets when its rotors go from w_min to w_max in opposition
+        tmax = tuple(float(np.sum(np.abs(a[k])) * (w_max**2 - w_min**2) / 2) for k in (1, 2, 3))
+        return cls(tuple(tuple(float(v) for v in row) for row in a_inv), w_min**2, w_max**2, tmax)
+
+
+def mix(thrust: float, u_torque, cfg: MixerConfig) -> tuple[float, float, float, float]:
+    """Rotor speed commands (rad/s) for thrust (N) and normalized torques."""
+    lo, hi = cfg.w2_min, cfg.w2_max
+    a = cfg.a_inv
+    tr = u_torque[0] * cfg.torque_max[0]
+    tp = u_torque[1] * cfg.torque_max[1]
+    ty = u_torque[2] * cfg.torque_max[2]
+    rp = [a[i][1] * tr + a[i][2] * tp for i in range(4)]
+    spread = max(rp) - min(rp)
+    if spread > hi - lo:
+        k = (hi - lo) / spread
+        rp = [v * k for v in rp]
+    w2 = [a[i][0] * thrust + rp[i] for i in range(4)]
+    # shift the collective so roll/pitch fit (A^-1's thrust column is the same for every rotor)
+    low, high = min(w2), max(w2)
+    if low < lo:
+        w2 = [v + lo - low for v in w2]
+    elif high > hi:
+        w2 = [v + hi - high for v in w2]
+    # yaw into the remaining headroom
+    k = 1.0
+    out = []
+    yaw = [a[i][3] * ty for i in range(4)]
+    for i in range(4):
+        y = yaw[i]
+        if y > 0.0 and w2[i] + y > hi:
+            k = min(k, max(0.0, (hi - w2[i]) / y))
+        elif y < 0.0 and w2[i] + y < lo:
+            k = min(k, max(0.0, (lo - w2[i]) / y))
+    for i in range(4):
+        v = w2[i] + k * yaw[i]
+        v = lo if v < lo else (hi if v > hi else v)
+        out.append(math.sqrt(v))
+    return out[0], out[1], out[2], out[3]

@@ -1,0 +1,244 @@
+"""A flight: the plant and the autopilot on one fixed-rate scheduler, with a 50 Hz trace.
+
+Physics advances in compiled batches between control ticks, with the motor
+commands held (zero-order hold, as an ESC holds its last command). This module
+knows nothing of sockets: the MAVLink layer drives a Flight from outside.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Callable
+
+import numpy as np
+
+from sim import MODE_MOTOR, Environment, Plant, PlantInputError
+from sim.core import rk4_run
+from sim.layout import (
+    S_CRASHED, S_EMPTY, S_ENERGY, S_LANDED, S_LOAD_R, S_LOAD_V, S_POS, S_QUAT, S_RATE, S_ROTOR, S_TIME,
+    S_TOUCHDOWN_V, S_VEL,
+)
+from sim.layout import N_OCV, P_CP, P_ECAP, P_HAS_BATT, P_NCELL, P_OCV, P_RINT
+
+from .autopilot import Autopilot, LoopRates
+from .clock import Pacer, Scheduler, Task
+from .modes import Mode
+from .navigator import Est
+
+TRACE_COLUMNS = ("t", "x", "y", "z", "vx", "vy", "vz", "roll", "pitch", "yaw", "p", "q", "r",
+                 "w1", "w2", "w3", "w4", "power_w", "energy_j", "voltage_v", "mode", "mission_seq", "landed",
+                 "armed", "sp_x", "sp_y", "sp_z", "sp_yaw")
+LOAD_COLUMNS = ("load_alpha", "load_beta", "load_x", "load_y", "load_z")
+
+
+class Trace:
+    """The true state at the trace rate: raw state vectors while flying, named columns after.
+
+    Recording copies the state and a few autopilot fields (cheap: it runs at 50 Hz
+    inside the loop); the derived columns (Euler angles, battery power, voltage)
+    are computed vectorised when asked for.
+    """
+
+    def __init__(self, plant: Plant):
+        self.plant = plant
+        self.columns = TRACE_COLUMNS + (LOAD_COLUMNS if plant.vehicle.load else ())
+        self.states: list[np.ndarray] = []
+        self.extra: list[tuple] = []  # (mode label, mission seq, armed, sp_x, sp_y, sp_z, sp_yaw)
+        self._cache: dict[str, np.ndarray] | None = None
+
+    def record(self, x: np.ndarray, extra: tuple) -> None:
+        self.states.append(x.copy())
+        self.extra.append(extra)
+        self._cache = None
+
+    def __len__(self) -> int:
+        return len(self.states)
+
+    def as_dict(self) -> dict[str, np.ndarray]:
+        if self._cache is None:
+            self._cache = _columns(self.plant, np.array(self.states).reshape(-1, len(self.plant.initial_state())),
+                                   self.extra)
+        return self._cache
+
+    def array(self, name: str) -> np.ndarray:
+        return self.as_dict()[name]
+
+    def write_csv(self, path) -> None:
+        cols = self.as_dict()
+        with open(path, "w") as fh:
+            fh.write(",".join(self.columns) + "\n")
+            for i in range(len(self)):
+                fh.write(",".join(_fmt(cols[c][i]) for c in self.columns) + "\n")
+
+
+def _columns(plant: Plant, xs: np.ndarray, extra: list[tuple]) -> dict[str, np.ndarray]:
+    """Named trace columns from stacked state vectors (vectorised maths of sim.plant's outputs)."""
+    prm = plant.params
+    w, qx, qy, qz = (xs[:, S_QUAT + i] for i in range(4))
+    roll = np.arctan2(2 * (qy * qz + w * qx), 1 - 2 * (qx * qx + qy * qy))
+    pitch = -np.arcsin(np.clip(2 * (qx * qz - w * qy), -1.0, 1.0))
+    yaw = np.arctan2(2 * (qx * qy + w * qz), 1 - 2 * (qy * qy + qz * qz))
+    rotors = xs[:, S_ROTOR:S_ROTOR + 4]
+    energy = xs[:, S_ENERGY]
+    if prm[P_HAS_BATT] > 0:
+        power = prm[P_CP] * np.sum(rotors**2 * np.abs(rotors), axis=1)
+        power = np.where(energy > 0, power, 0.0)
+        soc = np.clip(energy / prm[P_ECAP], 0.0, 1.0)
+        ocv = np.interp(soc, np.linspace(0.0, 1.0, N_OCV), prm[P_OCV:P_OCV + N_OCV]) * prm[P_NCELL]
+        volt = 0.5 * (ocv + np.sqrt(np.maximum(ocv * ocv - 4 * power * prm[P_RINT], 0.0)))
+        p_batt = ocv * power / volt
+    else:
+        p_batt = np.zeros(len(xs))
+        volt = np.full(len(xs), np.nan)
+    ex = list(zip(*extra)) if extra else [[] for _ in range(7)]
+    cols = {"t": xs[:, S_TIME], "x": xs[:, S_POS], "y": xs[:, S_POS + 1], "z": xs[:, S_POS + 2],
+            "vx": xs[:, S_VEL], "vy": xs[:, S_VEL + 1], "vz": xs[:, S_VEL + 2], "roll": roll, "pitch": pitch,
+            "yaw": yaw, "p": xs[:, S_RATE], "q": xs[:, S_RATE + 1], "r": xs[:, S_RATE + 2],
+            "w1": rotors[:, 0], "w2": rotors[:, 1], "w3": rotors[:, 2], "w4": rotors[:, 3],
+            "power_w": p_batt, "energy_j": energy, "voltage_v": volt,
+            "mode": np.array(ex[0], dtype=object), "mission_seq": np.array(ex[1], dtype=float),
+            "landed": xs[:, S_LANDED], "armed": np.array(ex[2], dtype=float),
+            "sp_x": np.array(ex[3], dtype=float), "sp_y": np.array(ex[4], dtype=float),
+            "sp_z": np.array(ex[5], dtype=float), "sp_yaw": np.array(ex[6], dtype=float)}
+    if plant.vehicle.load:
+        r = xs[:, S_LOAD_R:S_LOAD_R + 3]
+        length = np.linalg.norm(r, axis=1)
+        cols["load_alpha"] = np.arcsin(np.clip(-r[:, 1] / length, -1.0, 1.0))
+        cols["load_beta"] = np.arctan2(r[:, 0], r[:, 2])
+        cols["load_x"] = xs[:, S_POS] + r[:, 0]
+        cols["load_y"] = xs[:, S_POS + 1] + r[:, 1]
+        cols["load_z"] = xs[:, S_POS + 2] + r[:, 2]
+    return cols
+
+
+def _fmt(v) -> str:
+    if isinstance(v, str):
+        return v
+    return repr(float(v))
+
+
+MODE_CODES = {m: i for i, m in enumerate(Mode)}
+
+
+class Flight:
+    def __init__(self, vehicle, params, home=(47.397742, 8.545594, 488.0), env: Environment = Environment(),
+                 rates: LoopRates = LoopRates(), trace_hz: float = 50.0, link_clock: Callable[[], float] | None = None):
+        self.plant = Plant(vehicle, env)
+        self.vehicle = vehicle
+        self.ap = Autopilot(vehicle, params, home, rates)
+        self.params = params
+        self.home = home
+        self.link_clock = link_clock
+        self.x = self.plant.initial_state()
+        self.e_cap = float(self.plant.params[P_ECAP]) if vehicle.battery else 0.0
+        self.trace = Trace(self.plant)
+        self._est: Est | None = None
+        self._est_tick = -1
+        dt_nav, dt_pos = 1.0 / rates.navigator, 1.0 / rates.position
+        dt_rate = 1.0 / rates.rate
+        tasks = [
+            Task("navigator", rates.navigator, lambda t: self.ap.navigator_task(self.est(), self._link_now())),
+            Task("position", rates.position, lambda t: self.ap.position_task(self.est(), dt_pos)),
+            Task("attitude", rates.attitude, lambda t: self.ap.attitude_task(self.est())),
+            Task("rate", rates.rate, lambda t: self.ap.rate_task(self.est(), dt_rate)),
+        ]
+        if trace_hz > 0:
+            tasks.append(Task("trace", trace_hz, lambda t: self._record()))
+        self.scheduler = Scheduler(rates.physics, tasks)
+        self.dt = self.scheduler.dt
+        self._nav_dt = dt_nav
+        self.pacer = Pacer(math.inf)
+        self.ap.commander.update(self.est(), 0.0)
+
+    # ---- estimate ---------------------------------------------------------------
+    def _link_now(self) -> float:
+        return self.link_clock() if self.link_clock else self.x[S_TIME]
+
+    def est(self) -> Est:
+        """The autopilot's view of the vehicle (perfect sensing), built once per tick."""
+        if self._est_tick == self.scheduler.tick and self._est is not None:
+            return self._est
+        x = self.x.tolist()
+        q = (x[S_QUAT], x[S_QUAT + 1], x[S_QUAT + 2], x[S_QUAT + 3])
+        w, qx, qy, qz = q
+        yaw = math.atan2(2 * (qx * qy + w * qz), 1 - 2 * (qy * qy + qz * qz))
+        soc = x[S_ENERGY] / self.e_cap if self.e_cap > 0 else 1.0
+        load_v = (x[S_LOAD_V], x[S_LOAD_V + 1], x[S_LOAD_V + 2]) if self.vehicle.load else None
+        self._est = Est(t=x[S_TIME], pos=(x[S_POS], x[S_POS + 1], x[S_POS + 2]),
+                        vel=(x[S_VEL], x[S_VEL + 1], x[S_VEL + 2]), q=q,
+                        rates=(x[S_RATE], x[S_RATE + 1], x[S_RATE + 2]), yaw=yaw, soc=soc,
+                        on_ground=bool(x[S_LANDED]), load_rel_vel=load_v)
+        self._est_tick = self.scheduler.tick
+        return self._est
+
+    # ---- set-up -------------------------------------------------------------------
+    def start_airborne(self, altitude: float, load_angles_rad=(0.0, 0.0)) -> None:
+        """Start hovering at `altitude` above home, armed, in Hold (the seeds' in-air scenarios)."""
+        self.x = self.plant.initial_state(position=(0.0, 0.0, -altitude), rotor_speed=None,
+                                          load_angles_rad=load_angles_rad)
+        self._est = None
+        c = self.ap.commander
+        est = self.est()
+        c.est = est
+        c.landed = False
+        c.landed_since = None
+        c.took_off = True
+        c.armed = True
+        c.mode = Mode.HOLD
+        self.ap.nav.hold_here(est)
+        self.ap.thrust = self.ap.mass * self.plant.env.gravity
+
+    # ---- running -----------------------------------------------------------------
+    @property
+    def t(self) -> float:
+        return float(self.x[S_TIME])
+
+    def run(self, until: Callable[["Flight"], bool] | None = None, t_max: float = math.inf,
+            progress: Callable[[float], None] | None = None, pacer: Pacer | None = None) -> None:
+        """Fly until `until(flight)` is true (checked at the navigator rate) or sim time t_max."""
+        sch = self.scheduler
+        if pacer is not None:
+            self.pacer = pacer
+            pacer.start(self.t)
+        nav_task = sch.tasks[0]
+        last_nav = nav_task.count
+        prm, dt, ap = self.plant.params, self.dt, self.ap
+        u = np.zeros(4)
+        buf = np.empty_like(self.x)
+        while True:
+            k = sch.next_tick()
+            steps = k - sch.tick
+            if steps > 0:
+                u[:] = ap.motor
+                status = rk4_run(self.x, u, MODE_MOTOR, prm, dt, steps, buf)
+                if status != 0:
+                    raise PlantInputError(f"plant step failed (status {status}) at t = {self.t:.3f} s")
+                self.x, buf = buf, self.x
+            sch.tick = k
+            if pacer is not None:
+                pacer.wait(k * dt)
+            sch.run_due(k)
+            if nav_task.count != last_nav:
+                last_nav = nav_task.count
+                if progress is not None:
+                    progress(self.t)
+                if (until is not None and until(self)) or self.t >= t_max:
+                    return
+
+    def _record(self) -> None:
+        ap = self.ap
+        sp = ap.sp[0]
+        self.trace.record(self.x, (ap.mode.label, ap.nav.current, int(ap.armed), sp[0], sp[1], sp[2], ap.yaw_sp))
+
+    # ---- facts for reports --------------------------------------------------------
+    @property
+    def touchdown_speed(self) -> float:
+        return float(self.x[S_TOUCHDOWN_V])
+
+    @property
+    def crashed(self) -> bool:
+        return bool(self.x[S_CRASHED]) or self.ap.commander.crashed
+
+    @property
+    def battery_empty(self) -> bool:
+        return bool(self.x[S_EMPTY])

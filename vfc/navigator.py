@@ -1,0 +1,515 @@
+"""The navigator: turns modes and mission items into set-point trajectories.
+
+It runs at the navigator rate (20 Hz by default); the position loop samples the
+current segment at its own rate, so set-points are smooth between navigator
+ticks. A mission item becomes a short list of steps (fly a segment, yaw, wait,
+land); an item is done when its steps are, and "item reached" is reported when
+its position is reached, as MAVLink's MISSION_ITEM_REACHED means.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from ground.missionfile import MissionItem
+
+from . import mission as mi
+from .trajectory import Brake, Circle, Descend, Hold, Line, Segment, YawMove, wrap_pi
+
+
+@dataclass(slots=True)
+class Est:
+    """What the autopilot knows of the vehicle (perfect sensing: the plant's true state)."""
+
+    t: float
+    pos: tuple[float, float, float]
+    vel: tuple[float, float, float]
+    q: tuple[float, float, float, float]
+    rates: tuple[float, float, float]
+    yaw: float
+    soc: float
+    on_ground: bool  # the ground-contact switch (a rangefinder reading 0)
+    load_rel_vel: tuple[float, float, float] | None = None
+
+
+@dataclass
+class Step:
+    kind: str  # "seg", "yaw", "wait", "land", "reached", "forever"
+    segment: Segment | None = None
+    value: float = 0.0
+    heading: float | None = None  # absolute yaw to turn to during a "seg"/"yaw" step
+    rate: float = 0.0
+
+
+@dataclass
+class Event:
+    t: float
+    kind: str  # "item_reached", "mission_current", "mission_done", "status"
+    seq: int = -1
+    text: str = ""
+    severity: int = 6  # MAV_SEVERITY: 6 info, 4 warning, 2 critical
+
+
+@dataclass
+class Speeds:
+    """The speeds DO_CHANGE_SPEED and parameters set for autonomous flight."""
+
+    cruise: float
+    climb: float
+    descent: float
+    land: float
+    accel: float
+    jerk: float
+    yaw_rate: float  # rad/s
+
+
+class Navigator:
+    """Set-point source for every mode. `setpoint(t)` is what the position loop follows."""
+
+    def __init__(self, params, home: tuple[float, float, float], events: list[Event]):
+        self.params = params
+        self.home = home
+        self.events = events
+        self.segment: Segment = Hold((0.0, 0.0, 0.0))
+        self.seg_t0 = 0.0
+        self.yaw_move = YawMove(0.0, 0.0, 1.0)
+        self.yaw_t0 = 0.0
+        self.steps: list[Step] = []
+        self.step_t0 = 0.0
+        self.mission: list[MissionItem] = []
+        self.current = 0
+        self.running_mission = False
+        self.jump_done: dict[int, int] = {}
+        self.mission_finished = False
+        self.landing = False
+        self.speeds = self.default_speeds()
+        self.last_reached = -1
+
+    # ---- speeds --------------------------------------------------------------
+    def default_speeds(self) -> Speeds:
+        p = self.params
+        return Speeds(cruise=p.get("MPC_XY_CRUISE"), climb=p.get("MPC_Z_V_AUTO_UP"),
+                      descent=p.get("MPC_Z_V_AUTO_DN"), land=p.get("MPC_LAND_SPEED"),
+                      accel=p.get("MPC_ACC_HOR"), jerk=p.get("MPC_JERK_AUTO"),
+                      yaw_rate=math.radians(p.get("MPC_YAWRAUTO_MAX")))
+
+    # ---- set-point -----------------------------------------------------------
+    def setpoint(self, t: float):
+        """((p, v, a), yaw, yaw_rate) at time t."""
+        sp = self.segment.sample(t - self.seg_t0)
+        yaw, yaw_rate = self.yaw_move.sample(t - self.yaw_t0)
+        return sp, yaw, yaw_rate
+
+    def _sp_position(self, t: float) -> tuple[float, float, float]:
+        return self.segment.sample(t - self.seg_t0)[0]
+
+    def _set_segment(self, seg: Segment, t: float) -> None:
+        self.segment = seg
+        self.seg_t0 = t
+
+    def _turn_to(self, heading: float, t: float, rate: float | None = None) -> None:
+        yaw_now, _ = self.yaw_move.sample(t - self.yaw_t0)
+        self.yaw_move = YawMove(yaw_now, wrap_pi(heading - yaw_now), rate or self.speeds.yaw_rate)
+        self.yaw_t0 = t
+
+    def _turn_by(self, delta: float, t: float, rate: float | None = None) -> None:
+        yaw_now, _ = self.yaw_move.sample(t - self.yaw_t0)
+        self.yaw_move = YawMove(yaw_now, delta, rate or self.speeds.yaw_rate)
+        self.yaw_t0 = t
+
+    def yaw_setpoint(self, t: float) -> float:
+        return self.yaw_move.sample(t - self.yaw_t0)[0]
+
+    def _line(self, a, b) -> Line:
+        s = self.speeds
+        return Line(a, b, s.cruise, s.climb, s.descent, s.accel, s.jerk)
+
+    # ---- mode behaviours -------------------------------------------------------
+    def reset_yaw(self, est: Est) -> None:
+        self.yaw_move = YawMove(est.yaw, 0.0, 1.0)
+        self.yaw_t0 = est.t
+
+    def hold(self, est: Est) -> None:
+        """Brake to a stop from the current motion and hold there (Hold mode)."""
+        self._stop_mission()
+        self._set_segment(Brake(est.pos, est.vel, self.speeds.accel), est.t)
+        self._turn_to(self.yaw_setpoint(est.t), est.t)
+        self.steps = [Step("forever")]
+
+    def hold_here(self, est: Est) -> None:
+        """Hold the current position exactly (on the ground, after arming)."""
+        self._stop_mission()
+        self._set_segment(Hold(est.pos), est.t)
+        self.reset_yaw(est)
+        self.steps = [Step("forever")]
+
+    def takeoff(self, est: Est, altitude: float) -> None:
+        self._stop_mission()
+        x, y, _ = est.pos
+        self._set_segment(self._vertical(est.pos, -altitude, est), est.t)
+        self.steps = [Step("seg", self.segment), Step("forever")]
+        self.step_t0 = est.t
+
+    def _vertical(self, start, z_target: float, est: Est) -> Line:
+        s = self.speeds
+        climb = self.params.get("MPC_TKO_SPEED") if est.on_ground else s.climb
+        return Line(start, (start[0], start[1], z_target), s.cruise, climb, s.descent,
+                    self.params.get("MPC_ACC_UP_MAX"), s.jerk)
+
+    def land(self, est: Est) -> None:
+        self._stop_mission()
+        self.steps = self._land_steps(est.pos, est.pos)
+        self._begin_steps(est)
+
+    def goto(self, est: Est, target: tuple[float, float, float], heading: float | None = None) -> None:
+        """Fly to a point and hold there (DO_REPOSITION)."""
+        self._stop_mission()
+        start = est.pos
+        self._set_segment(Brake(start, est.vel, self.speeds.accel), est.t)
+        stop = self.segment.sample(self.segment.duration)[0]
+        self.steps = [Step("seg", Brake(start, est.vel, self.speeds.accel)),
+                      Step("seg", self._line(stop, target), heading=heading), Step("forever")]
+        self._begin_steps(est)
+
+    def orbit(self, est: Est, centre: tuple[float, float], radius: float, speed: float,
+              altitude_down: float | None = None, turns: float = math.inf) -> None:
+        self._stop_mission()
+        self.steps = self._orbit_steps(est.pos, centre, radius, speed, est.pos[2] if altitude_down is None
+                                       else altitude_down, turns)
+        self.steps.append(Step("forever"))
+        self._begin_steps(est)
+
+    def rtl(self, est: Est) -> None:
+        self._stop_mission()
+        self.steps = self._rtl_steps(est.pos)
+        self._begin_steps(est)
+
+    def velocity(self, est: Est, v: tuple[float, float, float], yaw_rate: float = 0.0) -> None:
+        """Velocity set-point (Position mode sticks, Offboard velocity): no position hold."""
+        self._stop_mission()
+        nan = math.nan
+        self._set_segment(_VelocitySegment((nan, nan, nan), v), est.t)
+        yaw = est.yaw
+        self.yaw_move = _YawRate(yaw, yaw_rate)
+        self.yaw_t0 = est.t
+        self.steps = [Step("forever")]
+
+    def position(self, est: Est, p: tuple[float, float, float], v=(0.0, 0.0, 0.0), yaw: float | None = None,
+                 yaw_rate: float = 0.0) -> None:
+        """A direct position (+ velocity feed-forward) set-point (Offboard position)."""
+        self._stop_mission()
+        self._set_segment(_VelocitySegment(p, v), est.t)
+        if yaw is not None and math.isfinite(yaw):
+            self.yaw_move = YawMove(yaw, 0.0, 1.0)
+            self.yaw_t0 = est.t
+        elif yaw_rate:
+            self.yaw_move = _YawRate(self.yaw_setpoint(est.t), yaw_rate)
+            self.yaw_t0 = est.t
+        self.steps = [Step("forever")]
+
+    def tilt(self, est: Est, acc_xy: tuple[float, float], vz: float, yaw_rate: float) -> None:
+        """Altitude mode: horizontal acceleration from the sticks, climb rate, yaw rate."""
+        self._stop_mission()
+        nan = math.nan
+        z = est.pos[2] if vz == 0.0 else nan
+        self._set_segment(_TiltSegment((nan, nan, z), (est.vel[0], est.vel[1], vz), (acc_xy[0], acc_xy[1], 0.0)),
+                          est.t)
+        self.yaw_move = _YawRate(self.yaw_setpoint(est.t), yaw_rate)
+        self.yaw_t0 = est.t
+        self.steps = [Step("forever")]
+
+    # ---- steps ------------------------------------------------------------------
+    def _land_steps(self, start, at) -> list[Step]:
+        """Fly level to above `at`, descend fast to MPC_LAND_ALT2, then at the landing speed."""
+        steps: list[Step] = []
+        here = start
+        if math.hypot(at[0] - start[0], at[1] - start[1]) > 0.05:
+            here = (at[0], at[1], start[2])
+            steps.append(Step("seg", self._line(start, here)))
+        alt2 = self.params.get("MPC_LAND_ALT2")
+        if -here[2] > alt2 + 0.1:
+            low = (here[0], here[1], -alt2)
+            steps.append(Step("seg", self._line(here, low)))
+            here = low
+        steps.append(Step("land", Descend(here, self.speeds.land, self.params.get("MPC_ACC_DOWN_MAX"))))
+        return steps
+
+    def _rtl_steps(self, start) -> list[Step]:
+        p = self.params
+        steps: list[Step] = []
+        ret_alt = max(p.get("RTL_RETURN_ALT"), -start[2])
+        here = start
+        if -start[2] < ret_alt - 0.05:
+            here = (start[0], start[1], -ret_alt)
+            steps.append(Step("seg", self._line(start, here)))
+        if math.hypot(here[0], here[1]) > 0.05:
+            above = (0.0, 0.0, here[2])
+            steps.append(Step("seg", Line(here, above, p.get("MPC_XY_CRUISE"), self.speeds.climb,
+                                          self.speeds.descent, self.speeds.accel, self.speeds.jerk)))
+            here = above
+        desc = p.get("RTL_DESCEND_ALT")
+        if -here[2] > desc + 0.05:
+            low = (0.0, 0.0, -desc)
+            steps.append(Step("seg", self._line(here, low)))
+            here = low
+        delay = p.get("RTL_LAND_DELAY")
+        if delay < 0:
+            steps.append(Step("forever"))
+            return steps
+        if delay > 0:
+            steps.append(Step("wait", value=delay))
+        steps.extend(self._land_steps(here, (0.0, 0.0, here[2])))
+        return steps
+
+    def _orbit_steps(self, start, centre, radius: float, speed: float, z: float, turns: float) -> list[Step]:
+        r = abs(radius)
+        dn, de = start[0] - centre[0], start[1] - centre[1]
+        angle = math.atan2(de, dn) if math.hypot(dn, de) > 1e-3 else 0.0
+        entry = (centre[0] + r * math.cos(angle), centre[1] + r * math.sin(angle), z)
+        direction = 1.0 if radius > 0 else -1.0
+        circle = Circle(centre, z, r, speed, direction, angle, turns, self.speeds.accel, self.speeds.jerk)
+        return [Step("seg", self._line(start, entry)), Step("seg", circle)]
+
+    def _begin_steps(self, est: Est) -> None:
+        self.step_t0 = est.t
+        self._enter_step(est.t)
+
+    def _enter_step(self, t: float) -> None:
+        while self.steps:
+            s = self.steps[0]
+            self.step_t0 = t
+            if s.kind in ("seg", "land"):
+                self._set_segment(s.segment, t)
+                if s.heading is not None:
+                    self._turn_to(s.heading, t)
+                return
+            if s.kind == "yaw":
+                if s.heading is not None:
+                    self._turn_to(s.heading, t, s.rate or None)
+                else:
+                    self._turn_by(s.value, t, s.rate or None)
+                return
+            if s.kind == "reached":
+                self.events.append(Event(t, "item_reached", int(s.value)))
+                self.last_reached = int(s.value)
+                self.steps.pop(0)
+                continue
+            if s.kind in ("wait", "forever"):
+                self._set_segment(Hold(self._sp_position(t)), t)
+                return
+            raise AssertionError(s.kind)
+        if self.running_mission:
+            self._next_item(t)
+
+    # ---- missions ----------------------------------------------------------------
+    def load_mission(self, items: list[MissionItem]) -> None:
+        self.mission = list(items)
+        self.current = min(self.current, max(0, len(items) - 1))
+        self.jump_done = {}
+
+    def start_mission(self, est: Est, seq: int | None = None) -> None:
+        self.speeds = self.default_speeds()
+        self.mission_finished = False
+        self.jump_done = {}
+        if seq is not None:
+            self.current = seq
+        if self.mission_finished or self.current >= len(self.mission):
+            self.current = 0
+        self.running_mission = True
+        self._set_segment(Brake(est.pos, est.vel, self.speeds.accel), est.t)
+        self._start_item(est.t)
+
+    def set_current(self, seq: int, est: Est | None) -> None:
+        self.current = seq
+        self.events.append(Event(est.t if est else 0.0, "mission_current", seq))
+        if self.running_mission and est is not None:
+            self._start_item(est.t)
+
+    def _stop_mission(self) -> None:
+        self.running_mission = False
+        self.steps = []
+
+    def _next_item(self, t: float) -> None:
+        self.current += 1
+        if self.current >= len(self.mission):
+            self.running_mission = False
+            self.mission_finished = True
+            self.current = len(self.mission) - 1
+            self.events.append(Event(t, "mission_done", self.current, "Mission finished"))
+            self._set_segment(Hold(self._sp_position(t)), t)
+            self.steps = [Step("forever")]
+            return
+        self._start_item(t)
+
+    def _start_item(self, t: float) -> None:
+        """Expand the current item into steps; DO items act at once and move on."""
+        for _ in range(len(self.mission) + 1):
+            item = self.mission[self.current]
+            self.events.append(Event(t, "mission_current", self.current))
+            steps = self._item_steps(item, t)
+            if steps is None:  # a DO item: done, next
+                self.current += 1
+                if self.current >= len(self.mission):
+                    self.current -= 1
+                    self._next_item(t)
+                    return
+                continue
+            self.steps = steps
+            self._enter_step(t)
+            return
+
+    def _item_steps(self, it: MissionItem, t: float) -> list[Step] | None:
+        cmd = it.command
+        start = self._sp_position(t)
+        seq = it.seq
+        if cmd == mi.DO_CHANGE_SPEED:
+            kind, speed = int(it.param1), it.param2
+            if speed > 0:
+                if kind in (0, 1):
+                    self.speeds.cruise = speed
+                elif kind == 2:
+                    self.speeds.climb = speed
+                elif kind == 3:
+                    self.speeds.descent = speed
+                    self.speeds.land = speed
+            return None
+        if cmd == mi.DO_JUMP:
+            target, repeat = int(it.param1), int(it.param2)
+            done = self.jump_done.get(seq, 0)
+            if repeat == -1 or done < repeat:
+                self.jump_done[seq] = done + 1
+                self.current = target - 1  # the caller advances by one
+            return None
+        if cmd == mi.CONDITION_YAW:
+            angle = math.radians(it.param1)
+            rate = math.radians(it.param2) if it.param2 > 0 else 0.0
+            if it.param4 == 1:  # relative: direction -1 = counter-clockwise (left)
+                delta = angle * (-1.0 if it.param3 < 0 else 1.0)
+                return [Step("yaw", value=delta, rate=rate), Step("reached", value=seq)]
+            yaw_now = self.yaw_setpoint(t)
+            delta = wrap_pi(angle - yaw_now)
+            if it.param3 == 1 and delta < 0:
+                delta += 2 * math.pi
+            elif it.param3 == -1 and delta > 0:
+                delta -= 2 * math.pi
+            return [Step("yaw", value=delta, rate=rate), Step("reached", value=seq)]
+        if cmd == mi.NAV_RETURN_TO_LAUNCH:
+            return self._rtl_steps(start) + [Step("reached", value=seq)]
+        tgt = mi.target_of(it, self.home)
+        north = start[0] if math.isnan(tgt.north) else tgt.north
+        east = start[1] if math.isnan(tgt.east) else tgt.east
+        point = (north, east, tgt.down)
+        if cmd == mi.NAV_TAKEOFF:
+            steps = [Step("seg", Line(start, (start[0], start[1], tgt.down), self.speeds.cruise,
+                                      self.params.get("MPC_TKO_SPEED"), self.speeds.descent,
+                                      self.params.get("MPC_ACC_UP_MAX"), self.speeds.jerk),
+                          heading=_yaw_or_none(it.param4))]
+            if math.hypot(north - start[0], east - start[1]) > 0.05:
+                steps.append(Step("seg", self._line((start[0], start[1], tgt.down), point)))
+            return steps + [Step("reached", value=seq)]
+        if cmd == mi.NAV_LAND:
+            return self._land_steps(start, point) + [Step("reached", value=seq)]
+        if cmd in (mi.NAV_LOITER_TURNS, mi.DO_ORBIT):
+            if cmd == mi.NAV_LOITER_TURNS:
+                radius, turns, speed = it.param3, it.param1, self.speeds.cruise
+            else:
+                radius, speed = it.param1, (abs(it.param2) if math.isfinite(it.param2) and it.param2 else
+                                             self.speeds.cruise)
+                turns = it.param4 if math.isfinite(it.param4) and it.param4 > 0 else math.inf
+                if math.isfinite(it.param2) and it.param2 < 0:
+                    radius = -radius
+            steps = self._orbit_steps(start, (point[0], point[1]), radius, speed, point[2], turns)
+            steps.insert(1, Step("reached", value=seq))
+            return steps
+        # waypoint and loiters: fly there, report reached, then wait
+        heading = _yaw_or_none(it.param4) if cmd in (mi.NAV_WAYPOINT, mi.NAV_LOITER_TIME) else None
+        steps = [Step("seg", self._line(start, point), heading=heading), Step("reached", value=seq)]
+        if cmd == mi.NAV_WAYPOINT and it.param1 > 0:
+            steps.append(Step("wait", value=it.param1))
+        elif cmd == mi.NAV_LOITER_TIME:
+            steps.append(Step("wait", value=it.param1))
+        elif cmd == mi.NAV_LOITER_UNLIM:
+            steps.append(Step("forever"))
+        return steps
+
+    # ---- the 20 Hz update -------------------------------------------------------
+    def update(self, est: Est, landed: bool) -> None:
+        """Advance the step list: a step ends when its segment (or yaw, or wait) is done."""
+        t = est.t
+        while self.steps:
+            s = self.steps[0]
+            dt = t - self.step_t0
+            if s.kind == "forever":
+                return
+            if s.kind == "seg":
+                if not s.segment.done(dt) or not self._arrived(est, s.segment):
+                    return
+            elif s.kind == "yaw":
+                if not self.yaw_move.done(t - self.yaw_t0):
+                    return
+                err = abs(wrap_pi(est.yaw - self.yaw_setpoint(t)))
+                if err > math.radians(self.params.get("MIS_YAW_ERR")):
+                    return
+            elif s.kind == "wait":
+                if dt < s.value:
+                    return
+            elif s.kind == "land":
+                if not landed:
+                    return
+                self.landing = False
+            self.steps.pop(0)
+            self._enter_step(t)
+
+    def _arrived(self, est: Est, seg: Segment) -> bool:
+        end = seg.sample(seg.duration)[0] if math.isfinite(seg.duration) else None
+        if end is None:
+            return True
+        dxy = math.hypot(est.pos[0] - end[0], est.pos[1] - end[1])
+        dz = abs(est.pos[2] - end[2])
+        return dxy <= self.params.get("NAV_ACC_RAD") and dz <= self.params.get("NAV_MC_ALT_RAD")
+
+    @property
+    def is_landing(self) -> bool:
+        return bool(self.steps) and self.steps[0].kind == "land"
+
+
+def _yaw_or_none(deg: float) -> float | None:
+    return math.radians(deg) if math.isfinite(deg) else None
+
+
+@dataclass
+class _VelocitySegment(Segment):
+    p: tuple[float, float, float]
+    v: tuple[float, float, float]
+    duration: float = math.inf
+
+    def sample(self, t: float):
+        p = tuple(self.p[i] + self.v[i] * t if math.isfinite(self.p[i]) else math.nan for i in range(3))
+        return p, self.v, (0.0, 0.0, 0.0)
+
+
+@dataclass
+class _TiltSegment(Segment):
+    p: tuple[float, float, float]
+    v: tuple[float, float, float]
+    a: tuple[float, float, float]
+    duration: float = math.inf
+
+    def sample(self, t: float):
+        return self.p, self.v, self.a
+
+
+@dataclass
+class _YawRate:
+    """A heading that turns at a constant rate (sticks, offboard yaw rate)."""
+
+    yaw0: float
+    rate: float
+    duration: float = field(default=math.inf)
+
+    def sample(self, t: float) -> tuple[float, float]:
+        return wrap_pi(self.yaw0 + self.rate * t), self.rate
+
+    def done(self, t: float) -> bool:
+        return False
