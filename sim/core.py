@@ -28,7 +28,7 @@ from .layout import (
     ERR_INPUT, ERR_STATE, MODE_MOTOR, N_GUST, N_INTEGRATED, N_OCV, OK, P_AINV, P_CP,
     P_CRASH_V, P_DRAG, P_ECAP, P_G, P_GROUND, P_GUST, P_HAS_BATT, P_HOLD, P_J, P_JINV,
     P_KD, P_KT, P_LOAD_L, P_LOAD_M, P_MASS, P_NCELL, P_OCV, P_RINT, P_RX, P_RY, P_SPIN,
-    P_TAU, P_WIND, P_WMAX, P_WMIN, S_CRASHED, S_EMPTY, S_ENERGY, S_LANDED, S_LOAD_R,
+    P_TAU, P_WIND, P_WMAX, P_WMIN, S_CRASHED, S_EMPTY, S_ENERGY, S_HOP, S_LANDED, S_LOAD_R,
     S_LOAD_V, S_POS, S_QUAT, S_RATE, S_ROTOR, S_TIME, S_TOUCHDOWN_V, S_VEL,
 )
 
@@ -237,12 +237,17 @@ def _set_algebraic_rotors(x, u, mode, prm):
 def _ground(x, prm):
     """Flat ground at z = 0 (NED, positive down): no sinking, a landed state, touchdown speed."""
     if x[S_POS + 2] < 0.0 and x[S_LANDED] == 0.0:
+        if -x[S_POS + 2] > x[S_HOP]:
+            x[S_HOP] = -x[S_POS + 2]
         return
     if x[S_LANDED] == 0.0:
-        # first contact this step: record the downward speed, stop on the skids
-        x[S_TOUCHDOWN_V] = x[S_VEL + 2]
-        if x[S_VEL + 2] > prm[P_CRASH_V]:
-            x[S_CRASHED] = 1.0
+        # first contact this step: stop on the skids; record the downward speed unless this
+        # was only a sub-millimetre hop (thrust equal to weight chatters at the contact)
+        if x[S_HOP] > 1e-3:
+            x[S_TOUCHDOWN_V] = x[S_VEL + 2]
+            if x[S_VEL + 2] > prm[P_CRASH_V]:
+                x[S_CRASHED] = 1.0
+        x[S_HOP] = 0.0
         x[S_LANDED] = 1.0
     # lift-off once the thrust's upward component beats the weight
     thrust, tx, ty, tz = wrench_from_speeds(prm, x)

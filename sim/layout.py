@@ -21,7 +21,8 @@ S_LANDED = 25    # 1.0 when resting on the ground
 S_TOUCHDOWN_V = 26  # downward speed at the last touchdown, m/s (NaN before any)
 S_CRASHED = 27   # 1.0 once a touchdown exceeded the vehicle's crash speed
 S_EMPTY = 28     # 1.0 once the battery is empty (no thrust from then on)
-N_STATE = 29
+S_HOP = 29       # greatest height above the ground since the last lift-off, m
+N_STATE = 30
 
 # ---- input modes ----------------------------------------------------------
 MODE_MOTOR = 0   # u = commanded rotor speeds w1..w4, rad/s

@@ -23,7 +23,7 @@ from .layout import (
     P_CP, P_CRASH_V, P_DRAG, P_ECAP, P_G, P_GROUND, P_GUST, P_HAS_BATT, P_HOLD, P_J,
     P_JINV, P_KD, P_KT, P_LOAD_L, P_LOAD_M, P_MASS, P_NCELL, P_OCV, P_RHO, P_RINT, P_RX,
     P_RY, P_SPIN, P_TAU, P_WIND, P_WMAX, P_WMIN, S_ENERGY, S_LANDED, S_LOAD_R, S_LOAD_V,
-    S_POS, S_QUAT, S_RATE, S_ROTOR, S_TIME, S_TOUCHDOWN_V, S_VEL,
+    S_HOP, S_POS, S_QUAT, S_RATE, S_ROTOR, S_TIME, S_TOUCHDOWN_V, S_VEL,
 )
 from .vehicle import G_DEFAULT, LIPO_OCV, RHO_DEFAULT, Vehicle, allocation_matrix, power_coefficient
 
@@ -154,6 +154,8 @@ class Plant:
         if self.env.ground and not self.env.hold_vehicle and x[S_POS + 2] >= 0.0:
             x[S_POS + 2] = 0.0
             x[S_LANDED] = 1.0
+        else:
+            x[S_HOP] = max(0.0, -x[S_POS + 2])
         return x
 
     # ---- stepping -------------------------------------------------------

@@ -91,8 +91,8 @@ class Commander:
         if tilt > LEVEL_TILT_MAX:
             return f"Arming denied: vehicle not level ({math.degrees(tilt):.0f} deg tilt)"
         bat_min = self.params.get("COM_ARM_BAT_MIN")
-        if bat_min < 0:
-            bat_min = self.params.get("BAT_LOW_THR")
+        if bat_min < 0:  # PX4: a negative COM_ARM_BAT_MIN means BAT_CRIT_THR
+            bat_min = self.params.get("BAT_CRIT_THR")
         if est.soc <= bat_min:
             return f"Arming denied: battery {est.soc * 100:.0f}% at or below {bat_min * 100:.0f}%"
         if self.mode is Mode.MISSION and not self.mission_valid:

@@ -240,5 +240,9 @@ class Flight:
         return bool(self.x[S_CRASHED]) or self.ap.commander.crashed
 
     @property
+    def energy_left(self) -> float:
+        return float(self.x[S_ENERGY])
+
+    @property
     def battery_empty(self) -> bool:
         return bool(self.x[S_EMPTY])
