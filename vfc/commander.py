@@ -365,15 +365,15 @@ class Commander:
             level = 2
         elif est.soc <= p.get("BAT_LOW_THR"):
             level = 1
+        if est.soc <= 0.0 and not self.landed and not self.crashed:
+            self.crashed = True
+            self.crash_reason = "battery empty in flight"
+            self.say(est.t, "Crash: battery empty in flight", SEV_EMERGENCY)
         if level <= self.battery_level:
             return
         self.battery_level = level
         t = est.t
         pct = est.soc * 100
-        if est.soc <= 0.0 and not self.landed:
-            self.crashed = True
-            self.crash_reason = "battery empty in flight"
-            self.say(t, "Crash: battery empty in flight", SEV_EMERGENCY)
         if level == 1:
             self.say(t, f"Low battery: {pct:.0f}% remaining", SEV_WARNING)
             return

@@ -172,6 +172,20 @@ class Flight:
         return self._est
 
     # ---- set-up -------------------------------------------------------------------
+    def add_task(self, name: str, rate_hz: float, fn: Callable[[float], None]) -> None:
+        """Run fn(sim_time) at rate_hz on the scheduler, after the control loops of the same tick
+        (the MAVLink layer services its sockets and streams telemetry this way)."""
+        task = Task(name, rate_hz, fn)
+        task.count = math.ceil(self.scheduler.tick * rate_hz / self.scheduler.physics_hz)
+        task.next_tick = self.scheduler._due(task)
+        self.scheduler.tasks.append(task)
+
+    def set_state(self, x: np.ndarray) -> None:
+        """Replace the plant state (e.g. a part-charged battery) and let the autopilot see it."""
+        self.x = x
+        self._est = None
+        self.ap.commander.est = self.est()
+
     def start_airborne(self, altitude: float, load_angles_rad=(0.0, 0.0)) -> None:
         """Start hovering at `altitude` above home, armed, in Hold (the seeds' in-air scenarios)."""
         self.x = self.plant.initial_state(position=(0.0, 0.0, -altitude), rotor_speed=None,

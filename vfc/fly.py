@@ -11,11 +11,13 @@ import json
 import math
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 from ground.missionfile import MissionFileError, load
 
 from sim import Environment, VehicleError, load_vehicle
+from sim.layout import S_ENERGY
 
 from . import mission as mi
 from .clock import Pacer
@@ -73,6 +75,10 @@ def prepare(args: argparse.Namespace) -> tuple[Flight, object]:
         vehicle = load_vehicle(args.vehicle)
         if args.load_mass is not None:
             vehicle = vehicle.with_load(args.load_mass)
+        if args.drag is not None:
+            if not (math.isfinite(args.drag) and args.drag >= 0):
+                raise FlyError(f"--drag: {args.drag} must be a non-negative number")
+            vehicle = replace(vehicle, linear_drag=args.drag)
     except VehicleError as exc:
         raise FlyError(str(exc)) from None
     params = ParamRegistry()
@@ -94,8 +100,11 @@ def prepare(args: argparse.Namespace) -> tuple[Flight, object]:
     if args.battery_soc is not None:
         if vehicle.battery is None:
             raise FlyError("--battery-soc: the vehicle has no battery")
-        flight.x[17] = args.battery_soc * flight.e_cap
-        flight._est = None
+        if not 0.0 <= args.battery_soc <= 1.0:
+            raise FlyError(f"--battery-soc: {args.battery_soc} is outside 0-1")
+        x = flight.x.copy()
+        x[S_ENERGY] = args.battery_soc * flight.e_cap
+        flight.set_state(x)
     reply = c.set_mission(plan.items, home)
     if not reply.ok:
         raise FlyError(f"{args.mission}: mission refused: {reply.reason}")
@@ -194,6 +203,8 @@ def register(sub) -> None:
     p.add_argument("--seed", type=int, default=0, help="seed for the wind gusts (default 0)")
     p.add_argument("--wind", type=parse_floats(3), metavar="N,E,D", help="constant wind, m/s")
     p.add_argument("--gust", type=float, default=0.0, metavar="STD", help="gust RMS, m/s (default 0)")
+    p.add_argument("--drag", type=float, metavar="N_PER_M_S",
+                   help="linear body drag, N/(m/s); wind and gusts act through it (default: the vehicle's)")
     p.add_argument("--param", type=parse_param, action="append", metavar="NAME=VALUE",
                    help="set an autopilot parameter before the flight (repeatable)")
     p.add_argument("--battery-soc", type=float, metavar="F", help="start with the battery at this state of charge")

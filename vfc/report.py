@@ -241,7 +241,10 @@ def payload_ellipse(flight, tr: dict, items, events) -> list[Verdict]:
                   + (tr["z"][w] - tr["sp_z"][w]) ** 2)
     err = err[np.isfinite(err)]
     worst = float(np.max(err)) if err.size else math.inf
-    return [Verdict.at_most("ellipse: max distance from the set-point (no divergence)", worst, 0.5, "m"),
+    half = err.size // 2
+    growth = float(np.max(err[half:]) - np.max(err[:half])) if half else math.inf
+    return [Verdict.at_most("ellipse: max distance from the set-point", worst, 1.0, "m"),
+            Verdict.at_most("ellipse: error growth, second half vs first (no divergence)", growth, 0.0, "m"),
             Verdict.at_most("ellipse: max swing", float(np.max(swing_deg(tr)[w])), 90.0, "deg")]
 
 

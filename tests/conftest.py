@@ -1,0 +1,43 @@
+"""Shared fixtures: headless flights of the shipped missions, run once per test session."""
+
+import argparse
+import math
+from pathlib import Path
+
+import pytest
+
+from vfc.fly import fly
+
+ROOT = Path(__file__).resolve().parent.parent
+MISSIONS = ROOT / "missions"
+
+
+def fly_args(mission: str, **kw) -> argparse.Namespace:
+    args = dict(mission=MISSIONS / mission if not Path(mission).is_absolute() else Path(mission),
+                vehicle="f450", load_mass=None, load_angles=None, degrees=False, speed=math.inf, seed=0,
+                wind=None, gust=0.0, drag=None, param=None, battery_soc=None, timeout=1200.0, json=False, trace=None,
+                progress=False)
+    args.update(kw)
+    return argparse.Namespace(**args)
+
+
+def verdicts(report: dict) -> dict[str, dict]:
+    return {v["name"]: v for v in report["verdicts"]}
+
+
+def failed(report: dict) -> list[str]:
+    return [f"{v['name']}: {v['value']} (limit {v['limit']})" for v in report["verdicts"] if not v["pass"]]
+
+
+@pytest.fixture(scope="session")
+def flown():
+    """Cache of (report, flight) per (mission, options) so each mission flies once per session."""
+    cache = {}
+
+    def get(mission: str, **kw):
+        key = (mission, tuple(sorted((k, str(v)) for k, v in kw.items())))
+        if key not in cache:
+            cache[key] = fly(fly_args(mission, **kw))
+        return cache[key]
+
+    return get
