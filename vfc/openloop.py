@@ -20,8 +20,11 @@ import csv
 import inspect
 import json
 import math
+import sys
+import tomllib
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -263,12 +266,35 @@ def _cmd_openloop(args: argparse.Namespace) -> int:
     w t), and the deviation from the circle is reported at 1, 2, 5, 10 s and its maximum.
     """
     seeds = range(args.seed, args.seed + args.seeds)
-    report = run_study(args.sigma_pos, args.sigma_vel, seeds, args.t_end, args.dt)
+    try:
+        circle = load_circle(args.trajectory)
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        print(f"vfc openloop: {args.trajectory}: {exc}", file=sys.stderr)
+        return 2
+    report = run_study(args.sigma_pos, args.sigma_vel, seeds, args.t_end, args.dt, circle=circle)
     if args.csv:
         plant = seed002_plant()
         write_csv(args.csv, fly(plant, reference(plant, report.circle, args.t_end, args.dt)))
     print(json.dumps(report_dict(report)) if args.json else format_report(report))
     return 0 if report.nominal.max_deviation <= NOMINAL_LIMIT else 1
+
+
+SHIPPED_CIRCLE = Path(__file__).resolve().parent.parent / "missions" / "openloop-circle.toml"
+
+
+def load_circle(path: str | Path | None) -> Circle:
+    """The circle of a TOML file's [circle] table (the seed's when no file is given or shipped)."""
+    if path is None:
+        if not SHIPPED_CIRCLE.exists():
+            return SEED_CIRCLE
+        path = SHIPPED_CIRCLE
+    table = tomllib.loads(Path(path).read_text())["circle"]
+    circle = Circle(radius=float(table["radius"]), omega=float(table["omega"]),
+                    centre=tuple(float(v) for v in table.get("centre", (0.0, 0.0))),
+                    altitude=float(table.get("altitude", 0.0)), phase=float(table.get("phase", 0.0)))
+    if not (circle.radius > 0 and math.isfinite(circle.omega) and circle.omega != 0):
+        raise ValueError("radius must be positive and omega non-zero")
+    return circle
 
 
 def register(subparsers) -> None:
@@ -284,6 +310,9 @@ def register(subparsers) -> None:
     p.add_argument("--seed", type=int, default=0, metavar="S", help="first seed; runs use S .. S+N-1 (default 0)")
     p.add_argument("--t-end", type=float, default=10.0, metavar="S", help="run length, s, > 1 (default 10)")
     p.add_argument("--dt", type=float, default=1e-3, metavar="S", help="RK4 step, s (default 0.001)")
+    p.add_argument("--trajectory", metavar="FILE.toml", default=None,
+                   help="the circle to fly ([circle] radius, omega, centre, altitude, phase); "
+                        "default missions/openloop-circle.toml, the seed's")
     p.add_argument("--json", action="store_true", help="print the report as one JSON object")
     p.add_argument("--csv", metavar="FILE", help="write the nominal run's time series (t, reference and "
                    "flown p1..p3, T, tau1..3, phi_ref, theta_ref) to FILE")
