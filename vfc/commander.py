@@ -242,7 +242,8 @@ class Commander:
                 self._sticks_were_moving = False
                 return
             vmax = p.get("MPC_VEL_MANUAL")
-            self.nav.velocity(est, ((c * x - s * y) * vmax, (s * x + c * y) * vmax, vz), yaw_rate)
+            self.nav.velocity(est, ((c * x - s * y) * vmax, (s * x + c * y) * vmax, vz), yaw_rate,
+                              hold_altitude=(z == 0.0))
         else:
             tilt = math.tan(math.radians(p.get("MPC_MAN_TILT_MAX"))) * 9.81
             self.nav.tilt(est, ((c * x - s * y) * tilt, (s * x + c * y) * tilt), vz, yaw_rate)

@@ -133,7 +133,7 @@ class Navigator:
     def hold(self, est: Est) -> None:
         """Brake to a stop from the current motion and hold there (Hold mode)."""
         self._stop_mission()
-        self._set_segment(Brake(est.pos, est.vel, self.speeds.accel), est.t)
+        self._set_segment(Brake(est.pos, est.vel, self.speeds.accel, self.speeds.jerk), est.t)
         self._turn_to(self.yaw_setpoint(est.t), est.t)
         self.steps = [Step("forever")]
 
@@ -166,9 +166,9 @@ class Navigator:
         """Fly to a point and hold there (DO_REPOSITION)."""
         self._stop_mission()
         start = est.pos
-        self._set_segment(Brake(start, est.vel, self.speeds.accel), est.t)
+        self._set_segment(Brake(start, est.vel, self.speeds.accel, self.speeds.jerk), est.t)
         stop = self.segment.sample(self.segment.duration)[0]
-        self.steps = [Step("seg", Brake(start, est.vel, self.speeds.accel)),
+        self.steps = [Step("seg", Brake(start, est.vel, self.speeds.accel, self.speeds.jerk)),
                       Step("seg", self._line(stop, target), heading=heading), Step("forever")]
         self._begin_steps(est)
 
@@ -185,11 +185,18 @@ class Navigator:
         self.steps = self._rtl_steps(est.pos)
         self._begin_steps(est)
 
-    def velocity(self, est: Est, v: tuple[float, float, float], yaw_rate: float = 0.0) -> None:
-        """Velocity set-point (Position mode sticks, Offboard velocity): no position hold."""
+    def velocity(self, est: Est, v: tuple[float, float, float], yaw_rate: float = 0.0,
+                 hold_altitude: bool = False) -> None:
+        """Velocity set-point (Position mode sticks, Offboard velocity), reached with a smooth ramp.
+
+        hold_altitude keeps the current altitude as a position set-point (Position mode, z stick centred).
+        """
         self._stop_mission()
         nan = math.nan
-        self._set_segment(_VelocitySegment((nan, nan, nan), v), est.t)
+        z = est.pos[2] if hold_altitude else nan
+        v0 = self.segment.sample(est.t - self.seg_t0)[1]
+        v0 = tuple(est.vel[i] if math.isnan(v0[i]) else v0[i] for i in range(3))
+        self._set_segment(_VelocitySegment((nan, nan, z), v0, v, self.speeds.accel), est.t)
         yaw = est.yaw
         self.yaw_move = _YawRate(yaw, yaw_rate)
         self.yaw_t0 = est.t
@@ -199,7 +206,7 @@ class Navigator:
                  yaw_rate: float = 0.0) -> None:
         """A direct position (+ velocity feed-forward) set-point (Offboard position)."""
         self._stop_mission()
-        self._set_segment(_VelocitySegment(p, v), est.t)
+        self._set_segment(_VelocitySegment(p, v, v, self.speeds.accel), est.t)
         if yaw is not None and math.isfinite(yaw):
             self.yaw_move = YawMove(yaw, 0.0, 1.0)
             self.yaw_t0 = est.t
@@ -213,8 +220,7 @@ class Navigator:
         self._stop_mission()
         nan = math.nan
         z = est.pos[2] if vz == 0.0 else nan
-        self._set_segment(_TiltSegment((nan, nan, z), (est.vel[0], est.vel[1], vz), (acc_xy[0], acc_xy[1], 0.0)),
-                          est.t)
+        self._set_segment(_TiltSegment((nan, nan, z), (nan, nan, vz), (acc_xy[0], acc_xy[1], 0.0)), est.t)
         self.yaw_move = _YawRate(self.yaw_setpoint(est.t), yaw_rate)
         self.yaw_t0 = est.t
         self.steps = [Step("forever")]
@@ -317,7 +323,7 @@ class Navigator:
         if self.mission_finished or self.current >= len(self.mission):
             self.current = 0
         self.running_mission = True
-        self._set_segment(Brake(est.pos, est.vel, self.speeds.accel), est.t)
+        self._set_segment(Brake(est.pos, est.vel, self.speeds.accel, self.speeds.jerk), est.t)
         self._start_item(est.t)
 
     def set_current(self, seq: int, est: Est | None) -> None:
@@ -480,13 +486,32 @@ def _yaw_or_none(deg: float) -> float | None:
 
 @dataclass
 class _VelocitySegment(Segment):
+    """Velocity ramped from v0 to v1 (cosine, peak acceleration `accel`); finite p axes integrate it."""
+
     p: tuple[float, float, float]
-    v: tuple[float, float, float]
+    v0: tuple[float, float, float]
+    v1: tuple[float, float, float]
+    accel: float
     duration: float = math.inf
 
+    def __post_init__(self) -> None:
+        dv = math.sqrt(sum((self.v1[i] - self.v0[i]) ** 2 for i in range(3)))
+        self.t_ramp = math.pi * dv / (2.0 * self.accel) if dv > 0 else 0.0
+
     def sample(self, t: float):
-        p = tuple(self.p[i] + self.v[i] * t if math.isfinite(self.p[i]) else math.nan for i in range(3))
-        return p, self.v, (0.0, 0.0, 0.0)
+        tr = self.t_ramp
+        if tr > 0.0 and t < tr:
+            w = math.pi / tr
+            f = 0.5 * (1.0 - math.cos(w * t))  # ramp fraction
+            g = 0.5 * (t - math.sin(w * t) / w)  # its integral
+            df = 0.5 * w * math.sin(w * t)
+        else:
+            f, g, df = 1.0, (0.5 * tr + (t - tr)) if tr > 0.0 else t, 0.0
+        v = tuple(self.v0[i] + (self.v1[i] - self.v0[i]) * f for i in range(3))
+        a = tuple((self.v1[i] - self.v0[i]) * df for i in range(3))
+        p = tuple(self.p[i] + self.v0[i] * t + (self.v1[i] - self.v0[i]) * g if math.isfinite(self.p[i])
+                  else math.nan for i in range(3))
+        return p, v, a
 
 
 @dataclass

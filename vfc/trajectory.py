@@ -109,25 +109,29 @@ class Hold(Segment):
 
 @dataclass
 class Brake(Segment):
-    """From a moving start to rest at constant deceleration, then hold where it stopped."""
+    """From a moving start to rest with a cosine deceleration, then hold where it stopped."""
 
     start: Vec
     velocity: Vec
     decel: float
+    jerk: float = math.inf
 
     def __post_init__(self) -> None:
         speed = math.sqrt(sum(v * v for v in self.velocity))
-        self.duration = speed / self.decel if speed > 0 else 0.0
+        self.duration = ramp_time(speed, self.decel, self.jerk) if speed > 0 else 0.0
 
     def sample(self, t: float) -> Sample:
-        t = min(t, self.duration)
-        if self.duration == 0.0:
+        T = self.duration
+        if T == 0.0:
             return self.start, ZERO, ZERO
-        k = 1.0 - t / self.duration
-        p = tuple(self.start[i] + self.velocity[i] * (t - 0.5 * t * t / self.duration) for i in range(3))
-        v = tuple(self.velocity[i] * k for i in range(3))
-        a = tuple(-self.velocity[i] / self.duration for i in range(3)) if t < self.duration else ZERO
-        return p, v, a  # type: ignore[return-value]
+        t = min(max(t, 0.0), T)
+        w = math.pi / T
+        f = 0.5 * (1.0 + math.cos(w * t))  # fraction of the start velocity left
+        g = 0.5 * (t + math.sin(w * t) / w)  # its integral
+        df = -0.5 * w * math.sin(w * t)
+        v0 = self.velocity
+        p = (self.start[0] + v0[0] * g, self.start[1] + v0[1] * g, self.start[2] + v0[2] * g)
+        return p, (v0[0] * f, v0[1] * f, v0[2] * f), (v0[0] * df, v0[1] * df, v0[2] * df)
 
 
 @dataclass

@@ -55,7 +55,8 @@ def acceleration_setpoint(sp, pos, vel, g: PositionGains, st: PositionState, dt:
                           integrate: bool = True, load_rel_vel=None) -> tuple[float, float, float]:
     """Desired acceleration (NED, m/s^2) to follow set-point sp = (p, v, a) tuples.
 
-    sp.p components may be NaN: that axis is then velocity-controlled only.
+    sp.p components may be NaN: that axis is then velocity-controlled only; a NaN
+    horizontal velocity makes the horizontal axes acceleration-controlled only.
     load_rel_vel: the slung load's velocity relative to the vehicle (the cable
     angle rate sensor); moving the suspension point with the swing damps it.
     """
@@ -65,8 +66,8 @@ def acceleration_setpoint(sp, pos, vel, g: PositionGains, st: PositionState, dt:
     ez = 0.0 if math.isnan(pz) else pz - pos[2]
     exy = math.hypot(ex, ey)
     k = g.xy_p * (_tanh_sat(exy, g.sigma) / exy if exy > 1e-9 else 1.0)
-    vsx = vx_ff + k * ex
-    vsy = vy_ff + k * ey
+    vsx = (0.0 if math.isnan(vx_ff) else vx_ff) + k * ex
+    vsy = (0.0 if math.isnan(vy_ff) else vy_ff) + k * ey
     vsz = vz_ff + g.z_p * _tanh_sat(ez, g.sigma)
     vh = math.hypot(vsx, vsy)
     if vh > g.xy_vel_max > 0.0:
@@ -98,6 +99,9 @@ def acceleration_setpoint(sp, pos, vel, g: PositionGains, st: PositionState, dt:
     ax = ax_ff + g.xy_vel_p * evx + g.xy_vel_i * st.ix + g.xy_vel_d * (ax_ff - dvx)
     ay = ay_ff + g.xy_vel_p * evy + g.xy_vel_i * st.iy + g.xy_vel_d * (ay_ff - dvy)
     az = az_ff + g.z_vel_p * evz + g.z_vel_i * st.iz + g.z_vel_d * (az_ff - dvz)
+    if math.isnan(vx_ff):  # acceleration-only axes (Altitude mode's sticks)
+        ax, ay = ax_ff, ay_ff
+        st.ix = st.iy = 0.0
     if load_rel_vel is not None and g.slung_damp > 0.0:
         ax += g.slung_damp * load_rel_vel[0]
         ay += g.slung_damp * load_rel_vel[1]
