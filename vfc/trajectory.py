@@ -61,13 +61,26 @@ class Profile:
         if t >= total:
             return self.length, 0.0, 0.0
         if t < ta:
-            w = math.pi / ta
-            return (0.5 * v * (t - math.sin(w * t) / w), 0.5 * v * (1 - math.cos(w * t)),
-                    0.5 * v * w * math.sin(w * t))
+            return ramp_up(t, v, ta)
         if t <= total - ta:
             return 0.5 * v * ta + v * (t - ta), v, 0.0
         s, ds, dds = self.sample(total - t)
         return self.length - s, ds, -dds
+
+
+def ramp_up(t: float, v: float, ta: float) -> tuple[float, float, float]:
+    """(s, s', s'') of the cosine ramp 0 -> v over ta, at 0 <= t <= ta."""
+    w = math.pi / ta
+    return 0.5 * v * (t - math.sin(w * t) / w), 0.5 * v * (1 - math.cos(w * t)), 0.5 * v * w * math.sin(w * t)
+
+
+def ramp_then_cruise(t: float, v: float, ta: float) -> tuple[float, float, float]:
+    """A cosine ramp to v, then v for ever (a landing descent, an endless orbit)."""
+    if t <= 0.0:
+        return 0.0, 0.0, 0.0
+    if t < ta:
+        return ramp_up(t, v, ta)
+    return 0.5 * v * ta + v * (t - ta), v, 0.0
 
 
 def ramp_time(speed: float, accel: float, jerk: float = math.inf) -> float:
@@ -179,15 +192,7 @@ class Descend(Segment):
         self.t_ramp = max(math.pi * self.speed / (2.0 * self.accel), self.min_ramp)
 
     def sample(self, t: float) -> Sample:
-        v, ta = self.speed, self.t_ramp
-        if t <= 0.0:
-            s = ds = dds = 0.0
-        elif t < ta:
-            w = math.pi / ta
-            s, ds, dds = 0.5 * v * (t - math.sin(w * t) / w), 0.5 * v * (1 - math.cos(w * t)), \
-                0.5 * v * w * math.sin(w * t)
-        else:
-            s, ds, dds = 0.5 * v * ta + v * (t - ta), v, 0.0
+        s, ds, dds = ramp_then_cruise(t, self.speed, self.t_ramp)
         x, y, z = self.start
         return (x, y, z + s), (0.0, 0.0, ds), (0.0, 0.0, dds)
 
@@ -224,14 +229,7 @@ class Circle(Segment):
     def _arc(self, t: float) -> tuple[float, float, float]:
         if self.profile is not None:
             return self.profile.sample(t)
-        v, ta = self.speed, self.t_ramp
-        if t <= 0.0:
-            return 0.0, 0.0, 0.0
-        if t < ta:
-            w = math.pi / ta
-            return (0.5 * v * (t - math.sin(w * t) / w), 0.5 * v * (1 - math.cos(w * t)),
-                    0.5 * v * w * math.sin(w * t))
-        return 0.5 * v * ta + v * (t - ta), v, 0.0
+        return ramp_then_cruise(t, self.speed, self.t_ramp)
 
     def sample(self, t: float) -> Sample:
         s, ds, dds = self._arc(t)
