@@ -29,10 +29,13 @@ KNOWN_FRAMES = GLOBAL_FRAMES | LOCAL_FRAMES | {FRAME_MISSION}
 
 # MAV_CMD numbers this module (or its mission generator) needs by name.
 CMD_NAV_WAYPOINT = 16
+CMD_NAV_LOITER_UNLIM = 17
 CMD_NAV_LOITER_TURNS = 18
 CMD_NAV_LOITER_TIME = 19
+CMD_NAV_RETURN_TO_LAUNCH = 20
 CMD_NAV_LAND = 21
 CMD_NAV_TAKEOFF = 22
+CMD_DO_ORBIT = 34
 CMD_NAV_LAST = 95  # commands below this are NAV commands (MAV_CMD_NAV_LAST marks the end)
 CMD_CONDITION_YAW = 115
 CMD_DO_JUMP = 177
@@ -215,6 +218,22 @@ def global_to_local(home: tuple[float, float, float], lat: float, lon: float,
     north = math.radians(lat - lat0) * EARTH_RADIUS_M
     east = math.radians(lon - lon0) * EARTH_RADIUS_M * math.cos(math.radians(lat0))
     return north, east, alt - alt0
+
+
+def local_target(item: MissionItem, home: tuple[float, float, float]) -> tuple[float, float, float]:
+    """An item's position as (north, east, down) metres from home; NaN north/east = "where it is".
+
+    LOCAL_NED items are already local; GLOBAL and GLOBAL_INT altitudes are AMSL, the
+    other global frames relative to home. Latitude and longitude both 0 (or NaN) mean
+    the vehicle's current position, as PX4 reads a take-off or landing item.
+    """
+    if item.frame in LOCAL_FRAMES:
+        return item.x, item.y, item.z
+    rel_alt = item.z - home[2] if item.frame in (0, 5) else item.z
+    if math.isnan(item.x) or math.isnan(item.y) or (item.x == 0.0 and item.y == 0.0):
+        return math.nan, math.nan, -rel_alt
+    north, east, _ = global_to_local(home, item.x, item.y, 0.0)
+    return north, east, -rel_alt
 
 
 # ---------------------------------------------------------------------------------------------

@@ -10,20 +10,21 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from ground.missionfile import MissionItem, global_to_local
+from ground import missionfile as mf
+from ground.missionfile import MissionItem
 
 # MAV_CMD (common.xml)
-NAV_WAYPOINT = 16
-NAV_LOITER_UNLIM = 17
-NAV_LOITER_TURNS = 18
-NAV_LOITER_TIME = 19
-NAV_RETURN_TO_LAUNCH = 20
-NAV_LAND = 21
-NAV_TAKEOFF = 22
-DO_ORBIT = 34
-CONDITION_YAW = 115
-DO_JUMP = 177
-DO_CHANGE_SPEED = 178
+NAV_WAYPOINT = mf.CMD_NAV_WAYPOINT
+NAV_LOITER_UNLIM = mf.CMD_NAV_LOITER_UNLIM
+NAV_LOITER_TURNS = mf.CMD_NAV_LOITER_TURNS
+NAV_LOITER_TIME = mf.CMD_NAV_LOITER_TIME
+NAV_RETURN_TO_LAUNCH = mf.CMD_NAV_RETURN_TO_LAUNCH
+NAV_LAND = mf.CMD_NAV_LAND
+NAV_TAKEOFF = mf.CMD_NAV_TAKEOFF
+DO_ORBIT = mf.CMD_DO_ORBIT
+CONDITION_YAW = mf.CMD_CONDITION_YAW
+DO_JUMP = mf.CMD_DO_JUMP
+DO_CHANGE_SPEED = mf.CMD_DO_CHANGE_SPEED
 
 NAV_COMMANDS = {NAV_WAYPOINT, NAV_LOITER_UNLIM, NAV_LOITER_TURNS, NAV_LOITER_TIME, NAV_RETURN_TO_LAUNCH,
                 NAV_LAND, NAV_TAKEOFF, DO_ORBIT}
@@ -65,13 +66,7 @@ class NavTarget:
 
 def target_of(item: MissionItem, home: tuple[float, float, float]) -> NavTarget:
     """The item's position in local NED relative to home (alt AMSL for GLOBAL frames)."""
-    if item.frame == LOCAL_NED:
-        return NavTarget(item.x, item.y, item.z)
-    rel_alt = item.z - home[2] if item.frame in (GLOBAL, GLOBAL_INT) else item.z
-    if math.isnan(item.x) or math.isnan(item.y) or (item.x == 0.0 and item.y == 0.0):
-        return NavTarget(math.nan, math.nan, -rel_alt)
-    n, e, _ = global_to_local(home, item.x, item.y, 0.0)
-    return NavTarget(n, e, -rel_alt)
+    return NavTarget(*mf.local_target(item, home))
 
 
 def _name(cmd: int) -> str:
