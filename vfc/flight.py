@@ -149,6 +149,8 @@ class Flight:
         self._nav_dt = dt_nav
         self.pacer = Pacer(math.inf)
         self.ap.commander.update(self.est(), 0.0)
+        # load the compiled plant now, not on the first paced tick (it takes ~0.2 s from the cache)
+        rk4_run(self.x, np.zeros(4), MODE_MOTOR, self.plant.params, self.dt, 0, np.empty_like(self.x))
 
     # ---- estimate ---------------------------------------------------------------
     def _link_now(self) -> float:

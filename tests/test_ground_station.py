@@ -1,0 +1,92 @@
+"""The ground station against a running `vfc run`: protocols, the mission report, one-line errors."""
+
+import json
+import math
+import time
+
+import pytest
+
+from conftest import MISSIONS
+from ground import missionfile as mf
+from ground.cli import main as ground
+from ground.station import LinkTimeout, Station, VehicleRefused
+from vehicle_proc import VehicleProcess, free_udp_port
+
+
+@pytest.fixture(scope="module")
+def vehicle():
+    with VehicleProcess(instance=21, speed=8.0) as proc:
+        yield proc
+
+
+@pytest.fixture
+def station(vehicle):
+    st = Station(vehicle.url)
+    st.wait_vehicle(15.0)
+    yield st
+    st.close()
+
+
+def test_status_parameters_and_mission_round_trip(station, vehicle):
+    v = station.vehicle()
+    assert v.sysid == 22 and v.mode == "Hold" and not v.armed
+    value, ptype = station.param_get("MPC_XY_CRUISE")
+    assert value == pytest.approx(5.0)
+    assert station.param_set("MPC_XY_CRUISE", 4.5) == pytest.approx(4.5)
+    assert station.param_get("SYS_AUTOSTART") == (4001.0, 6)  # INT32, byte-wise encoded
+    with pytest.raises(VehicleRefused, match="MPC_XY_CRUISE: the vehicle kept 4.5"):
+        station.param_set("MPC_XY_CRUISE", 500.0)
+    plan = mf.load(MISSIONS / "l-flight.plan")
+    station.mission_upload(plan.items)
+    back = station.mission_download()
+    assert len(back) == len(plan.items)
+    for a, b in zip(back, plan.items):
+        assert a.command == b.command and a.frame == b.frame
+        assert a.x == pytest.approx(b.x, abs=1e-7) and a.y == pytest.approx(b.y, abs=1e-7)
+        assert a.z == pytest.approx(b.z, abs=1e-4)
+
+
+def test_refused_mission_names_the_code_and_item(station, tmp_path):
+    plan = mf.load(MISSIONS / "hover.plan")
+    bad = list(plan.items)
+    bad[1] = mf.MissionItem(1, 3, 16, 0, 1, 0, 0, 0, math.nan, bad[1].x, bad[1].y, 1000.0)
+    with pytest.raises(VehicleRefused) as err:
+        station.mission_upload(bad)
+    assert "MAV_MISSION_INVALID_PARAM7" in str(err.value) and "item 1" in str(err.value)
+
+
+def test_ground_fly_l_mission_report_passes(vehicle, capsys):
+    rc = ground(["fly", str(MISSIONS / "l-flight.plan"), "--url", vehicle.url, "--json", "--max-time", "120"])
+    report = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    failed = [v for v in report["verdicts"] if not v["pass"]]
+    assert rc == 0 and not failed, failed
+
+
+@pytest.mark.parametrize("content,where", [
+    ('{"fileType": "Plan", "mission": {', "line 1"),
+    ('{"fileType": "Plan", "version": 1}', "mission"),
+    ('QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t47.3\t8.5\t488\t1\n1\t0\t3\t16\t0\t0\t0\tx\t47.3\t8.5\t1\t1\n', "line 2"),
+    ('QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t47.3\t8.5\t488\t1\n', "no items"),
+])
+def test_broken_plan_files_give_one_line_errors(tmp_path, capsys, content, where):
+    path = tmp_path / ("bad.plan" if content.startswith("{") else "bad.txt")
+    path.write_text(content)
+    rc = ground(["mission", "check", str(path)])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and len(err.splitlines()) == 1 and where in err, err
+
+
+def test_no_vehicle_times_out_with_a_hint(capsys):
+    port = free_udp_port()
+    t0 = time.monotonic()
+    rc = ground(["status", "--url", f"udpin:127.0.0.1:{port}", "--timeout", "1.5"])
+    err = capsys.readouterr().err.strip()
+    assert rc == 4 and time.monotonic() - t0 < 4.0
+    assert "no answer within 1.5 s" in err and "is the vehicle running" in err and len(err.splitlines()) == 1
+
+
+def test_station_timeout_is_an_exception_not_a_hang():
+    st = Station(f"udpin:127.0.0.1:{free_udp_port()}")
+    with pytest.raises(LinkTimeout):
+        st.wait_vehicle(0.5)
+    st.close()
