@@ -146,7 +146,6 @@ class Navigator:
 
     def takeoff(self, est: Est, altitude: float) -> None:
         self._stop_mission()
-        x, y, _ = est.pos
         self._set_segment(self._vertical(est.pos, -altitude, est), est.t)
         self.steps = [Step("seg", self.segment), Step("forever")]
         self.step_t0 = est.t
