@@ -20,6 +20,8 @@ from .station import GroundError, LinkTimeout, Station, mav
 from .verdicts import evaluate, format_report
 
 DEFAULT_URL = "udpin:0.0.0.0:14550"
+# what `ground fly` needs to judge a mission (vehicle time): positions and attitude at 50 Hz
+FLY_RATES_HZ = {"LOCAL_POSITION_NED": 50.0, "ATTITUDE": 50.0, "BATTERY_STATUS": 5.0, "EXTENDED_SYS_STATE": 10.0}
 
 
 class UsageError(GroundError):
@@ -40,13 +42,26 @@ def _load_plan(path: str) -> mf.Mission:
     return plan
 
 
-def _recorder(path: str | None, meta: dict):
-    """An MCAP recorder for every frame in both directions, or None."""
-    if not path:
-        return None
-    from logs.writer import Recorder  # the logs package owns the file format
+class _Recording:
+    """The station's frames into an MCAP log (the logs package owns the file format)."""
 
-    return Recorder(path, metadata=meta)
+    def __init__(self, path: str, url: str, plan_file: str | None = None):
+        from logs.writer import Recorder
+
+        self.recorder = Recorder(path, side="gcs", link=url, recording={"url": url, **(
+            {"mission": plan_file} if plan_file else {})})
+        if plan_file:
+            self.recorder.attach_mission(Path(plan_file).read_text(), Path(plan_file).name)
+
+    def frame(self, direction: str, data: bytes, t: float) -> None:
+        self.recorder.record_datagram(data, direction, int(t * 1e9))
+
+    def close(self) -> None:
+        self.recorder.close()
+
+
+def _recorder(path: str | None, url: str, plan_file: str | None = None) -> _Recording | None:
+    return _Recording(path, url, plan_file) if path else None
 
 
 # ---- commands ----------------------------------------------------------------------------------
@@ -213,10 +228,12 @@ def cmd_param(args) -> int:
 
 def cmd_fly(args) -> int:
     plan = _load_plan(args.file)
-    recorder = _recorder(args.log, {"mission": args.file})
+    recorder = _recorder(args.log, args.url, args.file)
     try:
         with _station(args, recorder.frame if recorder else None) as st:
             report = fly_mission(st, plan, args)
+            if recorder:
+                recorder.recorder.write_report(report)
     finally:
         if recorder:
             recorder.close()
@@ -233,6 +250,7 @@ def fly_mission(st: Station, plan: mf.Mission, args) -> dict:
     cells = st.param_get("BAT1_N_CELLS", v.sysid)[0]
     capacity = st.param_get("BAT1_CAPACITY", v.sysid)[0]
     energy0 = 3.7 * cells * capacity / 1000.0 * 3600.0  # seed 001's E = V_nominal Q 3600
+    st.request_rates(FLY_RATES_HZ, v.sysid)
     follower = Follower(v, energy0)
     st._listeners.append(follower)
     t_wall = time.monotonic()
@@ -270,7 +288,9 @@ def fly_mission(st: Station, plan: mf.Mission, args) -> dict:
 
 def cmd_log(args) -> int:
     """Record every frame to MCAP until Ctrl-C or --duration."""
-    recorder = _recorder(args.output, {"url": args.url})
+    if not args.record_to:
+        raise UsageError("log needs -o FILE.mcap to record, or a subcommand: info, plot, export, import")
+    recorder = _recorder(args.record_to, args.url)
     n = 0
     try:
         with _station(args, recorder.frame) as st:
@@ -282,7 +302,7 @@ def cmd_log(args) -> int:
                 pass
     finally:
         recorder.close()
-    print(f"recorded {n} messages to {args.output}")
+    print(f"recorded {n} messages to {args.record_to}")
     return 0
 
 
@@ -336,10 +356,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--max-time", type=float, default=900.0, help="give up after this many wall seconds")
     s.add_argument("--progress", action="store_true", help="show the progress bar even when not on a terminal")
     s.set_defaults(func=cmd_fly)
-    s = sub.add_parser("log", parents=[common], help="record to MCAP (-o), or work on a log (info/plot/...)")
-    s.add_argument("-o", "--output", help="record every frame to this MCAP file until Ctrl-C or --duration")
-    s.add_argument("--duration", type=float, default=0.0)
-    s.set_defaults(func=cmd_log)
+    from logs.cli import register as register_logs
+
+    register_logs(sub, record=cmd_log, parents=[common])
     return p
 
 
@@ -358,8 +377,6 @@ def main(argv: list[str] | None = None) -> int:
             parser.error("param set needs a VALUE")
         if args.action in ("save", "load"):
             args.file = args.name
-    if args.cmd == "log" and not args.output:
-        parser.error("log needs -o FILE.mcap (or a subcommand: info, plot, export, import)")
     try:
         return args.func(args)
     except GroundError as exc:

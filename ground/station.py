@@ -72,6 +72,7 @@ class VehicleState:
     home: tuple[float, float, float] | None = None
     counts: dict = field(default_factory=dict)  # message name -> count since connect
     window: deque = field(default_factory=lambda: deque(maxlen=5000))  # receive times, for msgs/s
+    chunks: dict = field(default_factory=dict)  # STATUSTEXT id -> {chunk_seq: text}
 
     @property
     def mode(self) -> str:
@@ -167,7 +168,9 @@ class Station:
             v.custom_mode, v.base_mode = msg.custom_mode, msg.base_mode
             v.system_status, v.autopilot, v.vehicle_type = msg.system_status, msg.autopilot, msg.type
         elif name == "STATUSTEXT":
-            v.statustext.append((now, msg.severity, msg.text))
+            text = self._statustext(v, msg)
+            if text is not None:
+                v.statustext.append((now, msg.severity, text))
         elif name == "MISSION_ITEM_REACHED":
             v.reached.append((now, msg.seq))
         elif name == "MISSION_CURRENT":
@@ -179,6 +182,26 @@ class Station:
             v.home = (msg.latitude * 1e-7, msg.longitude * 1e-7, msg.altitude * 1e-3)
         for listener in self._listeners:
             listener(v, msg)
+
+    def _statustext(self, v: VehicleState, msg) -> str | None:
+        """The whole text, reassembling MAVLink 2 chunks (same id, chunk_seq 0, 1, ...; a chunk
+        shorter than 50 characters ends the text); None while a text is incomplete."""
+        chunk_id = getattr(msg, "id", 0)
+        if not chunk_id:
+            return msg.text
+        parts = v.chunks.setdefault(chunk_id, {})
+        parts[getattr(msg, "chunk_seq", 0)] = msg.text
+        if len(msg.text) < 50:
+            text = "".join(parts[k] for k in sorted(parts))
+            del v.chunks[chunk_id]
+            return text
+        return None
+
+    def request_rates(self, rates_hz: dict[str, float], sysid: int | None = None) -> None:
+        """SET_MESSAGE_INTERVAL for each message name (as QGC and MAVSDK do for what they plot)."""
+        for name, hz in rates_hz.items():
+            msg_id = getattr(mav, f"MAVLINK_MSG_ID_{name}")
+            self.command(mav.MAV_CMD_SET_MESSAGE_INTERVAL, (msg_id, 1e6 / hz), sysid)
 
     def wait_for(self, predicate: Callable[[], bool], timeout: float, what: str) -> None:
         deadline = time.monotonic() + timeout

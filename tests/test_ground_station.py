@@ -65,7 +65,7 @@ def test_ground_fly_l_mission_report_passes(vehicle, capsys):
 @pytest.mark.parametrize("content,where", [
     ('{"fileType": "Plan", "mission": {', "line 1"),
     ('{"fileType": "Plan", "version": 1}', "mission"),
-    ('QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t47.3\t8.5\t488\t1\n1\t0\t3\t16\t0\t0\t0\tx\t47.3\t8.5\t1\t1\n', "line 2"),
+    ('QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t47.3\t8.5\t488\t1\n1\t0\t3\t16\t0\t0\t0\tx\t47.3\t8.5\t1\t1\n', "line 3 (item 0): param4"),
     ('QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t47.3\t8.5\t488\t1\n', "no items"),
 ])
 def test_broken_plan_files_give_one_line_errors(tmp_path, capsys, content, where):

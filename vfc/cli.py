@@ -52,10 +52,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--case", action="append", help="run only this case (repeatable)")
     p.add_argument("--json", action="store_true", help="print the verdicts as one JSON object")
     p.set_defaults(func=_cmd_sim_check)
-    from . import fly, openloop
+    from . import demo, fly, openloop, run
 
     fly.register(sub)
+    run.register(sub)
     openloop.register(sub)
+    demo.register(sub)
     return parser
 
 

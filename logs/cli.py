@@ -1,0 +1,135 @@
+"""Command-line entry points for logs: `log info|plot|export|import` and `replay`, for the `ground` CLI.
+
+`register(subparsers)` adds the `log` and `replay` subparsers; each sets `func(args) -> exit code`.
+A broken or missing file gives one line naming it on stderr and exit code 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from .reader import LogError
+
+EXIT_BAD_INPUT = 2
+
+
+def _info(args: argparse.Namespace) -> int:
+    from .info import format_info, log_info
+    info = log_info(args.file)
+    print(json.dumps(info) if args.json else format_info(info))
+    return 0
+
+
+def _plot(args: argparse.Namespace) -> int:
+    from .plots import write_plots
+    for p in write_plots(args.file, args.o):
+        print(p)
+    return 0
+
+
+def _export(args: argparse.Namespace) -> int:
+    from .tlog import export_tlog
+    out = args.o or str(Path(args.tlog).with_suffix(".tlog"))
+    n = export_tlog(args.tlog, out, ("rx",) if args.rx_only else ("rx", "tx"))
+    print(f"{out}: {n} frames")
+    return 0
+
+
+def _import(args: argparse.Namespace) -> int:
+    from .tlog import import_tlog
+    out = args.o or str(Path(args.file).with_suffix(".mcap"))
+    n = import_tlog(args.file, out)
+    print(f"{out}: {n} frames")
+    return 0
+
+
+def _replay(args: argparse.Namespace) -> int:
+    from .replay import Replay
+    rp = Replay(args.file, to=args.to, speed=args.speed, start_s=args.start, until_s=args.until,
+                answer=not args.no_answer)
+    print(f"replaying {len(rp.frames)} frames to {rp.target[0]}:{rp.target[1]} at x{args.speed:g}"
+          + (" (recovered log)" if rp.recovered else ""), file=sys.stderr)
+    try:
+        stats = rp.run(linger_s=args.linger)
+    except KeyboardInterrupt:
+        return 130
+    finally:
+        rp.close()
+    print(json.dumps({"sent": stats.sent, "schedule_error_median_ms": round(stats.median_ms, 3),
+                      "schedule_error_p99_ms": round(stats.p99_ms, 3), "answered": stats.answered}))
+    return 0
+
+
+def _guard(func):
+    def run(args: argparse.Namespace) -> int:
+        try:
+            return func(args)
+        except (LogError, ValueError, OSError) as e:
+            print(f"error: {e}".splitlines()[0], file=sys.stderr)
+            return EXIT_BAD_INPUT
+    return run
+
+
+def register(subparsers: argparse._SubParsersAction, record=None, parents=()) -> None:
+    """Add `log` and `replay`. `record(args) -> int`, if given, is the ground station's `log -o FILE.mcap
+    [--duration S]` (recording lives in ground/); then the `log` subcommand is optional."""
+    log = subparsers.add_parser("log", help="MCAP flight logs: record, info, plots, .tlog export/import",
+                                description="Record, inspect, plot and convert MCAP flight logs.",
+                                parents=list(parents) if record is not None else [])
+    if record is not None:
+        log.add_argument("-o", dest="record_to", metavar="FILE.mcap", help="record to this file until Ctrl-C")
+        log.add_argument("--duration", type=float, metavar="S", help="stop recording after S seconds")
+        log.set_defaults(func=record)
+    sub = log.add_subparsers(dest="log_command", metavar="{info,plot,export,import}", required=record is None)
+    p = sub.add_parser("info", help="duration, vehicle, message counts and rates, verdicts",
+                       description="Print what a log holds: duration, vehicle, messages per type and their "
+                                   "rates, whether it was recovered, the mission and its verdicts.")
+    p.add_argument("file", help="the .mcap log")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=_guard(_info))
+    p = sub.add_parser("plot", help="write PNG figures of the flight",
+                       description="Write PNG figures (altitude, track, 3D, attitude, velocity, power, energy, "
+                                   "landing descent, load swing) into a directory.")
+    p.add_argument("file", help="the .mcap log")
+    p.add_argument("-o", metavar="DIR", default="plots", help="output directory (default: plots)")
+    p.set_defaults(func=_guard(_plot))
+    p = sub.add_parser("export", help="convert to .tlog (QGC, MAVProxy, mavlogdump)",
+                       description="Write the log's raw frames as a .tlog.")
+    p.add_argument("--tlog", metavar="FILE", required=True, help="the .mcap log to export")
+    p.add_argument("-o", metavar="OUT", help="output .tlog (default: FILE with .tlog)")
+    p.add_argument("--rx-only", action="store_true", help="only the received frames (default: both directions)")
+    p.set_defaults(func=_guard(_export))
+    p = sub.add_parser("import", help="convert a .tlog to MCAP",
+                       description="Write a .tlog as an MCAP log with the same layout as a live recording.")
+    p.add_argument("file", help="the .tlog")
+    p.add_argument("-o", metavar="OUT", help="output .mcap (default: FILE with .mcap)")
+    p.set_defaults(func=_guard(_import))
+
+    p = subparsers.add_parser("replay", help="send a log's vehicle frames over UDP on the original schedule",
+                              description="Replay the vehicle's recorded frames over UDP as if live (absolute "
+                                          "monotonic schedule), answering a ground station's handshake "
+                                          "(AUTOPILOT_VERSION, parameters, mission) from the recording.")
+    p.add_argument("file", help="the .mcap log")
+    p.add_argument("--speed", type=float, default=1.0, help="speed factor (default 1; inf = as fast as possible)")
+    p.add_argument("--to", default="udpout:127.0.0.1:14550", help="destination (default udpout:127.0.0.1:14550)")
+    p.add_argument("--from", dest="start", type=float, metavar="T", help="start T seconds into the log")
+    p.add_argument("--until", type=float, metavar="T", help="stop T seconds into the log")
+    p.add_argument("--linger", type=float, default=0.0, metavar="S",
+                   help="keep answering requests S seconds after the last frame")
+    p.add_argument("--no-answer", action="store_true", help="send only; do not answer requests")
+    p.set_defaults(func=_guard(_replay))
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Stand-alone use (`python -m logs.cli ...`) until the lead wires these into `ground`."""
+    parser = argparse.ArgumentParser(prog="ground", description="vfc flight logs")
+    register(parser.add_subparsers(dest="command", required=True))
+    args = parser.parse_args(argv)
+    return args.func(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

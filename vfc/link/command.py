@@ -1,0 +1,297 @@
+"""The command protocol: COMMAND_LONG / COMMAND_INT (and the SET_MODE message) onto the commander.
+
+Every command addressed to us gets a COMMAND_ACK from compid 1 in the same service
+tick: ACCEPTED, TEMPORARILY_REJECTED / DENIED with a STATUSTEXT saying why, or
+UNSUPPORTED for anything vfc does not implement (QGC stalls ~9 s on every silent
+REQUEST_MESSAGE). Every command completes within the tick, so IN_PROGRESS is never
+needed. A resend (same sender, command and parameters, within RESEND_WINDOW_S wall
+seconds, vehicle state unchanged since) is answered with the first answer and not
+executed again, so a lossy link cannot, say, restart a mission.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+import time
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Callable
+
+from ground.missionfile import global_to_local
+from vfc.commander import Reply
+from vfc.modes import Mode
+
+from .connection import Link
+from .mavlink import (
+    ACCEPTED,
+    DENIED,
+    INT32_MAX,
+    MSG_ID_PROTOCOL_VERSION,
+    TEMPORARILY_REJECTED,
+    UNSUPPORTED,
+    MAVLinkMessage,
+    mav,
+)
+
+if TYPE_CHECKING:
+    from .endpoint import Endpoint
+
+RESEND_WINDOW_S = 3.0
+FORCE_MAGIC = (21196, 2989)  # PX4 force arm/disarm; MAVProxy's "arm force"
+ORBIT_DEFAULT_SPEED = 1.0  # m/s, PX4 FlightTaskOrbit's default
+GLOBAL_AMSL_FRAMES = (mav.MAV_FRAME_GLOBAL, mav.MAV_FRAME_GLOBAL_INT)
+
+
+@dataclass(frozen=True)
+class Command:
+    command: int
+    params: tuple[float, ...]  # p1..p7; for COMMAND_INT p5/p6 are lat/lon in degrees (NaN when unset)
+    frame: int  # MAV_FRAME_GLOBAL (AMSL) for COMMAND_LONG
+    sender: tuple[int, int]
+
+    def p(self, n: int) -> float:
+        return self.params[n - 1]
+
+
+Result = tuple[int, str]  # MAV_RESULT, reason for a STATUSTEXT when refused
+
+
+def _result(reply: Reply, refused: int = TEMPORARILY_REJECTED) -> Result:
+    return (ACCEPTED, "") if reply.ok else (refused, reply.reason)
+
+
+class CommandService:
+    def __init__(self, ep: "Endpoint"):
+        self.ep = ep
+        self.flight = ep.flight
+        self.commander = ep.flight.ap.commander
+        self._last: dict[tuple[int, int, int], tuple[bytes, float, Result, tuple]] = {}
+        self.handlers: dict[int, Callable[[Command, Link], Result]] = {
+            mav.MAV_CMD_COMPONENT_ARM_DISARM: self.arm_disarm,
+            mav.MAV_CMD_NAV_TAKEOFF: self.takeoff,
+            mav.MAV_CMD_NAV_LAND: lambda c, lk: self._mode(Mode.LAND),
+            mav.MAV_CMD_NAV_RETURN_TO_LAUNCH: lambda c, lk: self._mode(Mode.RETURN),
+            mav.MAV_CMD_DO_SET_MODE: self.do_set_mode,
+            mav.MAV_CMD_MISSION_START: self.mission_start,
+            mav.MAV_CMD_DO_SET_MISSION_CURRENT: self.set_mission_current,
+            mav.MAV_CMD_DO_REPOSITION: self.reposition,
+            mav.MAV_CMD_DO_CHANGE_SPEED: self.change_speed,
+            mav.MAV_CMD_DO_ORBIT: self.orbit,
+            mav.MAV_CMD_DO_SET_HOME: self.set_home,
+            mav.MAV_CMD_RUN_PREARM_CHECKS: self.prearm_checks,
+            mav.MAV_CMD_SET_MESSAGE_INTERVAL: self.set_message_interval,
+            mav.MAV_CMD_REQUEST_MESSAGE: self.request_message,
+            mav.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: lambda c, lk: self._request(
+                mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION, lk
+            ),
+            mav.MAV_CMD_REQUEST_PROTOCOL_VERSION: lambda c, lk: self._request(MSG_ID_PROTOCOL_VERSION, lk),
+        }
+        self.idempotent = {
+            mav.MAV_CMD_REQUEST_MESSAGE,
+            mav.MAV_CMD_SET_MESSAGE_INTERVAL,
+            mav.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES,
+            mav.MAV_CMD_REQUEST_PROTOCOL_VERSION,
+            mav.MAV_CMD_RUN_PREARM_CHECKS,
+        }
+
+    # ---- messages -----------------------------------------------------------------------
+    def on_command_long(self, msg: MAVLinkMessage, link: Link) -> None:
+        params = (msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6, msg.param7)
+        self._handle(Command(msg.command, params, mav.MAV_FRAME_GLOBAL, _sender(msg)), link)
+
+    def on_command_int(self, msg: MAVLinkMessage, link: Link) -> None:
+        lat = math.nan if msg.x == INT32_MAX else msg.x * 1e-7
+        lon = math.nan if msg.y == INT32_MAX else msg.y * 1e-7
+        if msg.x == 0 and msg.y == 0:
+            lat = lon = math.nan
+        params = (msg.param1, msg.param2, msg.param3, msg.param4, lat, lon, msg.z)
+        self._handle(Command(msg.command, params, msg.frame, _sender(msg)), link)
+
+    def on_set_mode(self, msg: MAVLinkMessage, link: Link) -> None:
+        """SET_MODE (QGC's way for PX4): no ACK is expected; the next HEARTBEAT shows the mode."""
+        if not msg.base_mode & mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+            return
+        result, reason = self._px4_mode((msg.custom_mode >> 16) & 0xFF, (msg.custom_mode >> 24) & 0xFF)
+        if result != ACCEPTED:
+            self.ep.say(reason, mav.MAV_SEVERITY_WARNING)
+
+    def _handle(self, cmd: Command, link: Link) -> None:
+        key = (*cmd.sender, cmd.command)
+        digest = struct.pack("<7d", *cmd.params) + bytes([cmd.frame & 0xFF])
+        now = time.monotonic()
+        prev = self._last.get(key)
+        if (
+            prev is not None
+            and prev[0] == digest
+            and now - prev[1] <= RESEND_WINDOW_S
+            and prev[3] == self._state()
+            and cmd.command not in self.idempotent
+        ):
+            result = prev[2]
+        else:
+            handler = self.handlers.get(cmd.command)
+            if handler is None:
+                result = (UNSUPPORTED, "")
+            elif any(math.isinf(p) for p in cmd.params):
+                result = (DENIED, f"command {cmd.command}: infinite parameter")
+            else:
+                n_events = len(self.flight.ap.events)
+                result = handler(cmd, link)
+                if result[1] and not any(e.text == result[1] for e in self.flight.ap.events[n_events:]):
+                    self.ep.say(result[1], mav.MAV_SEVERITY_WARNING)
+            self._last[key] = (digest, now, result, self._state())
+        link.send(mav.MAVLink_command_ack_message(cmd.command, result[0], 0, 0, cmd.sender[0], cmd.sender[1]))
+
+    def _state(self) -> tuple:
+        c = self.commander
+        return (c.armed, c.mode, self.flight.ap.nav.current)
+
+    # ---- modes ----------------------------------------------------------------------------
+    def _mode(self, mode: Mode) -> Result:
+        if self.commander.mode is mode:
+            return ACCEPTED, ""
+        return _result(self.commander.set_mode(mode))
+
+    def _px4_mode(self, main: int, sub: int) -> Result:
+        mode = Mode.from_px4(main, sub)
+        if mode is None:
+            return DENIED, f"Mode change denied: PX4 mode {main}/{sub} is not supported"
+        return self._mode(mode)
+
+    def do_set_mode(self, c: Command, link: Link) -> Result:
+        if not (math.isfinite(c.p(1)) and int(c.p(1)) & mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED):
+            return DENIED, "Mode change denied: only PX4 custom modes (param1 bit 0) are supported"
+        if not (math.isfinite(c.p(2)) and (math.isfinite(c.p(3)) or math.isnan(c.p(3)))):
+            return DENIED, "Mode change denied: bad main mode"
+        return self._px4_mode(int(c.p(2)), 0 if math.isnan(c.p(3)) else int(c.p(3)))
+
+    def mission_start(self, c: Command, link: Link) -> Result:
+        nav = self.flight.ap.nav
+        first = c.p(1)
+        if math.isfinite(first) and first > 0:
+            if int(first) >= len(nav.mission):
+                return DENIED, f"Mission start denied: item {int(first)} does not exist"
+            nav.set_current(int(first), self.commander.est)
+        return _result(self.commander.set_mode(Mode.MISSION))
+
+    def set_mission_current(self, c: Command, link: Link) -> Result:
+        seq = c.p(1)
+        nav = self.flight.ap.nav
+        if not (math.isfinite(seq) and 0 <= seq < len(nav.mission)):
+            return DENIED, f"Set current denied: no mission item {seq}"
+        nav.set_current(int(seq), self.commander.est)
+        return ACCEPTED, ""
+
+    # ---- arming and flying ----------------------------------------------------------------
+    def arm_disarm(self, c: Command, link: Link) -> Result:
+        force = c.p(2) in FORCE_MAGIC
+        if c.p(1) == 1:
+            return _result(self.commander.arm(force))
+        if c.p(1) == 0:
+            return _result(self.commander.disarm(force), DENIED)
+        return DENIED, f"Arming: param1 {c.p(1)} is neither 0 nor 1"
+
+    def takeoff(self, c: Command, link: Link) -> Result:
+        alt = c.p(7)
+        rel = None if math.isnan(alt) else alt - self.flight.home[2]  # PX4: param7 is AMSL
+        return _result(self.commander.takeoff(rel))
+
+    def _local(self, c: Command) -> tuple[float, float, float]:
+        """The command's position as local NED; NaN where the command leaves it to the vehicle."""
+        est = self.commander.est
+        lat, lon, alt = c.p(5), c.p(6), c.p(7)
+        if math.isnan(lat) or math.isnan(lon):
+            n, e = est.pos[0], est.pos[1]
+        else:
+            n, e, _ = global_to_local(self.flight.home, lat, lon, 0.0)
+        if math.isnan(alt):
+            d = est.pos[2]
+        elif c.frame in GLOBAL_AMSL_FRAMES:
+            d = -(alt - self.flight.home[2])
+        else:  # relative-altitude and terrain frames: the ground is flat at home's altitude
+            d = -alt
+        return n, e, d
+
+    def reposition(self, c: Command, link: Link) -> Result:
+        if self.commander.est is None:
+            return TEMPORARILY_REJECTED, "Reposition denied: no vehicle state yet"
+        if (
+            not all(math.isfinite(v) or math.isnan(v) for v in c.params)
+            or abs(c.p(5)) > 90
+            or abs(c.p(6)) > 180
+        ):
+            return DENIED, "Reposition denied: bad position"
+        if all(math.isnan(c.p(n)) for n in (5, 6, 7)):
+            return (
+                _result(self.commander.set_mode(Mode.HOLD))
+                if not self.commander.landed
+                else (TEMPORARILY_REJECTED, "Reposition denied: not flying")
+            )
+        if c.p(1) > 0:
+            self.commander.change_speed(1, c.p(1))
+        heading = c.p(4) if math.isfinite(c.p(4)) else None  # radians, as PX4 reads it
+        return _result(self.commander.goto(self._local(c), heading))
+
+    def change_speed(self, c: Command, link: Link) -> Result:
+        if c.p(2) == -1:
+            return ACCEPTED, ""
+        if not math.isfinite(c.p(1)):
+            return DENIED, "Speed change denied: bad speed type"
+        return _result(self.commander.change_speed(int(c.p(1)), c.p(2)), DENIED)
+
+    def orbit(self, c: Command, link: Link) -> Result:
+        if self.commander.est is None:
+            return TEMPORARILY_REJECTED, "Orbit denied: no vehicle state yet"
+        radius = c.p(1) if math.isfinite(c.p(1)) else self.flight.params.get("NAV_LOITER_RAD")
+        speed = abs(c.p(2)) if math.isfinite(c.p(2)) and c.p(2) != 0 else ORBIT_DEFAULT_SPEED
+        n, e, d = self._local(c)
+        return _result(self.commander.orbit((n, e), radius, speed, d))
+
+    def set_home(self, c: Command, link: Link) -> Result:
+        """Only the current home is accepted: the navigator returns to the local origin, home cannot move."""
+        est = self.commander.est
+        if c.p(1) == 1:
+            n, e, d = est.pos if est else (0.0, 0.0, 0.0)
+        elif not all(math.isfinite(c.p(k)) for k in (5, 6, 7)):
+            return DENIED, "Set home denied: bad position"
+        else:
+            n, e, up = global_to_local(self.flight.home, c.p(5), c.p(6), c.p(7))
+            d = -up
+        if math.hypot(n, e) <= 1.0 and abs(d) <= 1.0:
+            return ACCEPTED, ""
+        return DENIED, "Set home denied: vfc cannot move home from where it started"
+
+    def prearm_checks(self, c: Command, link: Link) -> Result:
+        failure = self.commander.prearm_failure()
+        self.ep.say(
+            failure or "Preflight checks passed",
+            mav.MAV_SEVERITY_WARNING if failure else mav.MAV_SEVERITY_INFO,
+        )
+        return ACCEPTED, ""
+
+    # ---- messages on request ----------------------------------------------------------------
+    def set_message_interval(self, c: Command, link: Link) -> Result:
+        msg_id, interval = c.p(1), c.p(2)
+        if not (math.isfinite(msg_id) and math.isfinite(interval)) or interval < -1:
+            return DENIED, ""
+        return (
+            (ACCEPTED, "")
+            if self.ep.telemetry.set_interval(link, int(msg_id), interval)
+            else (UNSUPPORTED, "")
+        )
+
+    def request_message(self, c: Command, link: Link) -> Result:
+        if not math.isfinite(c.p(1)):
+            return DENIED, ""
+        return self._request(int(c.p(1)), link)
+
+    def _request(self, msg_id: int, link: Link) -> Result:
+        if msg_id not in self.ep.telemetry.producers:
+            return UNSUPPORTED, ""
+        self.ep.telemetry.send_now(msg_id, link)  # before the ACK is fine: QGC and MAVSDK accept either order
+        return ACCEPTED, ""
+
+
+def _sender(msg: MAVLinkMessage) -> tuple[int, int]:
+    h = msg.get_header()
+    return h.srcSystem, h.srcComponent

@@ -1,0 +1,168 @@
+"""UDP links: one non-blocking socket per link with a fixed local port, as PX4 SITL has.
+
+A link sends to its configured remotes and to every address that has talked to it
+(QGC, MAVSDK and MAVProxy all pick the vehicle's address from the datagrams they
+get, so sending and receiving must use one socket). Reads are bounded per call so
+a flood cannot hold up the control loop; every datagram is parsed on its own, so a
+truncated frame cannot corrupt the next one; anything malformed is counted and
+dropped. With a signing key, outgoing frames are signed and unsigned incoming
+frames other than HEARTBEAT/RADIO_STATUS are refused.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import socket
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from .mavlink import MAVLink, MAVLinkMessage, mav
+
+Address = tuple[str, int]
+
+PEER_EXPIRY_S = 30.0  # a learned peer silent this long (wall time) is no longer sent to
+RECV_BUFFER_BYTES = 1 << 20
+UNSIGNED_ALLOWED = {mav.MAVLINK_MSG_ID_HEARTBEAT, mav.MAVLINK_MSG_ID_RADIO_STATUS}
+SIGNING_EPOCH = 1420070400  # MAVLink 2 signing timestamps count 10 us units from 2015-01-01
+
+
+@dataclass
+class LinkStats:
+    datagrams: int = 0
+    messages: int = 0
+    bad: int = 0  # bad CRC, truncated, bad prefix, unknown id, refused signature
+    unsigned_refused: int = 0
+    sent: int = 0
+    send_errors: int = 0
+
+
+def load_signing_key(path: str | Path) -> bytes:
+    """A 32-byte key from a file: 32 raw bytes, 64 hex digits, or a passphrase (SHA-256, as MAVProxy)."""
+    data = Path(path).read_bytes()
+    if len(data) == 32:
+        return data
+    text = data.decode("utf-8", errors="replace").strip()
+    try:
+        key = bytes.fromhex(text)
+        if len(key) == 32:
+            return key
+    except ValueError:
+        pass
+    if not text:
+        raise ValueError(f"{path}: the signing key file is empty")
+    return hashlib.sha256(text.encode()).digest()
+
+
+def parse_address(text: str) -> Address:
+    host, sep, port = text.rpartition(":")
+    if not sep or not port.isdigit() or not 0 < int(port) < 65536:
+        raise ValueError(f"expected HOST:PORT, got {text!r}")
+    return (host or "127.0.0.1", int(port))
+
+
+@dataclass
+class Link:
+    """One UDP socket bound to `bind`, sending to `remotes` plus learned peers."""
+
+    name: str
+    bind: Address
+    remotes: list[Address]
+    sysid: int
+    compid: int = 1
+    signing_key: bytes | None = None
+    link_id: int = 0
+    stats: LinkStats = field(default_factory=LinkStats)
+    peers: dict[Address, float] = field(default_factory=dict)  # address -> last datagram (monotonic)
+    gcs_heartbeat: float | None = None  # monotonic time of the last GCS heartbeat on this link
+
+    def __post_init__(self) -> None:
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RECV_BUFFER_BYTES)
+        except OSError:
+            pass
+        self.sock.bind(self.bind)
+        self.sock.setblocking(False)
+        self.mav = MAVLink(None, self.sysid, self.compid)
+        self.mav.robust_parsing = True
+        if self.signing_key is not None:
+            s = self.mav.signing
+            s.secret_key = self.signing_key
+            s.sign_outgoing = True
+            s.link_id = self.link_id
+            s.timestamp = int((time.time() - SIGNING_EPOCH) * 1e5)
+            s.allow_unsigned_callback = self._allow_unsigned
+
+    def _allow_unsigned(self, _mav, msg_id: int) -> bool:
+        if msg_id in UNSIGNED_ALLOWED:
+            return True
+        self.stats.unsigned_refused += 1
+        return False
+
+    @property
+    def local_port(self) -> int:
+        return self.sock.getsockname()[1]
+
+    def receive(self, max_datagrams: int) -> list[tuple[MAVLinkMessage, Address]]:
+        """Up to max_datagrams datagrams' worth of good messages, with the sender's address."""
+        out: list[tuple[MAVLinkMessage, Address]] = []
+        now = time.monotonic()
+        for _ in range(max_datagrams):
+            try:
+                data, addr = self.sock.recvfrom(65535)
+            except (BlockingIOError, InterruptedError):
+                break
+            except OSError:  # e.g. ECONNREFUSED reported for an earlier send
+                continue
+            self.stats.datagrams += 1
+            good = self._parse(data)
+            if good:
+                self.peers[addr] = now
+                out.extend((m, addr) for m in good)
+        return out
+
+    def _parse(self, data: bytes) -> list[MAVLinkMessage]:
+        m = self.mav
+        m.buf = bytearray()  # a datagram holds whole frames: never carry bytes over to the next one
+        m.buf_index = 0
+        m.expected_length = mav.HEADER_LEN_V1 + 2
+        try:
+            msgs = m.parse_buffer(data) or []
+        except Exception:  # pymavlink raises on some malformed input even with robust parsing
+            self.stats.bad += 1
+            return []
+        good = []
+        for msg in msgs:
+            if isinstance(msg, (mav.MAVLink_bad_data, mav.MAVLink_unknown)):
+                self.stats.bad += 1
+            else:
+                good.append(msg)
+        if m.buf_len() > 0:  # a truncated frame at the end of the datagram
+            self.stats.bad += 1
+        self.stats.messages += len(good)
+        return good
+
+    def targets(self) -> list[Address]:
+        now = time.monotonic()
+        for addr in [a for a, t in self.peers.items() if now - t > PEER_EXPIRY_S]:
+            del self.peers[addr]
+        return list(dict.fromkeys([*self.remotes, *self.peers]))
+
+    def send(self, msg: MAVLinkMessage, to: Address | None = None) -> None:
+        """Send to one address, or to every remote and peer; never blocks, never raises."""
+        try:
+            buf = msg.pack(self.mav)
+        except Exception:
+            self.stats.send_errors += 1
+            return
+        self.mav.seq = (self.mav.seq + 1) % 256
+        for addr in [to] if to is not None else self.targets():
+            try:
+                self.sock.sendto(buf, addr)
+                self.stats.sent += 1
+            except OSError:
+                self.stats.send_errors += 1
+
+    def close(self) -> None:
+        self.sock.close()

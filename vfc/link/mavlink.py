@@ -1,0 +1,84 @@
+"""The MAVLink 2 common dialect and the enum values the services use, imported in one place."""
+
+from __future__ import annotations
+
+import struct
+
+# vfc/link/__init__.py has set MAVLINK20 before this first pymavlink import
+from pymavlink.dialects.v20 import common as mav
+
+MAVLink = mav.MAVLink
+MAVLinkMessage = mav.MAVLink_message
+
+COMP_AUTOPILOT = mav.MAV_COMP_ID_AUTOPILOT1
+UINT16_MAX = 65535
+INT16_MAX = 32767
+INT32_MAX = 2**31 - 1
+
+# MAV_RESULT
+ACCEPTED = mav.MAV_RESULT_ACCEPTED
+TEMPORARILY_REJECTED = mav.MAV_RESULT_TEMPORARILY_REJECTED
+DENIED = mav.MAV_RESULT_DENIED
+UNSUPPORTED = mav.MAV_RESULT_UNSUPPORTED
+
+# MAV_MISSION_RESULT by name (vfc.mission.MissionError.result holds these names)
+MISSION_RESULT = {
+    name: value
+    for name, value in vars(mav).items()
+    if name.startswith("MAV_MISSION_") and isinstance(value, int) and not name.startswith("MAV_MISSION_TYPE")
+}
+MISSION_RESULT["MAV_MISSION_INVALID_PARAM5"] = mav.MAV_MISSION_INVALID_PARAM5_X  # vfc.mission's short names
+MISSION_RESULT["MAV_MISSION_INVALID_PARAM6"] = mav.MAV_MISSION_INVALID_PARAM6_Y
+
+
+class ProtocolVersionMessage(mav.MAVLink_message):
+    """PROTOCOL_VERSION (300, common.xml), which pymavlink 2.4.50's common dialect lacks; QGC asks for it."""
+
+    id = 300
+    msgname = "PROTOCOL_VERSION"
+    fieldnames = ["version", "min_version", "max_version", "spec_version_hash", "library_version_hash"]
+    ordered_fieldnames = fieldnames
+    fieldtypes = ["uint16_t", "uint16_t", "uint16_t", "uint8_t", "uint8_t"]
+    fielddisplays_by_name: dict[str, str] = {}
+    fieldenums_by_name: dict[str, str] = {}
+    fieldunits_by_name: dict[str, str] = {}
+    native_format = bytearray(b"<HHHBB")
+    orders = [0, 1, 2, 3, 4]
+    lengths = [1, 1, 1, 8, 8]
+    array_lengths = [0, 0, 0, 8, 8]
+    crc_extra = 217
+    unpacker = struct.Struct("<HHH8B8B")
+    instance_field = None
+    instance_offset = -1
+
+    def __init__(
+        self,
+        version: int,
+        min_version: int,
+        max_version: int,
+        spec_version_hash: list[int],
+        library_version_hash: list[int],
+    ):
+        mav.MAVLink_message.__init__(self, self.id, self.msgname)
+        self._fieldnames = self.fieldnames
+        self._instance_field = None
+        self._instance_offset = -1
+        self.version, self.min_version, self.max_version = version, min_version, max_version
+        self.spec_version_hash = spec_version_hash
+        self.library_version_hash = library_version_hash
+
+    def pack(self, mavobj, force_mavlink1: bool = False) -> bytes:
+        payload = self.unpacker.pack(
+            self.version,
+            self.min_version,
+            self.max_version,
+            *self.spec_version_hash,
+            *self.library_version_hash,
+        )
+        return self._pack(mavobj, self.crc_extra, payload, force_mavlink1=force_mavlink1)
+
+
+MSG_ID_PROTOCOL_VERSION = ProtocolVersionMessage.id
+mav.mavlink_map.setdefault(
+    MSG_ID_PROTOCOL_VERSION, ProtocolVersionMessage
+)  # so pymavlink clients decode it too

@@ -1,0 +1,381 @@
+"""Telemetry: every message vfc can produce, streamed per link at PX4's default GCS rates.
+
+Rates are in simulated time, as PX4 SITL's are under a speed factor. Each link has
+its own intervals (PX4 keeps stream rates per MAVLink instance), changed by
+MAV_CMD_SET_MESSAGE_INTERVAL; MAV_CMD_REQUEST_MESSAGE sends any of them once. A
+message is built at most once per service tick and shared by the links it is due on.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import TYPE_CHECKING, Callable
+
+from ground.missionfile import local_to_global
+from sim.layout import S_ENERGY, S_POS, S_QUAT, S_RATE, S_ROTOR, S_VEL
+from vfc.modes import Mode
+
+from .connection import Link
+from .mavlink import INT16_MAX, MSG_ID_PROTOCOL_VERSION, UINT16_MAX, MAVLinkMessage, mav
+
+if TYPE_CHECKING:
+    from .endpoint import Endpoint
+
+# PX4 mavlink_main.cpp configure_streams_to_default, "Normal" (GCS) mode, Hz (HEARTBEAT: heartbeat.py)
+DEFAULT_RATES_HZ: dict[int, float] = {
+    mav.MAVLINK_MSG_ID_ATTITUDE: 15.0,
+    mav.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: 10.0,
+    mav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 5.0,
+    mav.MAVLINK_MSG_ID_GPS_RAW_INT: 5.0,
+    mav.MAVLINK_MSG_ID_VFR_HUD: 4.0,
+    mav.MAVLINK_MSG_ID_SYS_STATUS: 1.0,
+    mav.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 1.0,
+    mav.MAVLINK_MSG_ID_ALTITUDE: 1.0,
+    mav.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 1.0,
+    mav.MAVLINK_MSG_ID_NAV_CONTROLLER_OUTPUT: 1.0,
+    mav.MAVLINK_MSG_ID_MISSION_CURRENT: 1.0,
+    mav.MAVLINK_MSG_ID_BATTERY_STATUS: 0.5,
+    mav.MAVLINK_MSG_ID_HOME_POSITION: 0.5,
+}
+
+# MAV_SYS_STATUS_SENSOR bits vfc reports present, enabled and (when they are) healthy
+SENSORS = (
+    mav.MAV_SYS_STATUS_SENSOR_3D_GYRO
+    | mav.MAV_SYS_STATUS_SENSOR_3D_ACCEL
+    | mav.MAV_SYS_STATUS_SENSOR_3D_MAG
+    | mav.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
+    | mav.MAV_SYS_STATUS_SENSOR_GPS
+    | mav.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL
+    | mav.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
+    | mav.MAV_SYS_STATUS_SENSOR_YAW_POSITION
+    | mav.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
+    | mav.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL
+    | mav.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
+    | mav.MAV_SYS_STATUS_AHRS
+    | mav.MAV_SYS_STATUS_SENSOR_BATTERY
+    | mav.MAV_SYS_STATUS_PREARM_CHECK
+)
+
+
+class LinkStreams:
+    """One link's message intervals (sim seconds; 0 = off) and when each is next due."""
+
+    def __init__(self, link: Link, now: float):
+        self.link = link
+        self.interval: dict[int, float] = {mid: 1.0 / hz for mid, hz in DEFAULT_RATES_HZ.items()}
+        self.due: dict[int, float] = {mid: now for mid in self.interval}
+
+    def set_interval(self, msg_id: int, interval_s: float, now: float) -> None:
+        if interval_s <= 0:
+            self.interval.pop(msg_id, None)
+            self.due.pop(msg_id, None)
+        else:
+            self.interval[msg_id] = interval_s
+            self.due[msg_id] = now
+
+
+class Telemetry:
+    def __init__(self, ep: "Endpoint"):
+        self.ep = ep
+        self.flight = ep.flight
+        self.streams = {id(link): LinkStreams(link, self.flight.t) for link in ep.links}
+        self.producers: dict[int, Callable[[], MAVLinkMessage]] = {
+            mav.MAVLINK_MSG_ID_HEARTBEAT: ep.heartbeat.message,
+            mav.MAVLINK_MSG_ID_SYS_STATUS: self.sys_status,
+            mav.MAVLINK_MSG_ID_SYSTEM_TIME: self.system_time,
+            mav.MAVLINK_MSG_ID_GPS_RAW_INT: self.gps_raw_int,
+            mav.MAVLINK_MSG_ID_ATTITUDE: self.attitude,
+            mav.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: self.attitude_quaternion,
+            mav.MAVLINK_MSG_ID_LOCAL_POSITION_NED: self.local_position_ned,
+            mav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: self.global_position_int,
+            mav.MAVLINK_MSG_ID_MISSION_CURRENT: ep.mission.mission_current,
+            mav.MAVLINK_MSG_ID_NAV_CONTROLLER_OUTPUT: self.nav_controller_output,
+            mav.MAVLINK_MSG_ID_VFR_HUD: self.vfr_hud,
+            mav.MAVLINK_MSG_ID_ALTITUDE: self.altitude,
+            mav.MAVLINK_MSG_ID_BATTERY_STATUS: self.battery_status,
+            mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION: ep.heartbeat.autopilot_version,
+            MSG_ID_PROTOCOL_VERSION: ep.heartbeat.protocol_version,
+            mav.MAVLINK_MSG_ID_HOME_POSITION: self.home_position,
+            mav.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: self.extended_sys_state,
+        }
+        self._cache: dict[int, MAVLinkMessage] = {}
+        self._cpu = (time.process_time(), time.monotonic(), 0)
+
+    # ---- scheduling -----------------------------------------------------------------
+    def tick(self, now: float) -> None:
+        self._cache.clear()
+        for s in self.streams.values():
+            for mid, due in list(s.due.items()):
+                if now + 1e-9 >= due:
+                    iv = s.interval[mid]
+                    s.due[mid] = due + iv if now - due < iv else now + iv  # keep the average rate exact
+                    s.link.send(self.build(mid))
+
+    def build(self, msg_id: int) -> MAVLinkMessage:
+        msg = self._cache.get(msg_id)
+        if msg is None:
+            msg = self._cache[msg_id] = self.producers[msg_id]()
+        return msg
+
+    def send_now(self, msg_id: int, link: Link | None = None) -> None:
+        """Send one message at once (REQUEST_MESSAGE, state changes), on one link or all."""
+        msg = self.producers[msg_id]()
+        for lk in [link] if link is not None else self.ep.links:
+            lk.send(msg)
+
+    def set_interval(self, link: Link, msg_id: int, interval_us: float) -> bool:
+        """MAV_CMD_SET_MESSAGE_INTERVAL: -1 off, 0 default, else microseconds. False for unknown messages."""
+        if msg_id not in self.producers:
+            return False
+        s = self.streams[id(link)]
+        if interval_us == 0:
+            hz = DEFAULT_RATES_HZ.get(msg_id, 0.0)
+            s.set_interval(msg_id, 1.0 / hz if hz else 0.0, self.flight.t)
+        else:
+            s.set_interval(msg_id, interval_us * 1e-6 if interval_us > 0 else 0.0, self.flight.t)
+        return True
+
+    # ---- helpers ----------------------------------------------------------------------
+    @property
+    def boot_ms(self) -> int:
+        return int(self.flight.t * 1000) & 0xFFFFFFFF
+
+    def _global(self) -> tuple[float, float, float]:
+        x = self.flight.x
+        return local_to_global(self.flight.home, x[S_POS], x[S_POS + 1], -x[S_POS + 2])
+
+    def _heading_cdeg(self) -> int:
+        yaw = self.flight.est().yaw
+        return int(round(math.degrees(yaw) % 360.0 * 100)) % 36000
+
+    # ---- producers --------------------------------------------------------------------
+    def sys_status(self) -> MAVLinkMessage:
+        f, c = self.flight, self.flight.ap.commander
+        health = SENSORS
+        if not c.armed and c.prearm_failure():
+            health &= ~mav.MAV_SYS_STATUS_PREARM_CHECK
+        if c.battery_level >= 2:
+            health &= ~mav.MAV_SYS_STATUS_SENSOR_BATTERY
+        present = SENSORS | (mav.MAV_SYS_STATUS_GEOFENCE if self.ep.mission.fence else 0)
+        b = f.plant.battery(f.x)
+        volt = int(b["voltage_v"] * 1000) if math.isfinite(b["voltage_v"]) else UINT16_MAX
+        remaining = int(round(b["soc"] * 100)) if math.isfinite(b["soc"]) else -1
+        stats = [lk.stats for lk in self.ep.links]
+        bad = sum(s.bad for s in stats)
+        total = bad + sum(s.messages for s in stats)
+        drop = int(10000 * bad / total) if total else 0
+        return mav.MAVLink_sys_status_message(
+            present,
+            present,
+            health | (present & ~SENSORS),
+            self._load(),
+            min(volt, UINT16_MAX - 1),
+            min(int(b["current_a"] * 100), INT16_MAX),
+            max(-1, min(remaining, 100)),
+            min(drop, 10000),
+            min(bad, UINT16_MAX),
+            0,
+            0,
+            0,
+            0,
+        )
+
+    def _load(self) -> int:
+        """Main-loop load in 0.1 % steps: CPU time over wall time since the last SYS_STATUS."""
+        cpu0, wall0, last = self._cpu
+        cpu, wall = time.process_time(), time.monotonic()
+        if wall - wall0 < 0.5:
+            return last
+        load = min(1000, int(1000 * (cpu - cpu0) / (wall - wall0)))
+        self._cpu = (cpu, wall, load)
+        return load
+
+    def system_time(self) -> MAVLinkMessage:
+        return mav.MAVLink_system_time_message(int(time.time() * 1e6), self.boot_ms)
+
+    def gps_raw_int(self) -> MAVLinkMessage:
+        x = self.flight.x
+        lat, lon, alt = self._global()
+        vn, ve = x[S_VEL], x[S_VEL + 1]
+        gs = math.hypot(vn, ve)
+        cog = int(round(math.degrees(math.atan2(ve, vn)) % 360 * 100)) % 36000 if gs > 0.1 else UINT16_MAX
+        return mav.MAVLink_gps_raw_int_message(
+            int(self.flight.t * 1e6),
+            mav.GPS_FIX_TYPE_3D_FIX,
+            int(round(lat * 1e7)),
+            int(round(lon * 1e7)),
+            int(round(alt * 1000)),
+            70,
+            110,
+            min(int(gs * 100), UINT16_MAX - 1),
+            cog,
+            14,
+            int(round(alt * 1000)),
+            500,
+            800,
+            150,
+            50000,
+            0,
+        )
+
+    def attitude(self) -> MAVLinkMessage:
+        x = self.flight.x
+        roll, pitch, yaw = self.flight.plant.euler(x)
+        return mav.MAVLink_attitude_message(
+            self.boot_ms, roll, pitch, yaw, x[S_RATE], x[S_RATE + 1], x[S_RATE + 2]
+        )
+
+    def attitude_quaternion(self) -> MAVLinkMessage:
+        x = self.flight.x
+        return mav.MAVLink_attitude_quaternion_message(
+            self.boot_ms,
+            x[S_QUAT],
+            x[S_QUAT + 1],
+            x[S_QUAT + 2],
+            x[S_QUAT + 3],
+            x[S_RATE],
+            x[S_RATE + 1],
+            x[S_RATE + 2],
+            [0.0, 0.0, 0.0, 0.0],
+        )
+
+    def local_position_ned(self) -> MAVLinkMessage:
+        x = self.flight.x
+        return mav.MAVLink_local_position_ned_message(
+            self.boot_ms, x[S_POS], x[S_POS + 1], x[S_POS + 2], x[S_VEL], x[S_VEL + 1], x[S_VEL + 2]
+        )
+
+    def global_position_int(self) -> MAVLinkMessage:
+        x = self.flight.x
+        lat, lon, alt = self._global()
+
+        def cms(v: float) -> int:
+            return max(-INT16_MAX, min(INT16_MAX, int(round(v * 100))))
+
+        return mav.MAVLink_global_position_int_message(
+            self.boot_ms,
+            int(round(lat * 1e7)),
+            int(round(lon * 1e7)),
+            int(round(alt * 1000)),
+            int(round(-x[S_POS + 2] * 1000)),
+            cms(x[S_VEL]),
+            cms(x[S_VEL + 1]),
+            cms(x[S_VEL + 2]),
+            self._heading_cdeg(),
+        )
+
+    def nav_controller_output(self) -> MAVLinkMessage:
+        f = self.flight
+        ap, x = f.ap, f.x
+        seg = ap.nav.segment
+        end = seg.sample(seg.duration)[0] if math.isfinite(seg.duration) else ap.sp[0]
+        dn, de = end[0] - x[S_POS], end[1] - x[S_POS + 1]
+        dist = math.hypot(dn, de) if math.isfinite(dn) and math.isfinite(de) else 0.0
+        bearing = int(round(math.degrees(math.atan2(de, dn)))) if dist > 0.1 else 0
+        alt_err = (x[S_POS + 2] - end[2]) if math.isfinite(end[2]) else 0.0
+        w, qx, qy, qz = ap.q_sp
+        roll_sp = math.degrees(math.atan2(2 * (w * qx + qy * qz), 1 - 2 * (qx * qx + qy * qy)))
+        pitch_sp = math.degrees(math.asin(max(-1.0, min(1.0, 2 * (w * qy - qz * qx)))))
+        yaw_sp = int(round(math.degrees(ap.yaw_sp))) if math.isfinite(ap.yaw_sp) else 0
+        return mav.MAVLink_nav_controller_output_message(
+            roll_sp, pitch_sp, yaw_sp, bearing, min(int(dist), UINT16_MAX), alt_err, 0.0, 0.0
+        )
+
+    def vfr_hud(self) -> MAVLinkMessage:
+        f = self.flight
+        x = f.x
+        gs = math.hypot(x[S_VEL], x[S_VEL + 1])
+        w_max = f.vehicle.rotors.w_max
+        throttle = sum(x[S_ROTOR + i] ** 2 for i in range(4)) / (4 * w_max * w_max) if f.ap.armed else 0.0
+        _, _, alt = self._global()
+        return mav.MAVLink_vfr_hud_message(
+            gs, gs, self._heading_cdeg() // 100, int(round(100 * min(throttle, 1.0))), alt, -x[S_VEL + 2]
+        )
+
+    def altitude(self) -> MAVLinkMessage:
+        up = -self.flight.x[S_POS + 2]
+        _, _, alt = self._global()
+        return mav.MAVLink_altitude_message(int(self.flight.t * 1e6), alt, alt, up, up, up, up)
+
+    def battery_status(self) -> MAVLinkMessage:
+        f, c = self.flight, self.flight.ap.commander
+        b = f.plant.battery(f.x)
+        bat = f.vehicle.battery
+        cells = [UINT16_MAX] * 10
+        if bat is None or not math.isfinite(b["voltage_v"]):
+            return mav.MAVLink_battery_status_message(
+                0,
+                mav.MAV_BATTERY_FUNCTION_ALL,
+                mav.MAV_BATTERY_TYPE_LIPO,
+                INT16_MAX,
+                cells,
+                -1,
+                -1,
+                -1,
+                -1,
+                0,
+                0,
+                [0] * 4,
+                0,
+                0,
+            )
+        cells[0] = min(int(b["voltage_v"] * 1000), UINT16_MAX - 1)
+        soc = max(0.0, min(1.0, b["soc"]))
+        used_mah = int((1.0 - soc) * bat.capacity_ah * 1000)
+        used_hj = int((f.e_cap - f.x[S_ENERGY]) / 100)
+        power = b["power_w"]
+        remaining_s = int(f.x[S_ENERGY] / power) if power > 1.0 else 0
+        state = {
+            0: mav.MAV_BATTERY_CHARGE_STATE_OK,
+            1: mav.MAV_BATTERY_CHARGE_STATE_LOW,
+            2: mav.MAV_BATTERY_CHARGE_STATE_CRITICAL,
+        }.get(c.battery_level, mav.MAV_BATTERY_CHARGE_STATE_EMERGENCY)
+        if f.battery_empty:
+            state = mav.MAV_BATTERY_CHARGE_STATE_FAILED
+        return mav.MAVLink_battery_status_message(
+            0,
+            mav.MAV_BATTERY_FUNCTION_ALL,
+            mav.MAV_BATTERY_TYPE_LIPO,
+            INT16_MAX,
+            cells,
+            min(int(b["current_a"] * 100), INT16_MAX),
+            used_mah,
+            used_hj,
+            int(round(soc * 100)),
+            remaining_s,
+            state,
+            [0] * 4,
+            mav.MAV_BATTERY_MODE_UNKNOWN,
+            0,
+        )
+
+    def home_position(self) -> MAVLinkMessage:
+        lat, lon, alt = self.flight.home
+        return mav.MAVLink_home_position_message(
+            int(round(lat * 1e7)),
+            int(round(lon * 1e7)),
+            int(round(alt * 1000)),
+            0.0,
+            0.0,
+            0.0,
+            [1.0, 0.0, 0.0, 0.0],
+            0.0,
+            0.0,
+            0.0,
+            int(self.flight.t * 1e6),
+        )
+
+    def landed_state(self) -> int:
+        ap = self.flight.ap
+        c = ap.commander
+        if c.landed:
+            return mav.MAV_LANDED_STATE_ON_GROUND
+        if c.mode is Mode.TAKEOFF and ap.nav.steps and ap.nav.steps[0].kind == "seg":
+            return mav.MAV_LANDED_STATE_TAKEOFF
+        if c.mode is Mode.LAND or ap.nav.is_landing:
+            return mav.MAV_LANDED_STATE_LANDING
+        return mav.MAV_LANDED_STATE_IN_AIR
+
+    def extended_sys_state(self) -> MAVLinkMessage:
+        return mav.MAVLink_extended_sys_state_message(mav.MAV_VTOL_STATE_UNDEFINED, self.landed_state())

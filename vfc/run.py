@@ -1,0 +1,167 @@
+"""`vfc run`: the virtual flight controller as a long-running MAVLink vehicle, the way PX4 SITL is used.
+
+Ports as PX4 SITL (px4-rc.mavlink): instance N binds 18570+N and sends to the GCS
+port 14550 (QGC), and binds 14580+N and sends to the API port 14540+N (MAVSDK);
+both also answer whoever talks to them. sysid 1+N. Sim time is paced to the wall
+clock by the speed factor; link-loss timers run on wall time. Ctrl-C or SIGTERM
+stop it cleanly.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import signal
+import sys
+import time
+from pathlib import Path
+
+GCS_BIND_BASE = 18570
+GCS_PORT = 14550
+API_BIND_BASE = 14580
+API_PORT_BASE = 14540
+DEFAULT_HOME = (47.397742, 8.545594, 488.0)
+
+
+def _cmd(args: argparse.Namespace) -> int:
+    from sim import VehicleError, load_vehicle
+
+    from .clock import Pacer
+    from .flight import Flight
+    from .link.connection import Link, load_signing_key, parse_address
+    from .link.endpoint import Endpoint
+    from .params import ParamError, ParamRegistry
+
+    n = args.instance
+    if not 0 <= n <= 200:
+        print(f"vfc run: --instance {n} must be 0-200", file=sys.stderr)
+        return 2
+    sysid = 1 + n
+    try:
+        vehicle = load_vehicle(args.vehicle)
+        gcs = [parse_address(a) for a in args.gcs] if args.gcs else [("127.0.0.1", GCS_PORT)]
+        key = load_signing_key(args.signing_key) if args.signing_key else None
+    except (VehicleError, ValueError, OSError) as exc:
+        print(f"vfc run: {exc}", file=sys.stderr)
+        return 2
+    params = ParamRegistry()
+    if args.params and Path(args.params).exists():
+        for warning in params.load(args.params):
+            print(f"vfc run: {warning}", file=sys.stderr)
+    try:
+        params.set("MAV_SYS_ID", sysid)
+    except ParamError as exc:
+        print(f"vfc run: {exc}", file=sys.stderr)
+        return 2
+    if args.log:
+        print("vfc run: --log: not implemented yet (issue 5); running without a log", file=sys.stderr)
+    flight = Flight(vehicle, params, args.home, trace_hz=0.0, link_clock=time.monotonic)
+    try:
+        links = [
+            Link("gcs", ("0.0.0.0", GCS_BIND_BASE + n), gcs, sysid, signing_key=key, link_id=0),
+            Link(
+                "api",
+                ("0.0.0.0", API_BIND_BASE + n),
+                [("127.0.0.1", API_PORT_BASE + n)],
+                sysid,
+                signing_key=key,
+                link_id=1,
+            ),
+        ]
+    except OSError as exc:
+        print(f"vfc run: cannot open the MAVLink ports for instance {n}: {exc}", file=sys.stderr)
+        return 2
+    endpoint = Endpoint(
+        flight, links, sysid, instance=n, params_file=Path(args.params) if args.params else None
+    )
+    stop = []
+
+    def request_stop(signum, _frame) -> None:
+        stop.append(signum)
+
+    old = {s: signal.signal(s, request_stop) for s in (signal.SIGINT, signal.SIGTERM)}
+    speed = "max" if math.isinf(args.speed) else f"{args.speed:g}x"
+    print(
+        f"vfc run: sysid {sysid}, {vehicle.name} at {args.home[0]:.7f},{args.home[1]:.7f},{args.home[2]:g}, "
+        f"speed {speed}; GCS udp :{GCS_BIND_BASE + n} -> {', '.join(f'{h}:{p}' for h, p in gcs)}; "
+        f"API udp :{API_BIND_BASE + n} -> 127.0.0.1:{API_PORT_BASE + n}"
+        f"{'; signing on' if key else ''}",
+        flush=True,
+    )
+    wall0 = time.perf_counter()
+    try:
+        flight.run(until=lambda f: bool(stop), pacer=Pacer(args.speed))
+    finally:
+        for s, handler in old.items():
+            signal.signal(s, handler)
+        endpoint.close()
+    wall = time.perf_counter() - wall0
+    summary = {
+        "sim_s": round(flight.t, 3),
+        "wall_s": round(wall, 3),
+        "rtf": round(flight.t / wall, 2) if wall else 0,
+        **endpoint.stats(),
+    }
+    print(f"vfc run: stopped: {json.dumps(summary)}", flush=True)
+    return 0
+
+
+def parse_home(text: str) -> tuple[float, float, float]:
+    try:
+        lat, lon, alt = (float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected LAT,LON,ALT, got {text!r}") from None
+    if not (abs(lat) <= 90 and abs(lon) <= 180 and math.isfinite(alt)):
+        raise argparse.ArgumentTypeError(f"home {text!r} is out of range")
+    return lat, lon, alt
+
+
+def register(sub) -> None:
+    from .fly import parse_speed
+
+    p = sub.add_parser(
+        "run",
+        help="run the vehicle as a MAVLink 2 endpoint for QGroundControl, MAVSDK and MAVProxy",
+        description="Run plant + autopilot paced to the wall clock and speak MAVLink 2 over UDP as a PX4 "
+        "quadrotor. Instance N: sysid 1+N; UDP :18570+N <-> GCS (default 127.0.0.1:14550) and "
+        ":14580+N <-> 127.0.0.1:14540+N (MAVSDK), each also answering whoever talks to it. "
+        "Ctrl-C stops.",
+    )
+    p.add_argument("--vehicle", default="f450", help="shipped vehicle name or TOML file (default f450)")
+    p.add_argument(
+        "--home",
+        type=parse_home,
+        default=DEFAULT_HOME,
+        metavar="LAT,LON,ALT",
+        help="home position, degrees and metres AMSL (default PX4 SITL's Zurich field)",
+    )
+    p.add_argument(
+        "--instance", type=int, default=0, metavar="N", help="instance number (sysid 1+N, ports +N)"
+    )
+    p.add_argument(
+        "--speed",
+        type=parse_speed,
+        default=1.0,
+        metavar="X|max",
+        help="simulated time per wall time (default 1; 'max' = as fast as possible)",
+    )
+    p.add_argument(
+        "--gcs",
+        action="append",
+        metavar="HOST:PORT",
+        help="ground station address(es) for the GCS link (default 127.0.0.1:14550; repeatable)",
+    )
+    p.add_argument(
+        "--params",
+        metavar="FILE",
+        help="parameter file (QGC format): loaded at start if it exists, saved on every PARAM_SET",
+    )
+    p.add_argument("--log", metavar="FILE.mcap", help="flight log (not implemented yet)")
+    p.add_argument(
+        "--signing-key",
+        metavar="FILE",
+        help="MAVLink 2 signing key (32 bytes, 64 hex digits or a passphrase): sign everything sent "
+        "and refuse unsigned messages other than HEARTBEAT",
+    )
+    p.set_defaults(func=_cmd)
