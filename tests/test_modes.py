@@ -35,6 +35,7 @@ def test_takeoff_mode_climbs_to_mis_takeoff_alt_and_holds(airborne):
     e = airborne.est()
     assert e.pos[2] == pytest.approx(-2.5, abs=0.005) and math.hypot(e.vel[0], e.vel[1]) < 0.01
     assert airborne.ap.commander.took_off and not airborne.ap.commander.landed
+    assert airborne.ap.mode is Mode.HOLD  # Takeoff hands over to Hold, as PX4
 
 
 def test_position_mode_flies_stick_velocity_and_brakes_to_a_hold(airborne):

@@ -322,6 +322,8 @@ class Commander:
         self._geofence(est)
         if self.armed:
             self.nav.update(est, self.landed)
+            if self.mode is Mode.TAKEOFF and self.nav.steps and self.nav.steps[0].kind == "forever":
+                self.mode = Mode.HOLD  # PX4: Takeoff hands over to Hold at the take-off altitude
         # auto-disarm
         if self.armed and self.landed and self.landed_since is not None:
             after_flight = self.params.get("COM_DISARM_LAND")
