@@ -109,7 +109,8 @@ def plot_data(r: LogReader) -> dict[str, Series]:
     else:
         out["altitude"] = {"t": tp, "alt_m": -d, "source": f"{src}.z (up = -z)"}
 
-    plan_text = r.attachment("mission.plan")
+    plans = [n for n in r.attachment_names if n.endswith(".plan")]
+    plan_text = r.attachment(plans[0]) if plans else None
     home = None
     if msg["HOME_POSITION"]:
         h = msg["HOME_POSITION"][-1][1]

@@ -15,7 +15,7 @@ MISSIONS = ROOT / "missions"
 def fly_args(mission: str, **kw) -> argparse.Namespace:
     args = dict(mission=MISSIONS / mission if not Path(mission).is_absolute() else Path(mission),
                 vehicle="f450", load_mass=None, load_angles=None, degrees=False, speed=math.inf, seed=0,
-                wind=None, gust=0.0, drag=None, param=None, battery_soc=None, timeout=1200.0, json=False, trace=None,
+                wind=None, gust=0.0, drag=None, param=None, battery_soc=None, timeout=1200.0, json=False, trace=None, log=None,
                 progress=False)
     args.update(kw)
     return argparse.Namespace(**args)

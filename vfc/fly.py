@@ -157,11 +157,19 @@ def fly(args: argparse.Namespace) -> tuple[dict, Flight]:
             return f.t > 1.0 and not f.ap.armed
         return f.ap.nav.mission_finished
 
+    log = None
+    if args.log:
+        from .flightlog import FlightLog
+
+        log = FlightLog(args.log, flight, mission_file=args.mission)
     t0 = time.perf_counter()
     flight.run(until=finished, t_max=args.timeout, pacer=pacer)
     wall = time.perf_counter() - t0
     progress.close()
     report = evaluate(flight, args.mission, plan.items, wall)
+    if log is not None:
+        log.close(report)
+        report["log"] = str(args.log)
     if pacer is not None:
         report["loop_timing"] = pacer.stats()
     if args.trace:
@@ -182,6 +190,8 @@ def _cmd(args: argparse.Namespace) -> int:
         print(format_report(report))
         if args.trace:
             print(f"trace written to {args.trace}")
+        if args.log:
+            print(f"log written to {args.log}")
     return 0 if all(v["pass"] for v in report["verdicts"]) else 1
 
 
@@ -211,5 +221,7 @@ def register(sub) -> None:
     p.add_argument("--timeout", type=float, default=3600.0, metavar="S", help="stop after this much sim time")
     p.add_argument("--json", action="store_true", help="print the report as one JSON object")
     p.add_argument("--trace", type=Path, metavar="FILE.csv", help="write the true state at 50 Hz as CSV")
+    p.add_argument("--log", type=Path, metavar="FILE.mcap",
+                   help="write an MCAP flight log (true state, set-points, motors, power, load; Foxglove-readable)")
     p.add_argument("--progress", action="store_true", help="show the progress bar even when not on a terminal")
     p.set_defaults(func=_cmd)

@@ -54,8 +54,6 @@ def _cmd(args: argparse.Namespace) -> int:
     except ParamError as exc:
         print(f"vfc run: {exc}", file=sys.stderr)
         return 2
-    if args.log:
-        print("vfc run: --log: not implemented yet (issue 5); running without a log", file=sys.stderr)
     flight = Flight(vehicle, params, args.home, trace_hz=0.0, link_clock=time.monotonic)
     try:
         links = [
@@ -75,6 +73,18 @@ def _cmd(args: argparse.Namespace) -> int:
     endpoint = Endpoint(
         flight, links, sysid, instance=n, params_file=Path(args.params) if args.params else None
     )
+    log = None
+    if args.log:
+        from .flightlog import FlightLog
+
+        try:
+            log = FlightLog(args.log, flight, link=f"udp:{GCS_BIND_BASE + n}")
+        except OSError as exc:
+            print(f"vfc run: --log {args.log}: {exc}", file=sys.stderr)
+            endpoint.close()
+            return 2
+        for link in links:
+            link.tap = log.tap
     stop = []
 
     def request_stop(signum, _frame) -> None:
@@ -96,6 +106,8 @@ def _cmd(args: argparse.Namespace) -> int:
         for s, handler in old.items():
             signal.signal(s, handler)
         endpoint.close()
+        if log is not None:
+            log.close()
     wall = time.perf_counter() - wall0
     summary = {
         "sim_s": round(flight.t, 3),
@@ -157,7 +169,9 @@ def register(sub) -> None:
         metavar="FILE",
         help="parameter file (QGC format): loaded at start if it exists, saved on every PARAM_SET",
     )
-    p.add_argument("--log", metavar="FILE.mcap", help="flight log (not implemented yet)")
+    p.add_argument("--log", metavar="FILE.mcap",
+                   help="MCAP flight log from the vehicle side: every datagram both ways, plus the true state, "
+                        "set-points, motor speeds, power, energy and load angles at 50 Hz")
     p.add_argument(
         "--signing-key",
         metavar="FILE",

@@ -15,6 +15,7 @@ import hashlib
 import socket
 import time
 from dataclasses import dataclass, field
+from typing import Callable
 from pathlib import Path
 
 from .mavlink import MAVLink, MAVLinkMessage, mav
@@ -75,6 +76,7 @@ class Link:
     stats: LinkStats = field(default_factory=LinkStats)
     peers: dict[Address, float] = field(default_factory=dict)  # address -> last datagram (monotonic)
     gcs_heartbeat: float | None = None  # monotonic time of the last GCS heartbeat on this link
+    tap: Callable[[str, bytes], None] | None = None  # sees every datagram: ("rx" | "tx", bytes), e.g. a log
 
     def __post_init__(self) -> None:
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -116,6 +118,8 @@ class Link:
             except OSError:  # e.g. ECONNREFUSED reported for an earlier send
                 continue
             self.stats.datagrams += 1
+            if self.tap is not None:
+                self.tap("rx", data)
             good = self._parse(data)
             if good:
                 self.peers[addr] = now
@@ -157,6 +161,8 @@ class Link:
             self.stats.send_errors += 1
             return
         self.mav.seq = (self.mav.seq + 1) % 256
+        if self.tap is not None:
+            self.tap("tx", bytes(buf))
         for addr in [to] if to is not None else self.targets():
             try:
                 self.sock.sendto(buf, addr)
