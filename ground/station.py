@@ -225,12 +225,13 @@ class Station:
             return self.vehicles[sysid]
         return self.wait_vehicle() if not self.vehicles else next(iter(self.vehicles.values()))
 
-    def _expect(self, v: VehicleState, name: str, match: Callable, timeout: float):
-        """Pump until a `name` message from v satisfies match(msg); None on timeout."""
+    def _expect(self, v: VehicleState, name: str | tuple[str, ...], match: Callable, timeout: float):
+        """Pump until a message of `name` (or one of the names) from v satisfies match(msg); None on timeout."""
+        names = (name,) if isinstance(name, str) else name
         found = []
 
         def listener(src, msg):
-            if not found and src is v and msg.get_type() == name and match(msg):
+            if not found and src is v and msg.get_type() in names and match(msg):
                 found.append(msg)
 
         self._listeners.append(listener)
@@ -416,22 +417,8 @@ class Station:
             self.send(last)
 
     def _mission_reply(self, v: VehicleState, mission_type: int, timeout: float):
-        names = ("MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK")
-        found = []
-
-        def listener(src, msg):
-            if not found and src is v and msg.get_type() in names and \
-                    getattr(msg, "mission_type", 0) == mission_type:
-                found.append(msg)
-
-        self._listeners.append(listener)
-        try:
-            deadline = time.monotonic() + timeout
-            while not found and time.monotonic() < deadline:
-                self.pump(min(0.05, max(deadline - time.monotonic(), 0.0)))
-        finally:
-            self._listeners.remove(listener)
-        return found[0] if found else None
+        return self._expect(v, ("MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"),
+                            lambda m: getattr(m, "mission_type", 0) == mission_type, timeout)
 
     def mission_download(self, mission_type: int = 0, sysid: int | None = None, timeout: float = 1.5,
                          retries: int = 5) -> list[MissionItem]:
