@@ -13,9 +13,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from ground.missionfile import MissionItem, global_to_local
+from ground.missionfile import MissionItem
 
 from . import mission as mi
+from .geofence import FenceShape, fence_from_items
 from .modes import Mode
 from .navigator import Est, Event, Navigator
 
@@ -397,7 +398,7 @@ class Commander:
                 self.failsafe = "emergency battery"
                 self.set_mode(Mode.LAND, "Failsafe: emergency battery, landing")
 
-    fence: list["FenceShape"] = []
+    fence: list[FenceShape] = []
 
     def set_fence(self, items: list[MissionItem]) -> Reply:
         """Replace the uploaded geofence (FENCE mission items) as a whole; [] removes it."""
@@ -430,69 +431,3 @@ class Commander:
             self.set_mode(Mode.LAND, "Failsafe: geofence, landing")
         elif action == 4:
             self.disarm(force=True, reason="Failsafe: geofence, terminated")
-
-
-# ---- geofence shapes (FENCE mission items, MAVLink's MAV_CMD_NAV_FENCE_*) -------------------------------
-FENCE_RETURN_POINT, FENCE_POLYGON_INCLUSION, FENCE_POLYGON_EXCLUSION = 5000, 5001, 5002
-FENCE_CIRCLE_INCLUSION, FENCE_CIRCLE_EXCLUSION = 5003, 5004
-FENCE_FRAMES = {0, 3, 5, 6}  # global frames; the flat ground makes their altitudes irrelevant here
-
-
-@dataclass(frozen=True)
-class FenceShape:
-    """An inclusion or exclusion area in local metres: a polygon (n, e) list or a circle."""
-
-    inclusion: bool
-    vertices: tuple[tuple[float, float], ...] = ()
-    centre: tuple[float, float] = (0.0, 0.0)
-    radius: float = 0.0
-
-    def contains(self, n: float, e: float) -> bool:
-        if not self.vertices:
-            return math.hypot(n - self.centre[0], e - self.centre[1]) <= self.radius
-        inside = False
-        v = self.vertices
-        for (n1, e1), (n2, e2) in zip(v, v[1:] + v[:1]):
-            if (e1 > e) != (e2 > e) and n < n1 + (e - e1) * (n2 - n1) / (e2 - e1):
-                inside = not inside
-        return inside
-
-
-def fence_from_items(items: list[MissionItem], home) -> list[FenceShape]:
-    """Fence shapes from FENCE items; raises MissionError naming the first bad item and its MAV_MISSION code."""
-    shapes: list[FenceShape] = []
-    polygon: list[tuple[float, float]] = []
-    for seq, it in enumerate(items):
-        if it.command not in (FENCE_RETURN_POINT, FENCE_POLYGON_INCLUSION, FENCE_POLYGON_EXCLUSION,
-                              FENCE_CIRCLE_INCLUSION, FENCE_CIRCLE_EXCLUSION):
-            raise mi.MissionError(seq, f"command {it.command} is not a fence item", "MAV_MISSION_UNSUPPORTED")
-        if it.frame not in FENCE_FRAMES:
-            raise mi.MissionError(seq, f"fence frame {it.frame} is not supported", "MAV_MISSION_UNSUPPORTED_FRAME")
-        for value, lim, code in ((it.x, 90.0, "MAV_MISSION_INVALID_PARAM5"),
-                                 (it.y, 180.0, "MAV_MISSION_INVALID_PARAM6")):
-            if not (math.isfinite(value) and abs(value) <= lim):
-                raise mi.MissionError(seq, f"fence position {value} is invalid", code)
-        n, e, _ = global_to_local(home, it.x, it.y, 0.0)
-        if it.command == FENCE_RETURN_POINT:
-            continue
-        if it.command in (FENCE_CIRCLE_INCLUSION, FENCE_CIRCLE_EXCLUSION):
-            if polygon:
-                raise mi.MissionError(seq, "polygon ends before all its vertices", "MAV_MISSION_INVALID_PARAM1")
-            if not (math.isfinite(it.param1) and it.param1 > 0):
-                raise mi.MissionError(seq, f"circle radius {it.param1} must be positive",
-                                  "MAV_MISSION_INVALID_PARAM1")
-            shapes.append(FenceShape(it.command == FENCE_CIRCLE_INCLUSION, centre=(n, e), radius=it.param1))
-            continue
-        count = it.param1
-        if not (math.isfinite(count) and count == int(count) and count >= 3):
-            raise mi.MissionError(seq, f"polygon vertex count {count} must be 3 or more",
-                                  "MAV_MISSION_INVALID_PARAM1")
-        if polygon and (it.command != items[seq - 1].command or count != items[seq - 1].param1):
-            raise mi.MissionError(seq, "polygon ends before all its vertices", "MAV_MISSION_INVALID_PARAM1")
-        polygon.append((n, e))
-        if len(polygon) == int(count):
-            shapes.append(FenceShape(it.command == FENCE_POLYGON_INCLUSION, vertices=tuple(polygon)))
-            polygon = []
-    if polygon:
-        raise mi.MissionError(len(items) - 1, "the last polygon is incomplete", "MAV_MISSION_INVALID_PARAM1")
-    return shapes

@@ -332,8 +332,10 @@ class Navigator:
             self._start_item(est.t)
 
     def _stop_mission(self) -> None:
+        """Leave the mission; outside one the speeds are the parameters' (re-read: they may have changed)."""
         self.running_mission = False
         self.steps = []
+        self.speeds = self.default_speeds()
 
     def _next_item(self, t: float) -> None:
         self.current += 1

@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING
 
 from ground.missionfile import MissionItem
 from vfc import mission as mi
-from vfc.commander import fence_from_items
+from vfc.geofence import fence_from_items
 from vfc.modes import Mode
 
 from .connection import Link
