@@ -1,0 +1,32 @@
+"""`ground log -o` recording a live vehicle, killed with SIGKILL: the file reads back but for the last second."""
+
+import signal
+import subprocess
+import sys
+import time
+
+from logs.reader import LogReader
+from vehicle_proc import VehicleProcess, wait_until
+
+
+def test_sigkilled_ground_recorder_leaves_a_recovered_log(tmp_path):
+    log = tmp_path / "live.mcap"
+    with VehicleProcess(instance=27, speed=1.0) as vp:
+        rec = subprocess.Popen([sys.executable, "-m", "ground.cli", "log", "--url", vp.url, "-o", str(log)],
+                               stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+        assert wait_until(lambda: log.exists() and log.stat().st_size > 20_000, 20.0)
+        time.sleep(2.0)
+        killed_at = time.time_ns()
+        rec.send_signal(signal.SIGKILL)
+        rec.wait(5)
+    with LogReader(log) as r:
+        assert r.recovered
+        frames = r.frames(["rx"])
+    assert len(frames) > 100
+    last = frames[-1].log_time
+    assert killed_at - last < 1.0e9  # at most the last second is lost
+    times = [f.log_time for f in frames]
+    assert times == sorted(times)
+    info = subprocess.run([sys.executable, "-m", "ground.cli", "log", "info", str(log)], capture_output=True,
+                          text=True, timeout=60)
+    assert info.returncode == 0 and "RECOVERED" in info.stdout
