@@ -30,3 +30,34 @@ def test_sigkilled_ground_recorder_leaves_a_recovered_log(tmp_path):
     info = subprocess.run([sys.executable, "-m", "ground.cli", "log", "info", str(log)], capture_output=True,
                           text=True, timeout=60)
     assert info.returncode == 0 and "RECOVERED" in info.stdout
+
+
+def test_the_recovered_live_log_replays_byte_for_byte(tmp_path):
+    import socket
+
+    log = tmp_path / "live.mcap"
+    with VehicleProcess(instance=28, speed=1.0) as vp:
+        rec = subprocess.Popen([sys.executable, "-m", "ground.cli", "log", "--url", vp.url, "-o", str(log)],
+                               stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+        assert wait_until(lambda: log.exists() and log.stat().st_size > 20_000, 20.0)
+        time.sleep(1.5)
+        rec.send_signal(signal.SIGKILL)
+        rec.wait(5)
+    with LogReader(log) as r:
+        expected = [f.data for f in r.vehicle_frames()]
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", 0))
+    sock.settimeout(3.0)
+    port = sock.getsockname()[1]
+    replay = subprocess.Popen([sys.executable, "-m", "ground.cli", "replay", str(log), "--speed", "10", "--to",
+                               f"udpout:127.0.0.1:{port}", "--no-answer"], stdout=subprocess.PIPE,
+                              stderr=subprocess.STDOUT)
+    got = []
+    try:
+        while len(got) < len(expected):
+            got.append(sock.recvfrom(65535)[0])
+    except socket.timeout:
+        pass
+    replay.wait(30)
+    sock.close()
+    assert b"".join(got) == b"".join(expected)  # every vehicle frame, byte for byte, in order
