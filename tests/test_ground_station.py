@@ -90,3 +90,36 @@ def test_station_timeout_is_an_exception_not_a_hang():
     with pytest.raises(LinkTimeout):
         st.wait_vehicle(0.5)
     st.close()
+
+
+def test_ground_cli_commands_against_the_vehicle(vehicle, tmp_path, capsys):
+    url = ["--url", vehicle.url]
+    assert ground(["status", "--json", *url]) == 0
+    status = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert status["sysid"] == 22 and status["armed"] is False and abs(status["lat"] - 47.397742) < 1e-5
+    assert ground(["param", "set", "MIS_TAKEOFF_ALT", "3", *url]) == 0
+    assert ground(["param", "get", "MIS_TAKEOFF_ALT", *url]) == 0
+    assert capsys.readouterr().out.strip().splitlines()[-1] == "MIS_TAKEOFF_ALT 3"
+    saved = tmp_path / "p.params"
+    assert ground(["param", "save", str(saved), *url]) == 0
+    assert "\tMIS_TAKEOFF_ALT\t3\t9" in saved.read_text()
+    assert ground(["mission", "clear", *url]) == 0
+    # Mission mode without a mission: the vehicle refuses, exit 3 with its MAV_RESULT
+    assert ground(["mode", "Mission", *url]) == 3
+    err = capsys.readouterr().err.strip()
+    assert "MAV_CMD_DO_SET_MODE: MAV_RESULT_" in err and "no valid mission" in err and len(err.splitlines()) == 1
+    out = tmp_path / "down.txt"
+    assert ground(["mission", "upload", str(MISSIONS / "hover.plan"), *url]) == 0
+    assert ground(["mission", "download", str(out), *url]) == 0
+    assert mf.load(out).items[1].param1 == 120.0  # the loiter time came back
+    assert ground(["takeoff", "2", *url]) == 0
+    st = Station(vehicle.url)
+    v = st.wait_vehicle(10.0)
+    st.wait_for(lambda: v.last("GLOBAL_POSITION_INT") is not None and
+                v.last("GLOBAL_POSITION_INT").relative_alt > 1900, 20.0, "climb to 2 m")
+    st.close()
+    assert ground(["land", *url]) == 0
+    st = Station(vehicle.url)
+    v = st.wait_vehicle(10.0)
+    st.wait_for(lambda: not v.armed and v.landed_state == 1, 40.0, "landing and disarm")
+    st.close()
