@@ -231,6 +231,9 @@ def cmd_fly(args) -> int:
     recorder = _recorder(args.log, args.url, args.file)
     try:
         with _station(args, recorder.frame if recorder else None) as st:
+            if recorder:
+                st.wait_vehicle(args.timeout, args.sysid)
+                recorder.recorder.write_parameters(st.param_list(args.sysid))  # the log's parameter snapshot
             report = fly_mission(st, plan, args)
             if recorder:
                 recorder.recorder.write_report(report)
