@@ -68,7 +68,7 @@ def _recorder(path: str | None, url: str, plan_file: str | None = None) -> _Reco
 def cmd_status(args) -> int:
     with _station(args) as st:
         v = st.wait_vehicle(args.timeout, args.sysid)
-        st.pump(1.5)
+        st.listen(1.5)
         print(json.dumps(_status(st, v)) if args.json else _status_line(_status(st, v)))
     return 0
 
@@ -101,12 +101,12 @@ def cmd_watch(args) -> int:
         end = time.monotonic() + args.duration if args.duration else math.inf
         try:
             while time.monotonic() < end:
-                st.pump(0.2)
+                st.listen(0.2)
                 lines = [_status_line(_status(st, v)) for v in st.vehicles.values()]
                 sys.stdout.write("\x1b[2J\x1b[H" + "\n".join(lines) + "\n" if sys.stdout.isatty()
                                  else "\n".join(lines) + "\n")
                 sys.stdout.flush()
-                st.pump(0.8)
+                st.listen(0.8)
         except KeyboardInterrupt:
             pass
     return 0
@@ -249,7 +249,7 @@ def cmd_fly(args) -> int:
 def fly_mission(st: Station, plan: mf.Mission, args) -> dict:
     """Upload, arm, start, follow to the landing and the disarm; the mission report."""
     v = st.wait_vehicle(args.timeout, args.sysid)
-    st.pump(0.5)
+    st.listen(0.5)
     cells = st.param_get("BAT1_N_CELLS", v.sysid)[0]
     capacity = st.param_get("BAT1_CAPACITY", v.sysid)[0]
     energy0 = 3.7 * cells * capacity / 1000.0 * 3600.0  # seed 001's E = V_nominal Q 3600
@@ -282,7 +282,7 @@ def fly_mission(st: Station, plan: mf.Mission, args) -> dict:
             raise LinkTimeout(f"mission not finished within {args.max_time:g} s")
     if args.progress or sys.stderr.isatty():
         sys.stderr.write("\n")
-    st.pump(0.3)
+    st.listen(0.3)
     st._listeners.remove(follower)
     name = f"sysid {v.sysid}"
     record = follower.record(name, st.home(v.sysid), v.armed)

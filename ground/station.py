@@ -144,6 +144,14 @@ class Station:
             self._handle(msg)
         return n
 
+    def listen(self, seconds: float) -> int:
+        """Pump for `seconds` (pump() returns as soon as the first batch has arrived)."""
+        end = time.monotonic() + seconds
+        n = 0
+        while time.monotonic() < end:
+            n += self.pump(min(0.05, end - time.monotonic()))
+        return n
+
     def _handle(self, msg) -> None:
         name = msg.get_type()
         if name == "BAD_DATA":

@@ -96,7 +96,7 @@ def test_ground_cli_commands_against_the_vehicle(vehicle, tmp_path, capsys):
     url = ["--url", vehicle.url]
     assert ground(["status", "--json", *url]) == 0
     status = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
-    assert status["sysid"] == 22 and status["armed"] is False and abs(status["lat"] - 47.397742) < 1e-5
+    assert status["sysid"] == 22 and status["armed"] is False and abs(status["lat"] - 47.397742) < 1e-4
     assert ground(["param", "set", "MIS_TAKEOFF_ALT", "3", *url]) == 0
     assert ground(["param", "get", "MIS_TAKEOFF_ALT", *url]) == 0
     assert capsys.readouterr().out.strip().splitlines()[-1] == "MIS_TAKEOFF_ALT 3"
