@@ -10,6 +10,7 @@ port; the vehicle runs at --speed 8 so the flights are short.
 from __future__ import annotations
 
 import asyncio
+import gc
 import math
 import socket
 import time
@@ -191,7 +192,10 @@ def run(coro, timeout: float):
     async def bounded():
         return await asyncio.wait_for(coro, timeout)
 
-    return asyncio.run(bounded())
+    try:
+        return asyncio.run(bounded())
+    finally:
+        gc.collect()  # System.__del__ stops mavsdk_server; let it run now, not at interpreter exit
 
 
 def distance_m(lat, lon, target) -> float:
@@ -345,9 +349,9 @@ def _paired(rec: Record):
 
 
 def test_actions_and_params():
-    """param get/set (float, int, wrong type), takeoff -> Hold, goto_location, hold, return_to_launch
-    (lands at home, disarms), then takeoff and land."""
-    north4 = global_lat_lon(10.0, 0.0)
+    """param get/set (float, int, wrong type), takeoff -> Hold, goto_location, return_to_launch with a
+    hold at once, return_to_launch to the landing at home and the auto-disarm, then takeoff and land."""
+    north10 = global_lat_lon(10.0, 0.0)
 
     async def session():
         drone = await connect(52)
@@ -383,23 +387,24 @@ def test_actions_and_params():
             await asyncio.wait_for(drone.action.takeoff(), 5)
             await until(lambda: rec.last_mode() == FlightMode.HOLD and abs(rel() - 2.0) < 0.1, 20, "Hold at 2 m")
             assert FlightMode.TAKEOFF in rec.modes and True in rec.in_air, (rec.modes, rec.in_air)
-            # goto 10 m north, then hold on the way: the vehicle stops short of the target
-            await asyncio.wait_for(drone.action.goto_location(north4[0], north4[1], HOME[2] + 2.0, 0.0), 5)
-            await until(lambda: not at(HOME, 2.0), 10, "moving north")
-            await asyncio.wait_for(drone.action.hold(), 5)
-            await asyncio.sleep(8 / SPEED)  # > 8 s simulated: braked and holding
-            _, lat, lon, _, _ = rec.positions[-1]
-            stop = distance_m(lat, lon, north4)
-            await asyncio.sleep(2 / SPEED)
-            assert 1.0 < stop < 9.0, f"hold stopped {stop:.2f} m short of the goto target"
-            assert abs(distance_m(rec.positions[-1][1], rec.positions[-1][2], north4) - stop) < 0.05, "not holding"
+            # goto 10 m north (PX4 flies a reposition in Hold mode)
+            await asyncio.wait_for(drone.action.goto_location(north10[0], north10[1], HOME[2] + 2.0, 0.0), 5)
+            await until(lambda: at(north10, 0.1) and abs(rel() - 2.0) < 0.1, 20, "at the goto target")
             assert rec.last_mode() == FlightMode.HOLD
-            # goto again, all the way
-            await asyncio.wait_for(drone.action.goto_location(north4[0], north4[1], HOME[2] + 2.0, 0.0), 5)
-            await until(lambda: at(north4, 0.1) and abs(rel() - 2.0) < 0.1, 20, "at the goto target")
-            # return to launch: climbs to RTL_RETURN_ALT, flies home, lands, auto-disarms
+            # return to launch, and hold as soon as it shows: Hold brakes and stays where it is
             await asyncio.wait_for(drone.action.return_to_launch(), 5)
-            await until(lambda: FlightMode.RETURN_TO_LAUNCH in rec.modes, 5, "flight mode RETURN_TO_LAUNCH")
+            await until(lambda: rec.last_mode() == FlightMode.RETURN_TO_LAUNCH, 5, "flight mode RETURN_TO_LAUNCH")
+            await asyncio.wait_for(drone.action.hold(), 5)
+            await until(lambda: rec.last_mode() == FlightMode.HOLD, 5, "flight mode HOLD")
+            await asyncio.sleep(6 / SPEED)  # 6 s simulated: braked and holding
+            _, lat, lon, _, _ = rec.positions[-1]
+            away = distance_m(lat, lon, HOME)
+            await asyncio.sleep(2 / SPEED)
+            assert away > 8.0, f"hold stopped {away:.2f} m from home, RTL started 10 m away"
+            assert abs(distance_m(rec.positions[-1][1], rec.positions[-1][2], HOME) - away) < 0.05, "not holding"
+            assert rel() > 1.9 and rec.in_air[-1] is True
+            # return to launch again: climbs to RTL_RETURN_ALT, flies home, lands, auto-disarms
+            await asyncio.wait_for(drone.action.return_to_launch(), 5)
             await until(lambda: rel() > 2.8, 20, "the climb to RTL_RETURN_ALT 3 m")
             await until(lambda: rec.in_air[-1] is False, 60, "landed after RTL")
             assert at(HOME, 0.2), "RTL landed away from home"

@@ -52,6 +52,7 @@ class Commander:
         self.offboard_last: float | None = None
         self.manual = (0.0, 0.0, 0.0, 0.0)
         self.est: Est | None = None
+        self.link_now = 0.0  # the link clock (wall time in `vfc run`) at the last update
 
     # ---- helpers --------------------------------------------------------------------
     def say(self, t: float, text: str, severity: int = SEV_INFO) -> None:
@@ -142,7 +143,7 @@ class Commander:
             return Reply(False, "Mode change denied: emergency battery failsafe, landing")
         if mode is Mode.MISSION and not self.mission_valid:
             return Reply(False, f"Mode change denied: no valid mission ({self.mission_error})")
-        if mode is Mode.OFFBOARD and not self._offboard_alive(est.t):
+        if mode is Mode.OFFBOARD and not self._offboard_alive(self.link_now):
             return Reply(False, "Mode change denied: no offboard set-points (stream them first)")
         previous = self.mode
         self.mode = mode
@@ -227,8 +228,11 @@ class Commander:
 
     def manual_control(self, x: float, y: float, z: float, r: float) -> None:
         """Sticks in [-1, 1]: x forward, y right, z up (0 = hold altitude), r yaw right."""
-        self.manual = tuple(min(max(v, -1.0), 1.0) if math.isfinite(v) else 0.0 for v in (x, y, z, r))
-        if self.est is not None and self.armed and self.mode in (Mode.POSITION, Mode.ALTITUDE):
+        sticks = tuple(min(max(v, -1.0), 1.0) if math.isfinite(v) else 0.0 for v in (x, y, z, r))
+        changed = max(abs(a - b) for a, b in zip(sticks, self.manual)) > 1e-3
+        self.manual = sticks
+        # a stream of the same sticks (MANUAL_CONTROL comes at 10-50 Hz) must not re-plan the set-point
+        if changed and self.est is not None and self.armed and self.mode in (Mode.POSITION, Mode.ALTITUDE):
             self._apply_sticks(self.est)
 
     def _apply_sticks(self, est: Est, entering: bool = False) -> None:
@@ -307,6 +311,7 @@ class Commander:
     # ---- the periodic update (navigator rate) -----------------------------------------
     def update(self, est: Est, link_now: float) -> None:
         self.est = est
+        self.link_now = link_now
         self._land_detector(est)
         self._battery(est)
         if self.mode is Mode.OFFBOARD and self.armed:

@@ -193,6 +193,9 @@ class Navigator:
         self._stop_mission()
         nan = math.nan
         z = est.pos[2] if hold_altitude else nan
+        if hold_altitude and isinstance(self.segment, _VelocitySegment) and math.isfinite(self.segment.p[2]) \
+                and self.segment.v1[2] == 0.0:
+            z = self.segment.p[2]  # keep the altitude latched when the sticks move but the climb stick stays centred
         v0 = self.segment.sample(est.t - self.seg_t0)[1]
         v0 = tuple(est.vel[i] if math.isnan(v0[i]) else v0[i] for i in range(3))
         self._set_segment(_VelocitySegment((nan, nan, z), v0, v, self.speeds.accel), est.t)

@@ -27,7 +27,6 @@ DEFAULT_HOME = (47.397742, 8.545594, 488.0)
 def _cmd(args: argparse.Namespace) -> int:
     from sim import VehicleError, load_vehicle
 
-    from .clock import Pacer
     from .flight import Flight
     from .link.connection import Link, load_signing_key, parse_address
     from .link.endpoint import Endpoint
@@ -101,7 +100,7 @@ def _cmd(args: argparse.Namespace) -> int:
     )
     wall0 = time.perf_counter()
     try:
-        flight.run(until=lambda f: bool(stop), pacer=Pacer(args.speed))
+        flight.run(until=lambda f: bool(stop), pacer=link_pacer(args.speed, endpoint))
     finally:
         for s, handler in old.items():
             signal.signal(s, handler)
@@ -115,8 +114,42 @@ def _cmd(args: argparse.Namespace) -> int:
         "rtf": round(flight.t / wall, 2) if wall else 0,
         **endpoint.stats(),
     }
+    if not math.isinf(args.speed):
+        summary["tick_lateness"] = {k: round(v, 3) for k, v in flight.pacer.stats().items()}
     print(f"vfc run: stopped: {json.dumps(summary)}", flush=True)
     return 0
+
+
+def link_pacer(speed: float, endpoint):
+    """A Pacer that spends its wait for the wall clock serving the MAVLink sockets: with data waiting
+    and more than POLL_MARGIN_S to spare before the next tick it handles a few datagrams at once,
+    so command ACKs and mission-item requests go out within a millisecond instead of at the next
+    250 Hz service tick (a 500-item upload takes 4 ms per item otherwise). Never past the tick's
+    time: what does not fit waits for the service tick. Lockstep (--speed max) never waits."""
+    import select
+    from dataclasses import dataclass
+
+    from .clock import Pacer
+
+    POLL_MARGIN_S = 5e-4
+    POLL_DATAGRAMS = 4  # per link and pass: a flood costs at most a few hundred microseconds
+
+    @dataclass
+    class LinkPacer(Pacer):
+        def wait(self, sim_t: float) -> None:
+            if not self.lockstep:
+                if self._t0 is None:
+                    self.start(sim_t)
+                target = self._t0 + (sim_t - self._sim0) / self.speed
+                socks = [lk.sock for lk in endpoint.links]
+                while True:
+                    left = target - time.perf_counter() - POLL_MARGIN_S
+                    if left <= 0 or not select.select(socks, [], [], left)[0]:
+                        break
+                    endpoint.poll(POLL_DATAGRAMS)
+            super().wait(sim_t)
+
+    return LinkPacer(speed)
 
 
 def parse_home(text: str) -> tuple[float, float, float]:

@@ -28,7 +28,7 @@ class Profile:
     @classmethod
     def plan(cls, length: float, speed: float, accel: float, jerk: float = math.inf) -> "Profile":
         """Fastest cosine-ramped profile within the speed, acceleration and jerk limits."""
-        if length <= 0.0:
+        if length <= 1e-9:  # a sub-nanometre leg is float noise (an armed vehicle's ~1e-27 m drift): no leg
             return cls(0.0, 0.0, 0.0)
         speed = max(speed, 1e-6)
         t_ramp = ramp_time(speed, accel, jerk)

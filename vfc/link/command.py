@@ -5,8 +5,10 @@ tick: ACCEPTED, TEMPORARILY_REJECTED / DENIED with a STATUSTEXT saying why, or
 UNSUPPORTED for anything vfc does not implement (QGC stalls ~9 s on every silent
 REQUEST_MESSAGE). Every command completes within the tick, so IN_PROGRESS is never
 needed. A resend (same sender, command and parameters, within RESEND_WINDOW_S wall
-seconds, vehicle state unchanged since) is answered with the first answer and not
-executed again, so a lossy link cannot, say, restart a mission.
+seconds, vehicle state unchanged since) of an accepted command is answered with the
+first answer and not executed again, so a lossy link cannot, say, restart a mission; a
+refused one is judged again, since what refused it (no set-point stream yet, say) may
+have changed.
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ from .connection import Link
 from .mavlink import (
     ACCEPTED,
     DENIED,
+    FAILED,
     INT32_MAX,
     MSG_ID_PROTOCOL_VERSION,
     TEMPORARILY_REJECTED,
@@ -125,6 +128,7 @@ class CommandService:
             and prev[0] == digest
             and now - prev[1] <= RESEND_WINDOW_S
             and prev[3] == self._state()
+            and prev[2][0] == ACCEPTED  # a refusal changed nothing: re-judge it (its cause may be gone)
             and cmd.command not in self.idempotent
         ):
             result = prev[2]
@@ -136,7 +140,11 @@ class CommandService:
                 result = (DENIED, f"command {cmd.command}: infinite parameter")
             else:
                 n_events = len(self.flight.ap.events)
-                result = handler(cmd, link)
+                try:
+                    result = handler(cmd, link)
+                except Exception:  # never silence: the sender gets FAILED, the error is counted
+                    self.ep.handler_failed()
+                    result = (FAILED, f"Command {cmd.command} failed: internal error")
                 if result[1] and not any(e.text == result[1] for e in self.flight.ap.events[n_events:]):
                     self.ep.say(result[1], mav.MAV_SEVERITY_WARNING)
             self._last[key] = (digest, now, result, self._state())
@@ -150,6 +158,10 @@ class CommandService:
     def _mode(self, mode: Mode) -> Result:
         if self.commander.mode is mode:
             return ACCEPTED, ""
+        # set-points are stamped with the link's wall clock (offboard.py), which the commander's own
+        # check in set_mode compares with simulated time; judge the stream on the wall clock here
+        if mode is Mode.OFFBOARD and not self.commander._offboard_alive(time.monotonic()):
+            return TEMPORARILY_REJECTED, "Mode change denied: no offboard set-points (stream them first)"
         return _result(self.commander.set_mode(mode))
 
     def _px4_mode(self, main: int, sub: int) -> Result:

@@ -84,14 +84,19 @@ class Endpoint:
 
     # ---- the service tick -------------------------------------------------------------------
     def service(self, sim_t: float) -> None:
-        for link in self.links:
-            for msg, _addr in link.receive(MAX_DATAGRAMS_PER_TICK):
-                self._handle(msg, link)
+        self.poll()
         self._guarded(self.heartbeat.tick, sim_t)
         self._guarded(self.params.tick)
         self._guarded(self.mission.tick)
         self._guarded(self._events)
         self._guarded(self.telemetry.tick, sim_t)
+
+    def poll(self, max_datagrams: int = MAX_DATAGRAMS_PER_TICK) -> None:
+        """Read and handle what has arrived (bounded per link); also called between ticks while the
+        pacer waits for the wall clock, so a reply need not wait for the next service tick."""
+        for link in self.links:
+            for msg, _addr in link.receive(max_datagrams):
+                self._handle(msg, link)
 
     def _handle(self, msg: MAVLinkMessage, link: Link) -> None:
         handler = self.dispatch.get(msg.get_msgId())
@@ -108,9 +113,13 @@ class Endpoint:
         try:
             fn(*args)
         except Exception:
-            self.handler_errors += 1
-            if self.handler_errors <= MAX_PRINTED_ERRORS:
-                print(f"vfc run: MAVLink handler error (dropped):\n{traceback.format_exc()}", file=sys.stderr)
+            self.handler_failed()
+
+    def handler_failed(self) -> None:
+        """Count (and print the first few of) the exception being handled."""
+        self.handler_errors += 1
+        if self.handler_errors <= MAX_PRINTED_ERRORS:
+            print(f"vfc run: MAVLink handler error (dropped):\n{traceback.format_exc()}", file=sys.stderr)
 
     @staticmethod
     def _partner(
