@@ -123,3 +123,18 @@ def test_ground_cli_commands_against_the_vehicle(vehicle, tmp_path, capsys):
     v = st.wait_vehicle(10.0)
     st.wait_for(lambda: not v.armed and v.landed_state == 1, 40.0, "landing and disarm")
     st.close()
+
+
+def test_do_set_home_moves_home_position_and_return(vehicle):
+    from ground.station import mav
+    st = Station(vehicle.url)
+    v = st.wait_vehicle(20.0)
+    lat, lon, _ = mf.local_to_global((47.397742, 8.545594, 488.0), 3.0, 2.0, 0.0)
+    # COMMAND_INT carries lat/lon as 1e7 integers (COMMAND_LONG's float32 would lose ~0.4 m)
+    st.command(mav.MAV_CMD_DO_SET_HOME, (0, 0, 0, 0, round(lat * 1e7), round(lon * 1e7), 488.0), use_int=True)
+    v.home = None
+    home = st.home()
+    assert home[0] == pytest.approx(lat, abs=2e-7) and home[1] == pytest.approx(lon, abs=2e-7)
+    with pytest.raises(VehicleRefused, match="MAV_RESULT_DENIED"):
+        st.command(mav.MAV_CMD_DO_SET_HOME, (0, 0, 0, 0, math.nan, lon, 488.0))
+    st.close()

@@ -115,3 +115,13 @@ def test_disarm_in_flight_is_refused_unless_forced(airborne):
     c = airborne.ap.commander
     reply = c.disarm()
     assert not reply.ok and "not landed" in reply.reason and c.armed
+
+
+def test_set_home_moves_where_return_lands(airborne):
+    c = airborne.ap.commander
+    assert c.set_home(4.0, -3.0).ok
+    assert not c.set_home(math.nan, 0.0).ok
+    assert c.set_mode(Mode.RETURN).ok
+    airborne.run(until=lambda f: not f.ap.armed, t_max=airborne.t + 60.0)
+    e = airborne.est()
+    assert math.hypot(e.pos[0] - 4.0, e.pos[1] + 3.0) < 0.05 and e.pos[2] == 0.0

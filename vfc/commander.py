@@ -212,6 +212,17 @@ class Commander:
         self.nav.orbit(est, centre, radius, speed, down)
         return Reply(True)
 
+    def set_home(self, north: float, east: float) -> Reply:
+        """Move home (where Return lands) to a point north/east of the local origin (DO_SET_HOME)."""
+        if not (math.isfinite(north) and math.isfinite(east)):
+            return Reply(False, "Set home denied: position is not finite")
+        limit = self.params.get("GF_MAX_HOR_DIST")
+        if limit > 0 and math.hypot(north, east) > limit:
+            return Reply(False, f"Set home denied: {math.hypot(north, east):.0f} m out, beyond GF_MAX_HOR_DIST")
+        self.nav.home_local = (north, east)
+        self.say(self._now(), "Home position set", SEV_INFO)
+        return Reply(True)
+
     def change_speed(self, kind: int, speed: float) -> Reply:
         if not (math.isfinite(speed) and speed > 0):
             return Reply(False, f"Speed change denied: {speed} m/s")

@@ -85,6 +85,7 @@ class Navigator:
         self.landing = False
         self.speeds = self.default_speeds()
         self.last_reached = -1
+        self.home_local = (0.0, 0.0)  # where Return goes, north/east of the local origin (DO_SET_HOME moves it)
 
     # ---- speeds --------------------------------------------------------------
     def default_speeds(self) -> Speeds:
@@ -251,14 +252,15 @@ class Navigator:
         if -start[2] < ret_alt - 0.05:
             here = (start[0], start[1], -ret_alt)
             steps.append(Step("seg", self._line(start, here)))
-        if math.hypot(here[0], here[1]) > 0.05:
-            above = (0.0, 0.0, here[2])
+        hn, he = self.home_local
+        if math.hypot(here[0] - hn, here[1] - he) > 0.05:
+            above = (hn, he, here[2])
             steps.append(Step("seg", Line(here, above, p.get("MPC_XY_CRUISE"), self.speeds.climb,
                                           self.speeds.descent, self.speeds.accel, self.speeds.jerk)))
             here = above
         desc = p.get("RTL_DESCEND_ALT")
         if -here[2] > desc + 0.05:
-            low = (0.0, 0.0, -desc)
+            low = (hn, he, -desc)
             steps.append(Step("seg", self._line(here, low)))
             here = low
         delay = p.get("RTL_LAND_DELAY")
@@ -267,7 +269,7 @@ class Navigator:
             return steps
         if delay > 0:
             steps.append(Step("wait", value=delay))
-        steps.extend(self._land_steps(here, (0.0, 0.0, here[2])))
+        steps.extend(self._land_steps(here, (hn, he, here[2])))
         return steps
 
     def _orbit_steps(self, start, centre, radius: float, speed: float, z: float, turns: float) -> list[Step]:

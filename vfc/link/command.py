@@ -260,18 +260,18 @@ class CommandService:
         return _result(self.commander.orbit((n, e), radius, speed, d))
 
     def set_home(self, c: Command, link: Link) -> Result:
-        """Only the current home is accepted: the navigator returns to the local origin, home cannot move."""
+        """p1 = 1: here; else p5/p6 lat/lon (p7 AMSL is kept for reporting only: the ground is flat)."""
         est = self.commander.est
         if c.p(1) == 1:
-            n, e, d = est.pos if est else (0.0, 0.0, 0.0)
-        elif not all(math.isfinite(c.p(k)) for k in (5, 6, 7)):
+            n, e = (est.pos[0], est.pos[1]) if est else (0.0, 0.0)
+        elif not all(math.isfinite(c.p(k)) for k in (5, 6)):
             return DENIED, "Set home denied: bad position"
         else:
-            n, e, up = global_to_local(self.flight.home, c.p(5), c.p(6), c.p(7))
-            d = -up
-        if math.hypot(n, e) <= 1.0 and abs(d) <= 1.0:
-            return ACCEPTED, ""
-        return DENIED, "Set home denied: vfc cannot move home from where it started"
+            n, e, _ = global_to_local(self.flight.home, c.p(5), c.p(6), 0.0)
+        result = _result(self.commander.set_home(n, e), DENIED)
+        if result[0] == ACCEPTED:
+            self.ep.telemetry.send_now(mav.MAVLINK_MSG_ID_HOME_POSITION)
+        return result
 
     def prearm_checks(self, c: Command, link: Link) -> Result:
         failure = self.commander.prearm_failure()

@@ -351,13 +351,14 @@ class Telemetry:
         )
 
     def home_position(self) -> MAVLinkMessage:
-        lat, lon, alt = self.flight.home
+        hn, he = self.flight.ap.nav.home_local
+        lat, lon, alt = local_to_global(self.flight.home, hn, he, 0.0)
         return mav.MAVLink_home_position_message(
             int(round(lat * 1e7)),
             int(round(lon * 1e7)),
             int(round(alt * 1000)),
-            0.0,
-            0.0,
+            hn,
+            he,
             0.0,
             [1.0, 0.0, 0.0, 0.0],
             0.0,
