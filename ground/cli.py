@@ -14,7 +14,7 @@ import sys
 import time
 from pathlib import Path
 
-from . import missionfile as mf
+from . import missionfile as mf, plancheck
 from .follow import Follower
 from .station import GroundError, LinkTimeout, Station, mav
 from .verdicts import evaluate, format_report
@@ -35,6 +35,7 @@ def _station(args, on_frame=None) -> Station:
 def _load_plan(path: str) -> mf.Mission:
     try:
         plan = mf.load(path)
+        plancheck.check(plan, path)
     except mf.MissionFileError as exc:
         raise UsageError(str(exc)) from None
     if not plan.items:

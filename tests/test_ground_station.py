@@ -76,6 +76,29 @@ def test_broken_plan_files_give_one_line_errors(tmp_path, capsys, content, where
     assert rc == 2 and len(err.splitlines()) == 1 and where in err, err
 
 
+def _hover_plan_with(change) -> str:
+    plan = json.loads((MISSIONS / "hover.plan").read_text())
+    change(plan["mission"]["items"][1])
+    return json.dumps(plan)
+
+
+@pytest.mark.parametrize("change,where", [
+    (lambda it: it.__setitem__("command", 31999), "item 1: command 31999 is not a MAVLink command"),
+    (lambda it: it["params"].__setitem__(4, 95.0), "item 1: latitude (x): 95.0 is outside +-90 deg"),
+    (lambda it: it["params"].__setitem__(5, 200.0), "item 1: longitude (y): 200.0 is outside +-180 deg"),
+    (lambda it: it["params"].__setitem__(6, None), "item 1: altitude (z): nan is not a number"),
+    (lambda it: it["params"].__setitem__(0, "abc"), 'item 1: params[0] (param1): expected a number'),
+    (lambda it: it.pop("command"), 'item 1: "command": missing'),
+])
+def test_plan_items_no_vehicle_can_fly_are_refused_offline(tmp_path, capsys, change, where):
+    path = tmp_path / "bad.plan"
+    path.write_text(_hover_plan_with(change))
+    for command in (["mission", "check", str(path)], ["fly", str(path), "--timeout", "0.5"]):
+        rc = ground(command)
+        err = capsys.readouterr().err.strip()
+        assert rc == 2 and len(err.splitlines()) == 1 and where in err and "bad.plan" in err, err
+
+
 def test_no_vehicle_times_out_with_a_hint(capsys):
     port = free_udp_port()
     t0 = time.monotonic()
@@ -97,6 +120,9 @@ def test_ground_cli_commands_against_the_vehicle(vehicle, tmp_path, capsys):
     assert ground(["status", "--json", *url]) == 0
     status = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert status["sysid"] == 22 and status["armed"] is False and abs(status["lat"] - 47.397742) < 1e-4
+    assert ground(["watch", "--duration", "2", *url]) == 0
+    table = capsys.readouterr().out.strip().splitlines()
+    assert len(table) >= 2 and all("vehicle 22" in line and "msg/s" in line for line in table)
     assert ground(["param", "set", "MIS_TAKEOFF_ALT", "3", *url]) == 0
     assert ground(["param", "get", "MIS_TAKEOFF_ALT", *url]) == 0
     assert capsys.readouterr().out.strip().splitlines()[-1] == "MIS_TAKEOFF_ALT 3"
