@@ -132,6 +132,17 @@ class MissionItem:
         return _to_int(self.x, scale, "x"), _to_int(self.y, scale, "y")
 
     @classmethod
+    def from_message(cls, msg: Any) -> MissionItem:
+        """An item from a pymavlink MISSION_ITEM_INT (scaled integers) or legacy MISSION_ITEM (floats)."""
+        fields = (msg.seq, msg.frame, msg.command, msg.current, msg.autocontinue, msg.param1, msg.param2,
+                  msg.param3, msg.param4)
+        mission_type = getattr(msg, "mission_type", MISSION_TYPE_MISSION)
+        if msg.get_type() == "MISSION_ITEM_INT":
+            return cls.from_int_fields(*fields, msg.x, msg.y, msg.z, mission_type)
+        return cls(*fields[:5], *(float(v) for v in fields[5:]), float(msg.x), float(msg.y), float(msg.z),
+                   mission_type)
+
+    @classmethod
     def from_int_fields(cls, seq: int, frame: int, command: int, current: int, autocontinue: int,
                         param1: float, param2: float, param3: float, param4: float,
                         x: int, y: int, z: float, mission_type: int = MISSION_TYPE_MISSION) -> MissionItem:

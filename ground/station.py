@@ -451,9 +451,7 @@ class Station:
                     break
             if msg is None:
                 raise LinkTimeout(f"mission download: item {seq} not received after {retries + 1} tries")
-            items.append(MissionItem.from_int_fields(seq, msg.frame, msg.command, msg.current, msg.autocontinue,
-                                                     msg.param1, msg.param2, msg.param3, msg.param4, msg.x, msg.y,
-                                                     msg.z, mission_type))
+            items.append(MissionItem.from_message(msg))
         self.send(self.conn.mav.mission_ack_encode(v.sysid, v.compid, mav.MAV_MISSION_ACCEPTED, mission_type))
         return items
 

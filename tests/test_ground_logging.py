@@ -6,7 +6,6 @@ import socket
 import subprocess
 import sys
 import threading
-from pathlib import Path
 
 from conftest import MISSIONS
 from ground.cli import main as ground

@@ -142,48 +142,11 @@ class MissionService:
         self._request(self.upload)
 
     def on_item_int(self, msg: MAVLinkMessage, link: Link, partner: Partner) -> None:
-        self._on_item(
-            msg,
-            link,
-            partner,
-            MissionItem.from_int_fields(
-                msg.seq,
-                msg.frame,
-                msg.command,
-                msg.current,
-                msg.autocontinue,
-                msg.param1,
-                msg.param2,
-                msg.param3,
-                msg.param4,
-                msg.x,
-                msg.y,
-                msg.z,
-                msg.mission_type,
-            ),
-        )
+        self._on_item(msg, link, partner, MissionItem.from_message(msg))
 
     def on_item(self, msg: MAVLinkMessage, link: Link, partner: Partner) -> None:
-        self._on_item(
-            msg,
-            link,
-            partner,
-            MissionItem(
-                msg.seq,
-                msg.frame,
-                msg.command,
-                msg.current,
-                msg.autocontinue,
-                msg.param1,
-                msg.param2,
-                msg.param3,
-                msg.param4,
-                msg.x,
-                msg.y,
-                msg.z,
-                msg.mission_type,
-            ),
-        )
+        """Legacy MISSION_ITEM (float lat/lon), as QGC's older code paths and MAVProxy send it."""
+        self._on_item(msg, link, partner, MissionItem.from_message(msg))
 
     def _on_item(self, msg: MAVLinkMessage, link: Link, partner: Partner, item: MissionItem) -> None:
         up = self.upload
