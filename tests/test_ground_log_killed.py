@@ -9,16 +9,22 @@ from logs.reader import LogReader
 from vehicle_proc import VehicleProcess, wait_until
 
 
-def test_sigkilled_ground_recorder_leaves_a_recovered_log(tmp_path):
+def _record_then_kill(tmp_path, instance: int, seconds: float):
+    """`ground log -o` a live `vfc run` for a while, then SIGKILL it; (log path, kill time in ns)."""
     log = tmp_path / "live.mcap"
-    with VehicleProcess(instance=27, speed=1.0) as vp:
+    with VehicleProcess(instance=instance, speed=1.0) as vp:
         rec = subprocess.Popen([sys.executable, "-m", "ground.cli", "log", "--url", vp.url, "-o", str(log)],
                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
         assert wait_until(lambda: log.exists() and log.stat().st_size > 20_000, 20.0)
-        time.sleep(2.0)
+        time.sleep(seconds)
         killed_at = time.time_ns()
         rec.send_signal(signal.SIGKILL)
         rec.wait(5)
+    return log, killed_at
+
+
+def test_sigkilled_ground_recorder_leaves_a_recovered_log(tmp_path):
+    log, killed_at = _record_then_kill(tmp_path, instance=27, seconds=2.0)
     with LogReader(log) as r:
         assert r.recovered
         frames = r.frames(["rx"])
@@ -35,14 +41,7 @@ def test_sigkilled_ground_recorder_leaves_a_recovered_log(tmp_path):
 def test_the_recovered_live_log_replays_byte_for_byte(tmp_path):
     import socket
 
-    log = tmp_path / "live.mcap"
-    with VehicleProcess(instance=28, speed=1.0) as vp:
-        rec = subprocess.Popen([sys.executable, "-m", "ground.cli", "log", "--url", vp.url, "-o", str(log)],
-                               stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
-        assert wait_until(lambda: log.exists() and log.stat().st_size > 20_000, 20.0)
-        time.sleep(1.5)
-        rec.send_signal(signal.SIGKILL)
-        rec.wait(5)
+    log, _ = _record_then_kill(tmp_path, instance=28, seconds=1.5)
     with LogReader(log) as r:
         expected = [f.data for f in r.vehicle_frames()]
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
