@@ -125,3 +125,21 @@ def test_set_home_moves_where_return_lands(airborne):
     airborne.run(until=lambda f: not f.ap.armed, t_max=airborne.t + 60.0)
     e = airborne.est()
     assert math.hypot(e.pos[0] - 4.0, e.pos[1] + 3.0) < 0.05 and e.pos[2] == 0.0
+
+
+def test_waypoint_acceptance_radius_holds_the_item_until_the_vehicle_is_inside_it():
+    from ground.missionfile import MissionItem, local_to_global
+
+    params = ParamRegistry()
+    flight = Flight(load_vehicle("f450"), params, HOME)
+    c = flight.ap.commander
+    lat, lon, _ = local_to_global(HOME, 8.0, 0.0, 0.0)
+    items = [MissionItem(0, 3, 22, 0, 1, 0, 0, 0, math.nan, HOME[0], HOME[1], 2.0),
+             MissionItem(1, 3, 16, 0, 1, 0, 0.01, 0, math.nan, lat, lon, 2.0),  # 1 cm acceptance
+             MissionItem(2, 3, 17, 0, 1, 0, 0, 0, math.nan, lat, lon, 2.0)]
+    assert c.set_mission(items, HOME).ok and c.set_mode(Mode.MISSION).ok and c.arm().ok
+    reached = []
+    flight.run(until=lambda f: any(e.kind == "item_reached" and e.seq == 1 for e in f.ap.events), t_max=60.0)
+    e = flight.est()
+    reached.append(math.hypot(e.pos[0] - 8.0, e.pos[1]))
+    assert reached[0] <= 0.01

@@ -40,6 +40,7 @@ class Step:
     value: float = 0.0
     heading: float | None = None  # absolute yaw to turn to during a "seg"/"yaw" step
     rate: float = 0.0
+    accept: float = 0.0  # horizontal acceptance radius of a "seg" step, m (0: NAV_ACC_RAD)
 
 
 @dataclass
@@ -436,7 +437,9 @@ class Navigator:
             return steps
         # waypoint and loiters: fly there, report reached, then wait
         heading = _yaw_or_none(it.param4) if cmd in (mi.NAV_WAYPOINT, mi.NAV_LOITER_TIME) else None
-        steps = [Step("seg", self._line(start, point), heading=heading), Step("reached", value=seq)]
+        accept = it.param2 if cmd == mi.NAV_WAYPOINT and it.param2 > 0 else 0.0
+        steps = [Step("seg", self._line(start, point), heading=heading, accept=accept),
+                 Step("reached", value=seq)]
         if cmd == mi.NAV_WAYPOINT and it.param1 > 0:
             steps.append(Step("wait", value=it.param1))
         elif cmd == mi.NAV_LOITER_TIME:
@@ -455,7 +458,7 @@ class Navigator:
             if s.kind == "forever":
                 return
             if s.kind == "seg":
-                if not s.segment.done(dt) or not self._arrived(est, s.segment):
+                if not s.segment.done(dt) or not self._arrived(est, s.segment, s.accept):
                     return
             elif s.kind == "yaw":
                 if not self.yaw_move.done(t - self.yaw_t0):
@@ -473,13 +476,14 @@ class Navigator:
             self.steps.pop(0)
             self._enter_step(t)
 
-    def _arrived(self, est: Est, seg: Segment) -> bool:
+    def _arrived(self, est: Est, seg: Segment, accept: float = 0.0) -> bool:
+        """Within the acceptance radius (the item's, else NAV_ACC_RAD) and NAV_MC_ALT_RAD of the end."""
         end = seg.sample(seg.duration)[0] if math.isfinite(seg.duration) else None
         if end is None:
             return True
         dxy = math.hypot(est.pos[0] - end[0], est.pos[1] - end[1])
         dz = abs(est.pos[2] - end[2])
-        return dxy <= self.params.get("NAV_ACC_RAD") and dz <= self.params.get("NAV_MC_ALT_RAD")
+        return dxy <= (accept or self.params.get("NAV_ACC_RAD")) and dz <= self.params.get("NAV_MC_ALT_RAD")
 
     @property
     def is_landing(self) -> bool:
