@@ -256,7 +256,7 @@ def fly_mission(st: Station, plan: mf.Mission, args) -> dict:
     energy0 = 3.7 * cells * capacity / 1000.0 * 3600.0  # seed 001's E = V_nominal Q 3600
     st.request_rates(FLY_RATES_HZ, v.sysid)
     follower = Follower(v, energy0)
-    st._listeners.append(follower)
+    unsubscribe = st.subscribe(follower)
     t_wall = time.monotonic()
     st.mission_upload(plan.items, 0, v.sysid)
     st.set_mode("Mission", v.sysid)
@@ -284,7 +284,7 @@ def fly_mission(st: Station, plan: mf.Mission, args) -> dict:
     if args.progress or sys.stderr.isatty():
         sys.stderr.write("\n")
     st.listen(0.3)
-    st._listeners.remove(follower)
+    unsubscribe()
     name = f"sysid {v.sysid}"
     record = follower.record(name, st.home(v.sysid), v.armed)
     return evaluate(record, args.file, plan.items, time.monotonic() - t_wall)

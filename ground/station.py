@@ -144,6 +144,11 @@ class Station:
             self._handle(msg)
         return n
 
+    def subscribe(self, listener: Callable) -> Callable[[], None]:
+        """Call listener(vehicle_state, msg) for every message from a vehicle; returns the unsubscribe."""
+        self._listeners.append(listener)
+        return lambda: self._listeners.remove(listener)
+
     def listen(self, seconds: float) -> int:
         """Pump for `seconds` (pump() returns as soon as the first batch has arrived)."""
         end = time.monotonic() + seconds
