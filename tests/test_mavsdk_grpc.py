@@ -236,6 +236,22 @@ def check_flight_telemetry(rec: Record, mission) -> None:
 
 
 # ---- the tests ----------------------------------------------------------------------------------
+async def follow_to_disarm(plugin, rec) -> None:
+    """Record mission_progress until the mission (or mission_raw) plugin says it is finished, then wait
+    for the landing (in_air False) and the auto-disarm."""
+
+    async def follow():
+        async for p in plugin.mission_progress():
+            if not rec.progress or rec.progress[-1] != (p.current, p.total):
+                rec.progress.append((p.current, p.total))
+            if p.current == p.total and await plugin.is_mission_finished():
+                return
+
+    await asyncio.wait_for(follow(), 60)
+    await until(lambda: rec.in_air and rec.in_air[-1] is False, 20, "in_air False (landed)")
+    await until(lambda: rec.armed and rec.armed[-1] is False, 10, "the auto-disarm")
+
+
 def test_l_mission_as_mission_items():
     """Upload the L as MissionItems, arm, start, follow mission_progress to the end, land, auto-disarm."""
     mission = load(L_PLAN)
@@ -260,17 +276,7 @@ def test_l_mission_as_mission_items():
             assert back.mission_items[0].speed_m_s == pytest.approx(1.288, abs=1e-4)
             await asyncio.wait_for(drone.action.arm(), 5)
             await asyncio.wait_for(drone.mission.start_mission(), 5)
-
-            async def follow():
-                async for p in drone.mission.mission_progress():
-                    if not rec.progress or rec.progress[-1] != (p.current, p.total):
-                        rec.progress.append((p.current, p.total))
-                    if p.current == p.total and await drone.mission.is_mission_finished():
-                        return
-
-            await asyncio.wait_for(follow(), 60)
-            await until(lambda: rec.in_air and rec.in_air[-1] is False, 20, "in_air False (landed)")
-            await until(lambda: rec.armed and rec.armed[-1] is False, 10, "the auto-disarm")
+            await follow_to_disarm(drone.mission, rec)
             await asyncio.sleep(0.5)  # a last position/battery sample on the ground
             for t in tasks:
                 t.cancel()
@@ -310,17 +316,7 @@ def test_l_mission_raw_exact_items():
                     assert (math.isnan(va) and math.isnan(vb)) or va == pytest.approx(vb, rel=1e-6), (f, a, b)
             await asyncio.wait_for(drone.action.arm(), 5)
             await asyncio.wait_for(drone.mission_raw.start_mission(), 5)
-
-            async def follow():
-                async for p in drone.mission_raw.mission_progress():
-                    if not rec.progress or rec.progress[-1] != (p.current, p.total):
-                        rec.progress.append((p.current, p.total))
-                    if p.current == p.total and await drone.mission_raw.is_mission_finished():
-                        return
-
-            await asyncio.wait_for(follow(), 60)
-            await until(lambda: rec.in_air and rec.in_air[-1] is False, 20, "in_air False (landed)")
-            await until(lambda: rec.armed and rec.armed[-1] is False, 10, "the auto-disarm")
+            await follow_to_disarm(drone.mission_raw, rec)
             await asyncio.sleep(0.5)
             for t in tasks:
                 t.cancel()
