@@ -32,6 +32,7 @@ from .mavlink import (
     MSG_ID_PROTOCOL_VERSION,
     TEMPORARILY_REJECTED,
     UNSUPPORTED,
+    UNSUPPORTED_MAV_FRAME,
     MAVLinkMessage,
     mav,
 )
@@ -43,6 +44,27 @@ RESEND_WINDOW_S = 3.0
 FORCE_MAGIC = (21196, 2989)  # PX4 force arm/disarm; MAVProxy's "arm force"
 ORBIT_DEFAULT_SPEED = 1.0  # m/s, PX4 FlightTaskOrbit's default
 GLOBAL_AMSL_FRAMES = (mav.MAV_FRAME_GLOBAL, mav.MAV_FRAME_GLOBAL_INT)
+# Frames a positional COMMAND_INT may use: lat/lon in degrees * 1e7 and z AMSL, relative to home or above
+# terrain. vfc's ground is a plane at home's altitude, so a terrain altitude is honoured exactly as a
+# relative one. Every other frame (LOCAL_NED, the body and offset frames, MISSION) is refused with
+# COMMAND_UNSUPPORTED_MAV_FRAME, as command.md requires ("it is an error to ignore the specified frame").
+# PX4's receiver divides x/y by 1e7 whatever the frame; vfc follows the spec here, since the other reading
+# flies the vehicle to the wrong continent.
+FLOWN_FRAMES = (
+    *GLOBAL_AMSL_FRAMES,
+    mav.MAV_FRAME_GLOBAL_RELATIVE_ALT,
+    mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+    mav.MAV_FRAME_GLOBAL_TERRAIN_ALT,
+    mav.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT,
+)
+# commands whose param5..7 (x, y, z) are a position, so COMMAND_INT's frame matters
+POSITIONAL = {
+    mav.MAV_CMD_NAV_TAKEOFF,
+    mav.MAV_CMD_NAV_LAND,
+    mav.MAV_CMD_DO_REPOSITION,
+    mav.MAV_CMD_DO_ORBIT,
+    mav.MAV_CMD_DO_SET_HOME,
+}
 
 
 @dataclass(frozen=True)
@@ -103,10 +125,9 @@ class CommandService:
         self._handle(Command(msg.command, params, mav.MAV_FRAME_GLOBAL, _sender(msg)), link)
 
     def on_command_int(self, msg: MAVLinkMessage, link: Link) -> None:
+        # INT32_MAX alone means "unset" (command.md, PX4): x = y = 0 is the point at 0 N 0 E
         lat = math.nan if msg.x == INT32_MAX else msg.x * 1e-7
         lon = math.nan if msg.y == INT32_MAX else msg.y * 1e-7
-        if msg.x == 0 and msg.y == 0:
-            lat = lon = math.nan
         params = (msg.param1, msg.param2, msg.param3, msg.param4, lat, lon, msg.z)
         self._handle(Command(msg.command, params, msg.frame, _sender(msg)), link)
 
@@ -136,6 +157,8 @@ class CommandService:
             handler = self.handlers.get(cmd.command)
             if handler is None:
                 result = (UNSUPPORTED, "")
+            elif cmd.command in POSITIONAL and cmd.frame not in FLOWN_FRAMES:
+                result = (UNSUPPORTED_MAV_FRAME, f"Command {cmd.command}: frame {cmd.frame} is not supported")
             elif any(math.isinf(p) for p in cmd.params):
                 result = (DENIED, f"command {cmd.command}: infinite parameter")
             else:
@@ -204,9 +227,13 @@ class CommandService:
         return DENIED, f"Arming: param1 {c.p(1)} is neither 0 nor 1"
 
     def takeoff(self, c: Command, link: Link) -> Result:
+        """param7 is AMSL in COMMAND_LONG (PX4) and in the AMSL frames; above home in the relative ones."""
+        return _result(self.commander.takeoff(self._height(c)))
+
+    def _height(self, c: Command) -> float:
+        """param7 / z as height above home (NaN when unset), by the command's frame."""
         alt = c.p(7)
-        rel = None if math.isnan(alt) else alt - self.flight.home[2]  # PX4: param7 is AMSL
-        return _result(self.commander.takeoff(rel))
+        return alt - self.flight.home[2] if c.frame in GLOBAL_AMSL_FRAMES else alt
 
     def _local(self, c: Command) -> tuple[float, float, float]:
         """The command's position as local NED; NaN where the command leaves it to the vehicle."""
@@ -216,12 +243,7 @@ class CommandService:
             n, e = est.pos[0], est.pos[1]
         else:
             n, e, _ = global_to_local(self.flight.home, lat, lon, 0.0)
-        if math.isnan(alt):
-            d = est.pos[2]
-        elif c.frame in GLOBAL_AMSL_FRAMES:
-            d = -(alt - self.flight.home[2])
-        else:  # relative-altitude and terrain frames: the ground is flat at home's altitude
-            d = -alt
+        d = est.pos[2] if math.isnan(alt) else -self._height(c)
         return n, e, d
 
     def reposition(self, c: Command, link: Link) -> Result:
