@@ -5,8 +5,9 @@ A link sends to its configured remotes and to every address that has talked to i
 get, so sending and receiving must use one socket). Reads are bounded per call so
 a flood cannot hold up the control loop; every datagram is parsed on its own, so a
 truncated frame cannot corrupt the next one; anything malformed is counted and
-dropped. With a signing key, outgoing frames are signed and unsigned incoming
-frames other than HEARTBEAT/RADIO_STATUS are refused.
+dropped. With a signing key, outgoing frames are signed and every incoming frame
+must be signed, RADIO_STATUS excepted (message_signing.md's example: a radio modem
+cannot sign); see Signing for the checks.
 """
 
 from __future__ import annotations
@@ -24,8 +25,50 @@ Address = tuple[str, int]
 
 PEER_EXPIRY_S = 30.0  # a learned peer silent this long (wall time) is no longer sent to
 RECV_BUFFER_BYTES = 1 << 20
-UNSIGNED_ALLOWED = {mav.MAVLINK_MSG_ID_HEARTBEAT, mav.MAVLINK_MSG_ID_RADIO_STATUS}
+UNSIGNED_ALLOWED = {mav.MAVLINK_MSG_ID_RADIO_STATUS}
 SIGNING_EPOCH = 1420070400  # MAVLink 2 signing timestamps count 10 us units from 2015-01-01
+NEW_STREAM_MAX_AGE = 6_000_000  # a new stream's first timestamp may be at most 1 minute (in 10 us) old
+
+
+class Signing:
+    """One vehicle's MAVLink 2 signing state (message_signing.md), shared by all its links.
+
+    Incoming: the signature is verified first, and only then is the timestamp compared with the
+    stream's last one and stored, so a forged frame cannot move a stream's timestamp (pymavlink
+    2.4.50's check_signature stores it before verifying: one forged far-future frame would lock the
+    real ground station out). Streams are (link id, system, component) as the sender signs them, in
+    one table for the vehicle, so a frame captured on one UDP link is a replay on the other too.
+    Outgoing: the timestamp is max(last + 1, wall clock), so a key-holding station that starts
+    listening after any silence accepts the vehicle's frames as a new stream.
+    """
+
+    def __init__(self, key: bytes, wall: Callable[[], float] = time.time):
+        self.key = key
+        self.wall = wall
+        self.streams: dict[tuple[int, int, int], int] = {}
+        self.last_out = 0
+
+    def now(self) -> int:
+        return int((self.wall() - SIGNING_EPOCH) * 1e5)
+
+    def next_timestamp(self) -> int:
+        self.last_out = max(self.last_out + 1, self.now())
+        return self.last_out
+
+    def check(self, msgbuf: bytearray, src_system: int, src_component: int) -> bool:
+        """pymavlink's check_signature hook: True if the frame is signed with our key and is new."""
+        if hashlib.sha256(self.key + bytes(msgbuf[:-6])).digest()[:6] != bytes(msgbuf[-6:]):
+            return False
+        stream = (msgbuf[-13], src_system, src_component)
+        stamp = int.from_bytes(msgbuf[-12:-6], "little")
+        last = self.streams.get(stream)
+        if last is None:
+            if stamp + NEW_STREAM_MAX_AGE < self.now():
+                return False
+        elif stamp <= last:
+            return False  # a replay, or older than what this stream has sent
+        self.streams[stream] = stamp
+        return True
 
 
 @dataclass
@@ -71,8 +114,9 @@ class Link:
     remotes: list[Address]
     sysid: int
     compid: int = 1
-    signing_key: bytes | None = None
+    signing_key: bytes | None = None  # a Signing of its own is made from it; Endpoint shares one per key
     link_id: int = 0
+    signing: Signing | None = None
     stats: LinkStats = field(default_factory=LinkStats)
     peers: dict[Address, float] = field(default_factory=dict)  # address -> last datagram (monotonic)
     gcs_heartbeat: float | None = None  # monotonic time of the last GCS heartbeat on this link
@@ -88,13 +132,21 @@ class Link:
         self.sock.setblocking(False)
         self.mav = MAVLink(None, self.sysid, self.compid)
         self.mav.robust_parsing = True
-        if self.signing_key is not None:
-            s = self.mav.signing
-            s.secret_key = self.signing_key
-            s.sign_outgoing = True
-            s.link_id = self.link_id
-            s.timestamp = int((time.time() - SIGNING_EPOCH) * 1e5)
-            s.allow_unsigned_callback = self._allow_unsigned
+        if self.signing is None and self.signing_key is not None:
+            self.signing = Signing(self.signing_key)
+        if self.signing is not None:
+            self.use_signing(self.signing)
+
+    def use_signing(self, signing: Signing) -> None:
+        """Sign with `signing`'s key and check incoming frames against its (shared) stream table."""
+        self.signing = signing
+        s = self.mav.signing
+        s.secret_key = signing.key
+        s.sign_outgoing = True
+        s.link_id = self.link_id
+        s.timestamp = signing.next_timestamp()
+        s.allow_unsigned_callback = self._allow_unsigned
+        self.mav.check_signature = signing.check  # type: ignore[method-assign]
 
     def _allow_unsigned(self, _mav, msg_id: int) -> bool:
         if msg_id in UNSIGNED_ALLOWED:
@@ -155,6 +207,8 @@ class Link:
 
     def send(self, msg: MAVLinkMessage, to: Address | None = None) -> None:
         """Send to one address, or to every remote and peer; never blocks, never raises."""
+        if self.signing is not None:
+            self.mav.signing.timestamp = self.signing.next_timestamp()
         try:
             buf = msg.pack(self.mav)
         except Exception:

@@ -45,6 +45,10 @@ class Endpoint:
     ):
         self.flight = flight
         self.links = links
+        shared = {}
+        for link in links:  # one stream table and one outgoing timestamp per key, for every link
+            if link.signing is not None:
+                link.use_signing(shared.setdefault(link.signing.key, link.signing))
         self.sysid = sysid
         self.handler_errors = 0
         self.ignored = 0
@@ -132,7 +136,9 @@ class Endpoint:
         return handler
 
     def _on_heartbeat(self, msg: MAVLinkMessage, link: Link) -> None:
-        if msg.type == mav.MAV_TYPE_GCS:
+        # on a signed vehicle only a correctly signed heartbeat is a ground station (Signing refuses
+        # unsigned ones anyway; this keeps it so if UNSIGNED_ALLOWED ever grows)
+        if msg.type == mav.MAV_TYPE_GCS and (link.signing is None or getattr(msg, "_signed", False)):
             self.heartbeat.on_gcs_heartbeat(link)
 
     # ---- events and STATUSTEXT ---------------------------------------------------------------
