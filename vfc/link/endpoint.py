@@ -26,6 +26,7 @@ from .mission import MissionService
 from .offboard import OffboardService
 from .params import ParamService
 from .telemetry import Telemetry
+from .timesync import TimesyncService
 
 SERVICE_HZ = 250.0
 MAX_DATAGRAMS_PER_TICK = 64  # per link; the kernel buffer holds the rest, or drops them under a flood
@@ -60,6 +61,7 @@ class Endpoint:
         self.commands = CommandService(self)
         self.params = ParamService(self, params_file)
         self.offboard = OffboardService(self)
+        self.timesync = TimesyncService(self)
         m, c, p = self.mission, self.commands, self.params
         self.dispatch: dict[int, Callable[[MAVLinkMessage, Link], None]] = {
             mav.MAVLINK_MSG_ID_HEARTBEAT: self._on_heartbeat,
@@ -83,6 +85,8 @@ class Endpoint:
                 msg
             ),
             mav.MAVLINK_MSG_ID_MANUAL_CONTROL: lambda msg, lk: self.offboard.on_manual_control(msg),
+            mav.MAVLINK_MSG_ID_TIMESYNC: self.timesync.on_timesync,
+            mav.MAVLINK_MSG_ID_PING: self.timesync.on_ping,
         }
         flight.add_task("mavlink", service_hz, self.service)
 
