@@ -84,3 +84,45 @@ MSG_ID_PROTOCOL_VERSION = ProtocolVersionMessage.id
 mav.mavlink_map.setdefault(
     MSG_ID_PROTOCOL_VERSION, ProtocolVersionMessage
 )  # so pymavlink clients decode it too
+
+
+def _with_extensions(base: type, extra: list[tuple[str, str, str]]) -> type:
+    """`base` with MAVLink 2 extension fields appended (name, struct char, C type), every one defaulting
+    to 0. The wire layout and CRC-extra are common.xml's: extensions follow the base fields unsorted and
+    do not enter CRC-extra. Registered for decoding, so pymavlink clients in this process read them too."""
+    names = [n for n, _, _ in extra]
+    chars = "".join(c for _, c, _ in extra)
+
+    class Extended(base):  # type: ignore[misc, valid-type]
+        fieldnames = base.fieldnames + names
+        ordered_fieldnames = base.ordered_fieldnames + names
+        fieldtypes = base.fieldtypes + [t for _, _, t in extra]
+        native_format = bytearray(bytes(base.native_format) + chars.encode())
+        orders = base.orders + list(range(len(base.orders), len(base.orders) + len(extra)))
+        lengths = base.lengths + [1] * len(extra)
+        array_lengths = base.array_lengths + [0] * len(extra)
+        unpacker = struct.Struct(base.unpacker.format + chars)
+
+        def __init__(self, *args, **kwargs):
+            n = len(base.fieldnames)
+            base.__init__(self, *args[:n], **{k: v for k, v in kwargs.items() if k not in names})
+            self._fieldnames = self.fieldnames
+            for i, name in enumerate(names):
+                setattr(self, name, args[n + i] if len(args) > n + i else kwargs.get(name, 0))
+
+        def pack(self, mavobj, force_mavlink1: bool = False) -> bytes:
+            payload = self.unpacker.pack(*(getattr(self, f) for f in self.ordered_fieldnames))
+            return self._pack(mavobj, self.crc_extra, payload, force_mavlink1=force_mavlink1)
+
+    Extended.__name__ = Extended.__qualname__ = base.__name__
+    mav.mavlink_map[base.id] = Extended
+    return Extended
+
+
+# the plan's opaque ids (common.xml, 2023; pymavlink 2.4.50 lacks them): PX4 sends the plan's CRC32 here
+MissionAck = _with_extensions(mav.MAVLink_mission_ack_message, [("opaque_id", "I", "uint32_t")])
+MissionCount = _with_extensions(mav.MAVLink_mission_count_message, [("opaque_id", "I", "uint32_t")])
+MissionCurrent = _with_extensions(
+    mav.MAVLink_mission_current_message,
+    [("mission_id", "I", "uint32_t"), ("fence_id", "I", "uint32_t"), ("rally_points_id", "I", "uint32_t")],
+)

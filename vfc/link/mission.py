@@ -8,13 +8,23 @@ a failed or abandoned upload leaves it as it was. MISSION_ITEM_INT with QGC's no
 frame numbers carries 1e7-scaled lat/lon; legacy MISSION_ITEM carries degrees.
 Download: MISSION_REQUEST_LIST -> MISSION_COUNT -> MISSION_ITEM_INT per request,
 from a snapshot taken at the request so a concurrent upload cannot mix lists.
-One upload at a time; a new request from the same partner supersedes its old one.
+One upload at a time. As PX4's mavlink_mission.cpp: another partner's MISSION_COUNT
+mid-upload gets MAV_MISSION_ERROR; so does a second MISSION_COUNT from the partner
+once items have arrived ("busy", the upload goes on), while one before any item is
+a lost request and is answered with it again; an item outside any upload, or of
+another mission type, gets MAV_MISSION_ERROR (PX4 sends that ACK to its last
+partner; vfc to the item's sender); the partner's MISSION_ACK(OPERATION_CANCELLED)
+ends the upload at once. Opaque ids (MISSION_ACK, MISSION_COUNT, MISSION_CURRENT) are
+the plan's CRC32 as PX4 computes it (plan_crc32), 0 for an empty plan, so they
+change exactly when the stored plan does.
 """
 
 from __future__ import annotations
 
 import math
+import struct
 import time
+import zlib
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
@@ -24,7 +34,7 @@ from vfc.geofence import fence_from_items
 from vfc.modes import Mode
 
 from .connection import Link
-from .mavlink import MISSION_RESULT, UINT16_MAX, MAVLinkMessage, mav
+from .mavlink import MISSION_RESULT, UINT16_MAX, MAVLinkMessage, MissionAck, MissionCount, MissionCurrent, mav
 
 if TYPE_CHECKING:
     from .endpoint import Endpoint
@@ -79,6 +89,7 @@ class MissionService:
         self.upload: Upload | None = None
         self.finished: Finished | None = None
         self.snapshots: dict[tuple[Partner, int], list[MissionItem]] = {}
+        self._ids: dict[int, tuple[list[MissionItem], int, int]] = {}  # type -> (list, its length, crc)
 
     def stored(self, mission_type: int) -> list[MissionItem]:
         if mission_type == mav.MAV_MISSION_TYPE_FENCE:
@@ -87,9 +98,18 @@ class MissionService:
             return self.rally
         return self.nav.mission
 
+    def opaque_id(self, mission_type: int) -> int:
+        """The stored plan's CRC32 (cached while the stored list is the same object of the same length)."""
+        items = self.stored(mission_type)
+        cached = self._ids.get(mission_type)
+        if cached is None or cached[0] is not items or cached[1] != len(items):
+            cached = self._ids[mission_type] = (items, len(items), plan_crc32(items))
+        return cached[2]
+
     # ---- sending ----------------------------------------------------------------------
     def _ack(self, link: Link, partner: Partner, result: int, mission_type: int) -> None:
-        link.send(mav.MAVLink_mission_ack_message(partner[0], partner[1], result, mission_type))
+        opaque = self.opaque_id(mission_type) if result == mav.MAV_MISSION_ACCEPTED and mission_type in TYPE_NAMES else 0
+        link.send(MissionAck(partner[0], partner[1], result, mission_type, opaque))
 
     def _request(self, up: Upload) -> None:
         up.asked = time.monotonic()
@@ -113,8 +133,14 @@ class MissionService:
         else:
             state = mav.MISSION_STATE_NOT_STARTED
         mode = 1 if c.mode is Mode.MISSION else 2
-        return mav.MAVLink_mission_current_message(
-            nav.current if total else 0, total if total else UINT16_MAX, state, mode
+        return MissionCurrent(
+            nav.current if total else 0,
+            total if total else UINT16_MAX,
+            state,
+            mode,
+            self.opaque_id(mav.MAV_MISSION_TYPE_MISSION),
+            self.opaque_id(mav.MAV_MISSION_TYPE_FENCE),
+            self.opaque_id(mav.MAV_MISSION_TYPE_RALLY),
         )
 
     # ---- upload -----------------------------------------------------------------------
@@ -124,8 +150,12 @@ class MissionService:
             return self._ack(link, partner, mav.MAV_MISSION_UNSUPPORTED, mtype)
         up = self.upload
         if up is not None and up.partner != partner:
-            return self._ack(link, partner, mav.MAV_MISSION_DENIED, mtype)  # busy with another partner
-        if up is not None and up.mission_type == mtype and up.count == msg.count and not up.items:
+            self.ep.say("Mission upload refused: busy with another upload", mav.MAV_SEVERITY_WARNING)
+            return self._ack(link, partner, mav.MAV_MISSION_ERROR, mtype)  # PX4: MAV_MISSION_ERROR
+        if up is not None and up.items:
+            self.ep.say(f"Mission upload busy: already receiving item {len(up.items)}", mav.MAV_SEVERITY_WARNING)
+            return self._ack(link, partner, mav.MAV_MISSION_ERROR, mtype)  # the upload goes on, as PX4's
+        if up is not None and up.mission_type == mtype and up.count == msg.count:
             return self._request(up)  # a repeated MISSION_COUNT: our first request was lost
         self.upload = None
         self.snapshots.pop((partner, mtype), None)
@@ -150,7 +180,14 @@ class MissionService:
 
     def _on_item(self, msg: MAVLinkMessage, link: Link, partner: Partner, item: MissionItem) -> None:
         up = self.upload
-        if up is None or up.partner != partner or up.mission_type != msg.mission_type:
+        if up is not None and up.partner != partner:
+            self.ep.say("Mission item refused: another station is uploading", mav.MAV_SEVERITY_WARNING)
+            return  # PX4: "partner id mismatch", no ACK (the upload belongs to someone else)
+        if up is not None and up.mission_type != msg.mission_type:
+            self.ep.say(f"Mission item refused: type {msg.mission_type} during a {TYPE_NAMES[up.mission_type]} "
+                        "upload", mav.MAV_SEVERITY_WARNING)
+            return self._ack(link, partner, mav.MAV_MISSION_ERROR, msg.mission_type)
+        if up is None:
             f = self.finished
             if (
                 f is not None
@@ -159,8 +196,9 @@ class MissionService:
                 and msg.seq == f.count - 1
                 and time.monotonic() - f.when < DONE_MEMORY_S
             ):
-                self._ack(link, partner, f.result, f.mission_type)  # our final ACK was lost
-            return
+                return self._ack(link, partner, f.result, f.mission_type)  # our final ACK was lost
+            self.ep.say("Mission item ignored: no upload in progress", mav.MAV_SEVERITY_WARNING)
+            return self._ack(link, partner, mav.MAV_MISSION_ERROR, msg.mission_type)
         if msg.seq != len(up.items):
             return  # a duplicate or an item we did not ask for yet: the retry timer asks again
         up.items.append(item)
@@ -223,7 +261,7 @@ class MissionService:
         if self.upload is not None and self.upload.partner == partner:
             self.upload = None  # the partner has moved on
         items = self.snapshots[(partner, mtype)] = list(self.stored(mtype))
-        link.send(mav.MAVLink_mission_count_message(partner[0], partner[1], len(items), mtype))
+        link.send(MissionCount(partner[0], partner[1], len(items), mtype, self.opaque_id(mtype)))
 
     def on_request_int(self, msg: MAVLinkMessage, link: Link, partner: Partner) -> None:
         item = self._requested(msg, link, partner)
@@ -290,7 +328,16 @@ class MissionService:
         return int(item.mission_type == mav.MAV_MISSION_TYPE_MISSION and item.seq == self.nav.current)
 
     def on_ack(self, msg: MAVLinkMessage, link: Link, partner: Partner) -> None:
+        """The end of a download, or (OPERATION_CANCELLED from the uploading partner) of an upload."""
         self.snapshots.pop((partner, msg.mission_type), None)
+        up = self.upload
+        if (
+            up is not None
+            and up.partner == partner
+            and up.mission_type == msg.mission_type
+            and msg.type == mav.MAV_MISSION_OPERATION_CANCELLED
+        ):
+            self.upload = None  # mission.md "Canceling Operations"; the stored plan is unchanged
 
     # ---- the rest -----------------------------------------------------------------------
     def on_clear_all(self, msg: MAVLinkMessage, link: Link, partner: Partner) -> None:
@@ -316,6 +363,24 @@ class MissionService:
         msg = mav.MAVLink_mission_item_reached_message(seq)
         for lk in self.ep.links:
             lk.send(msg)
+
+
+def _crc32_part(data: bytes, crc: int) -> int:
+    """PX4's crc32part (NuttX): the reflected CRC-32 table walk without zlib's pre- and post-inversion."""
+    return zlib.crc32(data, crc ^ 0xFFFFFFFF) ^ 0xFFFFFFFF
+
+
+def plan_crc32(items: list[MissionItem]) -> int:
+    """The opaque id PX4 gives a plan: crc32_for_mission_item over the items as MISSION_ITEM_INT carries
+    them (packed frame u8, command u16, autocontinue u8, param1-4 f32, then x and y as their int32 bytes
+    and z as f32, since PX4 reads the INT message through the float struct), chained from 0."""
+    crc = 0
+    for it in items:
+        x, y = _int_xy(it)
+        data = struct.pack("<BHB4fiif", it.frame, it.command, it.autocontinue, it.param1, it.param2,
+                           it.param3, it.param4, x, y, it.z)
+        crc = _crc32_part(data, crc)
+    return crc
 
 
 def _int_xy(item: MissionItem) -> tuple[int, int]:
