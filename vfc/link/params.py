@@ -3,8 +3,11 @@
 PARAM_REQUEST_LIST streams every parameter, paced on wall time so a ground
 station's socket buffer never overflows; PARAM_REQUEST_READ works by index and by
 name; PARAM_SET is range-checked by the registry and always echoed with PARAM_VALUE
-on every link (the old value, and a STATUSTEXT, when refused). With a parameter
-file, every accepted PARAM_SET is saved at once.
+on every link (the old value, and a STATUSTEXT, when refused). A PARAM_SET whose
+param_type is not the parameter's is refused (PX4's mavlink_parameters.cpp: "param
+types mismatch", nothing written): decoding a REAL32's bits as INT32 would store
+garbage, and converting silently would hide a client bug. With a parameter file,
+every accepted PARAM_SET is saved at once.
 """
 
 from __future__ import annotations
@@ -65,15 +68,20 @@ class ParamService:
             self.ep.say(f"Parameter {name!r} does not exist", mav.MAV_SEVERITY_WARNING)
             return
         d = reg.definition(name)
-        value = decode_param_value(
-            msg.param_value, d.type
-        )  # NaN/inf REAL32 values are refused by the registry
-        try:
-            if reg.get(name) != value:
-                reg.set(name, value)
-                self._save()
-        except ParamError as exc:
-            self.ep.say(str(exc), mav.MAV_SEVERITY_WARNING)
+        if msg.param_type != mav_param_type(d.type):
+            self.ep.say(
+                f"Parameter {name}: type {msg.param_type} does not match its type {mav_param_type(d.type)} "
+                f"({d.type}), not set",
+                mav.MAV_SEVERITY_WARNING,
+            )
+        else:
+            value = decode_param_value(msg.param_value, d.type)  # NaN/inf REAL32 values: the registry refuses
+            try:
+                if reg.get(name) != value:
+                    reg.set(name, value)
+                    self._save()
+            except ParamError as exc:
+                self.ep.say(str(exc), mav.MAV_SEVERITY_WARNING)
         msg_out = self.value_message(reg.index(name))
         for lk in self.ep.links:
             lk.send(msg_out)
