@@ -179,7 +179,7 @@ def test_manual_control_and_offboard():
 
         # Offboard: refused without a set-point stream, with a reason
         since = gcs.mark()
-        assert set_mode(gcs, sysid, 6, 0) in (mav.MAV_RESULT_TEMPORARILY_REJECTED, mav.MAV_RESULT_DENIED)
+        assert set_mode(gcs, sysid, 6, 0) == mav.MAV_RESULT_FAILED  # waiting alone cannot fix it
         gcs.wait("STATUSTEXT", lambda m: "offboard" in m.text.lower(), 2, since, sysid)
         assert mode(gcs, sysid) == POSCTL
 

@@ -28,6 +28,14 @@ LEVEL_TILT_MAX = math.radians(20.0)  # pre-arm "attitude level" check
 class Reply:
     ok: bool
     reason: str = ""
+    # why a refusal happened, for the MAV_RESULT: "retry" waiting can fix it (TEMPORARILY_REJECTED),
+    # "denied" the request's parameters are bad (DENIED), "failed" the state must change first (FAILED)
+    kind: str = "failed"
+
+
+NO_STATE = Reply(False, "no vehicle state yet", "retry")
+# pre-arm failures that waiting alone can clear (the vehicle settles, lands, levels); the rest need action
+WAIT_FIXABLE = ("no vehicle state yet", "Arming denied: vehicle not landed", "Arming denied: vehicle not level")
 
 
 class Commander:
@@ -109,7 +117,7 @@ class Commander:
         failure = "" if force else self.prearm_failure()
         if failure:
             self.say(self._now(), failure, SEV_CRITICAL)
-            return Reply(False, failure)
+            return Reply(False, failure, "retry" if failure.startswith(WAIT_FIXABLE) else "failed")
         self.armed = True
         self.armed_since = self._now()
         self.took_off = False
@@ -138,7 +146,7 @@ class Commander:
     def set_mode(self, mode: Mode, reason: str = "") -> Reply:
         est = self.est
         if est is None:
-            return Reply(False, "no vehicle state yet")
+            return NO_STATE
         if self.failsafe and self.battery_level >= 3 and mode is not Mode.LAND and not self.landed:
             return Reply(False, "Mode change denied: emergency battery failsafe, landing")
         if mode is Mode.MISSION and not self.mission_valid:
@@ -182,10 +190,10 @@ class Commander:
     def takeoff(self, altitude: float | None = None) -> Reply:
         est = self.est
         if est is None:
-            return Reply(False, "no vehicle state yet")
+            return NO_STATE
         alt = self.params.get("MIS_TAKEOFF_ALT") if altitude is None or math.isnan(altitude) else altitude
         if alt <= 0:
-            return Reply(False, f"Takeoff denied: altitude {alt:g} m must be positive")
+            return Reply(False, f"Takeoff denied: altitude {alt:g} m must be positive", "denied")
         if not self.armed:
             reply = self.arm()
             if not reply.ok:
@@ -207,7 +215,7 @@ class Commander:
         if est is None or not self.armed or self.landed:
             return Reply(False, "Orbit denied: not flying")
         if not 0.1 <= abs(radius) <= 1000.0:
-            return Reply(False, f"Orbit denied: radius {radius:g} m is outside 0.1-1000 m")
+            return Reply(False, f"Orbit denied: radius {radius:g} m is outside 0.1-1000 m", "denied")
         self.mode = Mode.ORBIT
         self.nav.orbit(est, centre, radius, speed, down)
         return Reply(True)
@@ -215,18 +223,23 @@ class Commander:
     def set_home(self, north: float, east: float) -> Reply:
         """Move home (where Return lands) to a point north/east of the local origin (DO_SET_HOME)."""
         if not (math.isfinite(north) and math.isfinite(east)):
-            return Reply(False, "Set home denied: position is not finite")
+            return Reply(False, "Set home denied: position is not finite", "denied")
         limit = self.params.get("GF_MAX_HOR_DIST")
         if limit > 0 and math.hypot(north, east) > limit:
-            return Reply(False, f"Set home denied: {math.hypot(north, east):.0f} m out, beyond GF_MAX_HOR_DIST")
+            return Reply(False, f"Set home denied: {math.hypot(north, east):.0f} m out, beyond GF_MAX_HOR_DIST",
+                         "denied")
         self.nav.home_local = (north, east)
         self.say(self._now(), "Home position set", SEV_INFO)
         return Reply(True)
 
     def change_speed(self, kind: int, speed: float) -> Reply:
-        if not (math.isfinite(speed) and speed > 0):
-            return Reply(False, f"Speed change denied: {speed} m/s")
+        """DO_CHANGE_SPEED: a positive speed, or -2 for the default (common.xml), per speed type."""
+        if not (math.isfinite(speed) and (speed > 0 or speed == -2)):
+            return Reply(False, f"Speed change denied: {speed} m/s", "denied")
         s = self.nav.speeds
+        if speed == -2:
+            default = self.nav.default_speeds()
+            speed = {0: default.cruise, 1: default.cruise, 2: default.climb, 3: default.descent}.get(kind, 0.0)
         if kind in (0, 1):
             s.cruise = min(speed, self.params.get("MPC_XY_VEL_MAX"))
         elif kind == 2:
@@ -234,7 +247,7 @@ class Commander:
         elif kind == 3:
             s.descent = min(speed, self.params.get("MPC_Z_VEL_MAX_DN"))
         else:
-            return Reply(False, f"Speed change denied: speed type {kind}")
+            return Reply(False, f"Speed change denied: speed type {kind}", "denied")
         return Reply(True)
 
     def manual_control(self, x: float, y: float, z: float, r: float) -> None:

@@ -1,9 +1,17 @@
 """The command protocol: COMMAND_LONG / COMMAND_INT (and the SET_MODE message) onto the commander.
 
 Every command addressed to us gets a COMMAND_ACK from compid 1 in the same service
-tick: ACCEPTED, TEMPORARILY_REJECTED / DENIED with a STATUSTEXT saying why, or
-UNSUPPORTED for anything vfc does not implement (QGC stalls ~9 s on every silent
-REQUEST_MESSAGE). Every command completes within the tick, so IN_PROGRESS is never
+tick: ACCEPTED, or a refusal with a STATUSTEXT saying why, coded as MAV_RESULT
+defines it: TEMPORARILY_REJECTED only where waiting alone can fix it (no vehicle
+state yet, not level yet), DENIED for bad parameters (retrying the same command
+cannot work), FAILED where the vehicle's state must change first (no mission, not
+flying, no offboard stream), COMMAND_UNSUPPORTED_MAV_FRAME for a positional
+COMMAND_INT in a frame vfc does not fly, UNSUPPORTED for anything vfc does not
+implement (QGC stalls ~9 s on every silent REQUEST_MESSAGE). Commands broadcast to
+target_system 0 are refused with FAILED except the capability and protocol-version
+requests, as PX4's evaluate_target_ok: a broadcast ARM or SET_HOME from any station
+on the network must not act on this vehicle (the MAVLink routing rules would let
+it). Commands for another system are ignored, as for any other message. Every command completes within the tick, so IN_PROGRESS is never
 needed. A resend (same sender, command and parameters, within RESEND_WINDOW_S wall
 seconds, vehicle state unchanged since) of an accepted command is answered with the
 first answer and not executed again, so a lossy link cannot, say, restart a mission; a
@@ -81,8 +89,13 @@ class Command:
 Result = tuple[int, str]  # MAV_RESULT, reason for a STATUSTEXT when refused
 
 
-def _result(reply: Reply, refused: int = TEMPORARILY_REJECTED) -> Result:
-    return (ACCEPTED, "") if reply.ok else (refused, reply.reason)
+REFUSED = {"retry": TEMPORARILY_REJECTED, "denied": DENIED, "failed": FAILED}
+BROADCAST_OK = {mav.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, mav.MAV_CMD_REQUEST_PROTOCOL_VERSION}
+NAN_AS_INT = 0x7FF80000  # a float NaN's upper bits sent as an int: PX4 refuses x = y = this with DENIED
+
+
+def _result(reply: Reply) -> Result:
+    return (ACCEPTED, "") if reply.ok else (REFUSED.get(reply.kind, FAILED), reply.reason)
 
 
 class CommandService:
@@ -122,14 +135,25 @@ class CommandService:
     # ---- messages -----------------------------------------------------------------------
     def on_command_long(self, msg: MAVLinkMessage, link: Link) -> None:
         params = (msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6, msg.param7)
-        self._handle(Command(msg.command, params, mav.MAV_FRAME_GLOBAL, _sender(msg)), link)
+        cmd = Command(msg.command, params, mav.MAV_FRAME_GLOBAL, _sender(msg))
+        if _near_int32_max(msg.param5) and _near_int32_max(msg.param6):  # COMMAND_INT's "unset" in a float
+            return self._refuse(cmd, link, DENIED, f"Command {msg.command}: param5/param6 are INT32_MAX")
+        self._handle(cmd, link, msg.target_system)
 
     def on_command_int(self, msg: MAVLinkMessage, link: Link) -> None:
         # INT32_MAX alone means "unset" (command.md, PX4): x = y = 0 is the point at 0 N 0 E
         lat = math.nan if msg.x == INT32_MAX else msg.x * 1e-7
         lon = math.nan if msg.y == INT32_MAX else msg.y * 1e-7
         params = (msg.param1, msg.param2, msg.param3, msg.param4, lat, lon, msg.z)
-        self._handle(Command(msg.command, params, msg.frame, _sender(msg)), link)
+        cmd = Command(msg.command, params, msg.frame, _sender(msg))
+        if msg.x == NAN_AS_INT and msg.y == NAN_AS_INT:
+            return self._refuse(cmd, link, DENIED, f"Command {msg.command}: x/y are a NaN sent as an integer")
+        self._handle(cmd, link, msg.target_system)
+
+    def _refuse(self, cmd: Command, link: Link, result: int, reason: str = "") -> None:
+        if reason:
+            self.ep.say(reason, mav.MAV_SEVERITY_WARNING)
+        link.send(mav.MAVLink_command_ack_message(cmd.command, result, 0, 0, cmd.sender[0], cmd.sender[1]))
 
     def on_set_mode(self, msg: MAVLinkMessage, link: Link) -> None:
         """SET_MODE (QGC's way for PX4): no ACK is expected; the next HEARTBEAT shows the mode."""
@@ -139,7 +163,9 @@ class CommandService:
         if result != ACCEPTED:
             self.ep.say(reason, mav.MAV_SEVERITY_WARNING)
 
-    def _handle(self, cmd: Command, link: Link) -> None:
+    def _handle(self, cmd: Command, link: Link, target_system: int) -> None:
+        if target_system == 0 and cmd.command not in BROADCAST_OK:
+            return self._refuse(cmd, link, FAILED)  # PX4: FAILED, no text (a broadcast is not for us alone)
         key = (*cmd.sender, cmd.command)
         digest = struct.pack("<7d", *cmd.params) + bytes([cmd.frame & 0xFF])
         now = time.monotonic()
@@ -184,7 +210,7 @@ class CommandService:
         # set-points are stamped with the link's wall clock (offboard.py), which the commander's own
         # check in set_mode compares with simulated time; judge the stream on the wall clock here
         if mode is Mode.OFFBOARD and not self.commander._offboard_alive(time.monotonic()):
-            return TEMPORARILY_REJECTED, "Mode change denied: no offboard set-points (stream them first)"
+            return FAILED, "Mode change denied: no offboard set-points (stream them first)"
         return _result(self.commander.set_mode(mode))
 
     def _px4_mode(self, main: int, sub: int) -> Result:
@@ -210,11 +236,21 @@ class CommandService:
         return _result(self.commander.set_mode(Mode.MISSION))
 
     def set_mission_current(self, c: Command, link: Link) -> Result:
-        seq = c.p(1)
+        """param1 the item (-1: keep the current one), param2 1 = reset (jump counters, a completed
+        mission back to paused/active); an item out of range, or no mission, is FAILED (common.xml)."""
+        seq, reset = c.p(1), c.p(2)
         nav = self.flight.ap.nav
-        if not (math.isfinite(seq) and 0 <= seq < len(nav.mission)):
-            return DENIED, f"Set current denied: no mission item {seq}"
-        nav.set_current(int(seq), self.commander.est)
+        if reset not in (0, 1):
+            return DENIED, f"Set current denied: reset flag {reset} is neither 0 nor 1"
+        if not (math.isfinite(seq) and (seq == -1 or 0 <= seq < len(nav.mission))) or not nav.mission:
+            return FAILED, f"Set current failed: no mission item {seq:g}"
+        if reset == 1:
+            nav.jump_done = {}
+            nav.mission_finished = False
+        if seq == -1:
+            self.ep.telemetry.send_now(mav.MAVLINK_MSG_ID_MISSION_CURRENT)
+        else:
+            nav.set_current(int(seq), self.commander.est)
         return ACCEPTED, ""
 
     # ---- arming and flying ----------------------------------------------------------------
@@ -223,7 +259,7 @@ class CommandService:
         if c.p(1) == 1:
             return _result(self.commander.arm(force))
         if c.p(1) == 0:
-            return _result(self.commander.disarm(force), DENIED)
+            return _result(self.commander.disarm(force))
         return DENIED, f"Arming: param1 {c.p(1)} is neither 0 nor 1"
 
     def takeoff(self, c: Command, link: Link) -> Result:
@@ -248,7 +284,7 @@ class CommandService:
 
     def reposition(self, c: Command, link: Link) -> Result:
         if self.commander.est is None:
-            return TEMPORARILY_REJECTED, "Reposition denied: no vehicle state yet"
+            return TEMPORARILY_REJECTED, "Reposition denied: no vehicle state yet"  # it comes within a tick
         if (
             not all(math.isfinite(v) or math.isnan(v) for v in c.params)
             or abs(c.p(5)) > 90
@@ -259,7 +295,7 @@ class CommandService:
             return (
                 _result(self.commander.set_mode(Mode.HOLD))
                 if not self.commander.landed
-                else (TEMPORARILY_REJECTED, "Reposition denied: not flying")
+                else (FAILED, "Reposition denied: not flying")
             )
         if c.p(1) > 0:
             self.commander.change_speed(1, c.p(1))
@@ -271,7 +307,7 @@ class CommandService:
             return ACCEPTED, ""
         if not math.isfinite(c.p(1)):
             return DENIED, "Speed change denied: bad speed type"
-        return _result(self.commander.change_speed(int(c.p(1)), c.p(2)), DENIED)
+        return _result(self.commander.change_speed(int(c.p(1)), c.p(2)))  # -2: back to the default
 
     def orbit(self, c: Command, link: Link) -> Result:
         if self.commander.est is None:
@@ -290,7 +326,7 @@ class CommandService:
             return DENIED, "Set home denied: bad position"
         else:
             n, e, _ = global_to_local(self.flight.home, c.p(5), c.p(6), 0.0)
-        result = _result(self.commander.set_home(n, e), DENIED)
+        result = _result(self.commander.set_home(n, e))
         if result[0] == ACCEPTED:
             self.ep.telemetry.send_now(mav.MAVLINK_MSG_ID_HOME_POSITION)
         return result
@@ -308,6 +344,8 @@ class CommandService:
         msg_id, interval = c.p(1), c.p(2)
         if not (math.isfinite(msg_id) and math.isfinite(interval)) or interval < -1:
             return DENIED, ""
+        if int(msg_id) == mav.MAVLINK_MSG_ID_HEARTBEAT:  # PX4's set_message_interval refuses it: FAILED
+            return FAILED, "HEARTBEAT's rate is fixed (1 Hz), it cannot be changed"
         return (
             (ACCEPTED, "")
             if self.ep.telemetry.set_interval(link, int(msg_id), interval)
@@ -324,6 +362,10 @@ class CommandService:
             return UNSUPPORTED, ""
         self.ep.telemetry.send_now(msg_id, link)  # before the ACK is fine: QGC and MAVSDK accept either order
         return ACCEPTED, ""
+
+
+def _near_int32_max(v: float) -> bool:
+    return math.isfinite(v) and abs(v - INT32_MAX) <= 256  # float32 spacing there is 256
 
 
 def _sender(msg: MAVLinkMessage) -> tuple[int, int]:
