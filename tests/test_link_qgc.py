@@ -66,7 +66,7 @@ def test_autopilot_version_protocol_version_and_unsupported_requests(link):
     assert av.flight_sw_version >> 8 >= (1 << 16) | (4 << 8) | 1 and av.uid != 0
     pv = _request(gcs, 300, "PROTOCOL_VERSION")
     assert (pv.version, pv.min_version, pv.max_version) == (200, 100, 200)
-    for msg_id in (435, 397, 395):  # AVAILABLE_MODES, COMPONENT_METADATA, COMPONENT_INFORMATION
+    for msg_id in (397, 395):  # COMPONENT_METADATA, COMPONENT_INFORMATION (AVAILABLE_MODES: issue 13)
         ack, latency = gcs.command(SYS, mav.MAV_CMD_REQUEST_MESSAGE, msg_id, 1)
         assert ack.result == mav.MAV_RESULT_UNSUPPORTED and latency < ACK_LATENCY_MAX
     ack, _ = gcs.command(SYS, 31000)  # an unknown command: UNSUPPORTED, never silence

@@ -123,6 +123,11 @@ class CommandService:
                 mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION, lk
             ),
             mav.MAV_CMD_REQUEST_PROTOCOL_VERSION: lambda c, lk: self._request(MSG_ID_PROTOCOL_VERSION, lk),
+            mav.MAV_CMD_REQUEST_FLIGHT_INFORMATION: lambda c, lk: self._request(
+                mav.MAVLINK_MSG_ID_FLIGHT_INFORMATION, lk
+            ),
+            mav.MAV_CMD_GET_HOME_POSITION: lambda c, lk: self._request(mav.MAVLINK_MSG_ID_HOME_POSITION, lk),
+            mav.MAV_CMD_GET_MESSAGE_INTERVAL: self.get_message_interval,
         }
         self.idempotent = {
             mav.MAV_CMD_REQUEST_MESSAGE,
@@ -130,6 +135,9 @@ class CommandService:
             mav.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES,
             mav.MAV_CMD_REQUEST_PROTOCOL_VERSION,
             mav.MAV_CMD_RUN_PREARM_CHECKS,
+            mav.MAV_CMD_REQUEST_FLIGHT_INFORMATION,
+            mav.MAV_CMD_GET_HOME_POSITION,
+            mav.MAV_CMD_GET_MESSAGE_INTERVAL,
         }
 
     # ---- messages -----------------------------------------------------------------------
@@ -352,10 +360,26 @@ class CommandService:
             else (UNSUPPORTED, "")
         )
 
+    def get_message_interval(self, c: Command, link: Link) -> Result:
+        """MAV_CMD_GET_MESSAGE_INTERVAL: MESSAGE_INTERVAL for param1 on this link (PX4 always ACKs it)."""
+        if not math.isfinite(c.p(1)):
+            return DENIED, ""
+        link.send(self.ep.telemetry.message_interval(int(c.p(1)), link))
+        return ACCEPTED, ""
+
     def request_message(self, c: Command, link: Link) -> Result:
         if not math.isfinite(c.p(1)):
             return DENIED, ""
-        return self._request(int(c.p(1)), link)
+        msg_id = int(c.p(1))
+        answer = self.ep.telemetry.requested.get(msg_id)
+        if answer is not None:  # param2 picks what: a mode index, a message id
+            if not math.isfinite(c.p(2)):
+                return DENIED, ""
+            msgs = answer(int(c.p(2)), link)
+            for m in msgs:
+                link.send(m)
+            return (ACCEPTED, "") if msgs else (DENIED, "")
+        return self._request(msg_id, link)
 
     def _request(self, msg_id: int, link: Link) -> Result:
         if msg_id not in self.ep.telemetry.producers:

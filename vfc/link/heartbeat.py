@@ -13,7 +13,24 @@ from __future__ import annotations
 import time
 from typing import TYPE_CHECKING
 
-from .mavlink import MAVLinkMessage, ProtocolVersionMessage, mav
+from vfc.modes import Mode
+
+from .mavlink import (
+    MODE_PROPERTY_NOT_USER_SELECTABLE,
+    STANDARD_ALTITUDE_HOLD,
+    STANDARD_LAND,
+    STANDARD_MISSION,
+    STANDARD_NON_STANDARD,
+    STANDARD_ORBIT,
+    STANDARD_POSITION_HOLD,
+    STANDARD_SAFE_RECOVERY,
+    STANDARD_TAKEOFF,
+    AvailableModes,
+    CurrentMode,
+    MAVLinkMessage,
+    ProtocolVersionMessage,
+    mav,
+)
 
 if TYPE_CHECKING:
     from .endpoint import Endpoint
@@ -36,6 +53,35 @@ FLIGHT_SW_VERSION = (
 UID_BASE = 0x5646_4300_0000_0000  # "VFC\0" + instance + 1
 WALL_HEARTBEAT_S = 1.0
 
+_MANUAL = mav.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED | mav.MAV_MODE_FLAG_STABILIZE_ENABLED
+_AUTO = mav.MAV_MODE_FLAG_AUTO_ENABLED | mav.MAV_MODE_FLAG_GUIDED_ENABLED | mav.MAV_MODE_FLAG_STABILIZE_ENABLED
+# HEARTBEAT base_mode per mode, as PX4's get_mavlink_navigation_mode sets it (CUSTOM_MODE_ENABLED always)
+BASE_MODE = {
+    Mode.ALTITUDE: _MANUAL,
+    Mode.POSITION: _MANUAL | mav.MAV_MODE_FLAG_GUIDED_ENABLED,
+    Mode.ORBIT: _MANUAL | mav.MAV_MODE_FLAG_GUIDED_ENABLED,
+    Mode.HOLD: _AUTO,
+    Mode.MISSION: _AUTO,
+    Mode.TAKEOFF: _AUTO,
+    Mode.LAND: _AUTO,
+    Mode.RETURN: _AUTO,
+    Mode.OFFBOARD: _AUTO,
+}
+# MAV_STANDARD_MODE per mode, as PX4's standard_modes.hpp maps navigation states; Hold and Offboard have none
+STANDARD_MODE = {
+    Mode.ALTITUDE: STANDARD_ALTITUDE_HOLD,
+    Mode.POSITION: STANDARD_POSITION_HOLD,
+    Mode.ORBIT: STANDARD_ORBIT,
+    Mode.HOLD: STANDARD_NON_STANDARD,
+    Mode.MISSION: STANDARD_MISSION,
+    Mode.TAKEOFF: STANDARD_TAKEOFF,
+    Mode.LAND: STANDARD_LAND,
+    Mode.RETURN: STANDARD_SAFE_RECOVERY,
+    Mode.OFFBOARD: STANDARD_NON_STANDARD,
+}
+# Orbit is entered with DO_ORBIT's parameters, not picked from a mode list (PX4 marks it the same way)
+MODE_PROPERTIES = {Mode.ORBIT: MODE_PROPERTY_NOT_USER_SELECTABLE}
+
 
 class Heartbeat:
     def __init__(self, ep: "Endpoint", instance: int):
@@ -50,12 +96,7 @@ class Heartbeat:
     # ---- messages ---------------------------------------------------------------------
     def message(self) -> MAVLinkMessage:
         c = self.ep.flight.ap.commander
-        base = (
-            mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
-            | mav.MAV_MODE_FLAG_STABILIZE_ENABLED
-            | mav.MAV_MODE_FLAG_GUIDED_ENABLED
-            | mav.MAV_MODE_FLAG_AUTO_ENABLED
-        )
+        base = mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | BASE_MODE.get(c.mode, _AUTO)
         if c.armed:
             base |= mav.MAV_MODE_FLAG_SAFETY_ARMED
         if c.crashed:
@@ -85,6 +126,27 @@ class Heartbeat:
             uid2,
         )
 
+    def current_mode(self) -> MAVLinkMessage:
+        """CURRENT_MODE: vfc has no failsafe mode of its own, so the intended mode is the flown one."""
+        mode = self.ep.flight.ap.commander.mode
+        return CurrentMode(mode.custom_mode, mode.custom_mode, STANDARD_MODE.get(mode, STANDARD_NON_STANDARD))
+
+    def available_modes(self, index: int = 0) -> list[MAVLinkMessage]:
+        """AVAILABLE_MODES: all modes for index 0, else the one at 1-based `index` (none if out of range)."""
+        modes = list(Mode)
+        picked = range(1, len(modes) + 1) if index == 0 else [index] if 1 <= index <= len(modes) else []
+        return [
+            AvailableModes(
+                modes[i - 1].custom_mode,
+                MODE_PROPERTIES.get(modes[i - 1], 0),
+                len(modes),
+                i,
+                STANDARD_MODE.get(modes[i - 1], STANDARD_NON_STANDARD),
+                modes[i - 1].label,
+            )
+            for i in picked
+        ]
+
     def protocol_version(self) -> MAVLinkMessage:
         return ProtocolVersionMessage(200, 100, 200, [0] * 8, [0] * 8)
 
@@ -99,11 +161,14 @@ class Heartbeat:
             or sim_t - self._last_sim >= 1.0 - 1e-9
             or wall - self._last_wall >= WALL_HEARTBEAT_S
         ):
+            mode_changed = self._shown is not None and shown[0] != self._shown[0]
             self._shown = shown
             self._last_sim, self._last_wall = sim_t, wall
             msg = self.message()
             for link in self.ep.links:
                 link.send(msg)
+            if mode_changed:  # PX4 sends CURRENT_MODE on every mode change
+                self.ep.telemetry.send_now(CurrentMode.id)
         self._watch_gcs(wall)
 
     def on_gcs_heartbeat(self, link) -> None:

@@ -126,3 +126,66 @@ MissionCurrent = _with_extensions(
     mav.MAVLink_mission_current_message,
     [("mission_id", "I", "uint32_t"), ("fence_id", "I", "uint32_t"), ("rally_points_id", "I", "uint32_t")],
 )
+
+
+def _define(msg_id: int, name: str, crc_extra: int, fields: list[tuple[str, str, str, int]]) -> type:
+    """A common.xml message pymavlink 2.4.50 lacks: fields (name, C type, struct code, array length) in
+    wire order (largest type first, as mavgen sorts them); registered for decoding like the built-ins."""
+    names = [f[0] for f in fields]
+
+    class Message(mav.MAVLink_message):
+        id = msg_id
+        msgname = name
+        fieldnames = names
+        ordered_fieldnames = names
+        fieldtypes = [f[1] for f in fields]
+        fielddisplays_by_name: dict[str, str] = {}
+        fieldenums_by_name: dict[str, str] = {}
+        fieldunits_by_name: dict[str, str] = {}
+        native_format = bytearray("<" + "".join(f[2] if f[3] == 0 else "c" for f in fields), "ascii")
+        orders = list(range(len(fields)))
+        lengths = [1] * len(fields)
+        array_lengths = [f[3] for f in fields]
+        unpacker = struct.Struct("<" + "".join(f[2] for f in fields))
+        instance_field = None
+        instance_offset = -1
+
+        def __init__(self, *args):
+            mav.MAVLink_message.__init__(self, msg_id, name)
+            self._fieldnames = names
+            self._instance_field = None
+            self._instance_offset = -1
+            for n, v in zip(names, args):
+                setattr(self, n, v)
+
+        def pack(self, mavobj, force_mavlink1: bool = False) -> bytes:
+            values = [getattr(self, n) for n in names]
+            values = [v.encode() if isinstance(v, str) else v for v in values]
+            return self._pack(mavobj, crc_extra, self.unpacker.pack(*values), force_mavlink1=force_mavlink1)
+
+    Message.crc_extra = crc_extra
+    Message.__name__ = Message.__qualname__ = f"MAVLink_{name.lower()}_message"
+    mav.mavlink_map.setdefault(msg_id, Message)
+    return Message
+
+
+# PX4 >= 1.15 standard modes (common.xml 2023): the list of modes, and the one flown now
+AvailableModes = _define(435, "AVAILABLE_MODES", 134, [
+    ("custom_mode", "uint32_t", "I", 0),
+    ("properties", "uint32_t", "I", 0),
+    ("number_modes", "uint8_t", "B", 0),
+    ("mode_index", "uint8_t", "B", 0),
+    ("standard_mode", "uint8_t", "B", 0),
+    ("mode_name", "char", "35s", 35),
+])
+CurrentMode = _define(436, "CURRENT_MODE", 193, [
+    ("custom_mode", "uint32_t", "I", 0),
+    ("intended_custom_mode", "uint32_t", "I", 0),
+    ("standard_mode", "uint8_t", "B", 0),
+])
+MSG_ID_AVAILABLE_MODES = AvailableModes.id
+MSG_ID_CURRENT_MODE = CurrentMode.id
+# MAV_STANDARD_MODE and MAV_MODE_PROPERTY (pymavlink 2.4.50 lacks them)
+STANDARD_NON_STANDARD, STANDARD_POSITION_HOLD, STANDARD_ORBIT, STANDARD_ALTITUDE_HOLD = 0, 1, 2, 4
+STANDARD_SAFE_RECOVERY, STANDARD_MISSION, STANDARD_LAND, STANDARD_TAKEOFF = 5, 6, 7, 8
+MODE_PROPERTY_NOT_USER_SELECTABLE = 2

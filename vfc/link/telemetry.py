@@ -17,7 +17,15 @@ from sim.layout import S_ENERGY, S_POS, S_QUAT, S_RATE, S_ROTOR, S_VEL
 from vfc.modes import Mode
 
 from .connection import Link
-from .mavlink import INT16_MAX, MSG_ID_PROTOCOL_VERSION, UINT16_MAX, MAVLinkMessage, mav
+from .mavlink import (
+    INT16_MAX,
+    MSG_ID_AVAILABLE_MODES,
+    MSG_ID_CURRENT_MODE,
+    MSG_ID_PROTOCOL_VERSION,
+    UINT16_MAX,
+    MAVLinkMessage,
+    mav,
+)
 
 if TYPE_CHECKING:
     from .endpoint import Endpoint
@@ -37,6 +45,7 @@ DEFAULT_RATES_HZ: dict[int, float] = {
     mav.MAVLINK_MSG_ID_MISSION_CURRENT: 1.0,
     mav.MAVLINK_MSG_ID_BATTERY_STATUS: 0.5,
     mav.MAVLINK_MSG_ID_HOME_POSITION: 0.5,
+    mav.MAVLINK_MSG_ID_SYSTEM_TIME: 1.0,
 }
 
 # MAV_SYS_STATUS_SENSOR bits vfc reports present, enabled and (when they are) healthy
@@ -98,13 +107,29 @@ class Telemetry:
             MSG_ID_PROTOCOL_VERSION: ep.heartbeat.protocol_version,
             mav.MAVLINK_MSG_ID_HOME_POSITION: self.home_position,
             mav.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: self.extended_sys_state,
+            mav.MAVLINK_MSG_ID_FLIGHT_INFORMATION: self.flight_information,
+            mav.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN: self.gps_global_origin,
+            MSG_ID_CURRENT_MODE: ep.heartbeat.current_mode,
+        }
+        # answered on request only, with REQUEST_MESSAGE's param2 (an index or a message id)
+        self.requested: dict[int, Callable[[int, Link], list[MAVLinkMessage]]] = {
+            MSG_ID_AVAILABLE_MODES: lambda index, link: ep.heartbeat.available_modes(index),
+            mav.MAVLINK_MSG_ID_MESSAGE_INTERVAL: lambda msg_id, link: [self.message_interval(msg_id, link)],
         }
         self._cache: dict[int, MAVLinkMessage] = {}
+        self._landed_state: int | None = None
+        self._flight = FlightTimes()
         self._cpu = (time.process_time(), time.monotonic(), 0)
 
     # ---- scheduling -----------------------------------------------------------------
     def tick(self, now: float) -> None:
         self._cache.clear()
+        self._flight.update(self.flight.ap.commander, now)
+        state = self.landed_state()
+        if state != self._landed_state:  # PX4 sends EXTENDED_SYS_STATE on every change of it
+            if self._landed_state is not None:
+                self.send_now(mav.MAVLINK_MSG_ID_EXTENDED_SYS_STATE)
+            self._landed_state = state
         for s in self.streams.values():
             for mid, due in list(s.due.items()):
                 if now + 1e-9 >= due:
@@ -123,6 +148,17 @@ class Telemetry:
         msg = self.producers[msg_id]()
         for lk in [link] if link is not None else self.ep.links:
             lk.send(msg)
+
+    def message_interval(self, msg_id: int, link: Link) -> MAVLinkMessage:
+        """MESSAGE_INTERVAL for this link: the interval in us, -1 if off, 0 if vfc cannot send it."""
+        if msg_id == mav.MAVLINK_MSG_ID_HEARTBEAT:
+            us = 1_000_000
+        elif msg_id in self.producers:
+            iv = self.streams[id(link)].interval.get(msg_id)
+            us = int(round(iv * 1e6)) if iv else -1
+        else:
+            us = 0
+        return mav.MAVLink_message_interval_message(msg_id, us)
 
     def set_interval(self, link: Link, msg_id: int, interval_us: float) -> bool:
         """MAV_CMD_SET_MESSAGE_INTERVAL: -1 off, 0 default, else microseconds. False for unknown messages."""
@@ -367,12 +403,34 @@ class Telemetry:
             int(self.flight.t * 1e6),
         )
 
+    def flight_information(self) -> MAVLinkMessage:
+        f = self._flight
+        return mav.MAVLink_flight_information_message(
+            self.boot_ms, f.armed_utc_us, f.takeoff_utc_us, (self.ep.heartbeat.uid & 0xFFFFFFFF) << 32 | f.flights,
+            f.landed_boot_ms,
+        )
+
+    def gps_global_origin(self) -> MAVLinkMessage:
+        """The local frame's origin, which is the field's home point (vfc's estimator never moves it)."""
+        lat, lon, alt = self.flight.home
+        return mav.MAVLink_gps_global_origin_message(
+            int(round(lat * 1e7)), int(round(lon * 1e7)), int(round(alt * 1000)), int(self.flight.t * 1e6)
+        )
+
     def landed_state(self) -> int:
         ap = self.flight.ap
         c = ap.commander
+        nav = ap.nav
         if c.landed:
             return mav.MAV_LANDED_STATE_ON_GROUND
-        if c.mode is Mode.TAKEOFF and ap.nav.steps and ap.nav.steps[0].kind == "seg":
+        if c.mode is Mode.TAKEOFF and nav.steps and nav.steps[0].kind == "seg":
+            return mav.MAV_LANDED_STATE_TAKEOFF
+        if (  # PX4: TAKEOFF while the mission's current set-point is a take-off, as in Takeoff mode
+            c.mode is Mode.MISSION
+            and nav.running_mission
+            and 0 <= nav.current < len(nav.mission)
+            and nav.mission[nav.current].command == mav.MAV_CMD_NAV_TAKEOFF
+        ):
             return mav.MAV_LANDED_STATE_TAKEOFF
         if c.mode is Mode.LAND or ap.nav.is_landing:
             return mav.MAV_LANDED_STATE_LANDING
@@ -380,3 +438,27 @@ class Telemetry:
 
     def extended_sys_state(self) -> MAVLinkMessage:
         return mav.MAVLink_extended_sys_state_message(mav.MAV_VTOL_STATE_UNDEFINED, self.landed_state())
+
+
+class FlightTimes:
+    """Arming, take-off and landing times for FLIGHT_INFORMATION (UTC from the wall clock when seen)."""
+
+    def __init__(self) -> None:
+        self.armed_utc_us = 0
+        self.takeoff_utc_us = 0
+        self.landed_boot_ms = 0
+        self.flights = 0
+        self._armed = False
+        self._landed = True
+
+    def update(self, commander, sim_t: float) -> None:
+        if commander.armed and not self._armed:
+            self.armed_utc_us, self.takeoff_utc_us = int(time.time() * 1e6), 0
+            self.flights += 1
+        elif not commander.armed:
+            self.armed_utc_us = self.takeoff_utc_us = 0
+        if commander.armed and self._landed and not commander.landed:
+            self.takeoff_utc_us = int(time.time() * 1e6)
+        if commander.landed and not self._landed:
+            self.landed_boot_ms = int(sim_t * 1000) & 0xFFFFFFFF
+        self._armed, self._landed = commander.armed, commander.landed
