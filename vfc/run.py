@@ -209,6 +209,6 @@ def register(sub) -> None:
         "--signing-key",
         metavar="FILE",
         help="MAVLink 2 signing key (32 bytes, 64 hex digits or a passphrase): sign everything sent "
-        "and refuse unsigned messages other than HEARTBEAT",
+        "and refuse unsigned messages other than RADIO_STATUS",
     )
     p.set_defaults(func=_cmd)
