@@ -118,13 +118,13 @@ class Telemetry:
         }
         self._cache: dict[int, MAVLinkMessage] = {}
         self._landed_state: int | None = None
-        self._flight = FlightTimes()
+        self._times = FlightTimes()
         self._cpu = (time.process_time(), time.monotonic(), 0)
 
     # ---- scheduling -----------------------------------------------------------------
     def tick(self, now: float) -> None:
         self._cache.clear()
-        self._flight.update(self.flight.ap.commander, now)
+        self._times.update(self.flight.ap.commander, now)
         state = self.landed_state()
         if state != self._landed_state:  # PX4 sends EXTENDED_SYS_STATE on every change of it
             if self._landed_state is not None:
@@ -404,7 +404,7 @@ class Telemetry:
         )
 
     def flight_information(self) -> MAVLinkMessage:
-        f = self._flight
+        f = self._times
         return mav.MAVLink_flight_information_message(
             self.boot_ms, f.armed_utc_us, f.takeoff_utc_us, (self.ep.heartbeat.uid & 0xFFFFFFFF) << 32 | f.flights,
             f.landed_boot_ms,
