@@ -6,7 +6,8 @@
   REQUEST_AUTOPILOT_CAPABILITIES and REQUEST_PROTOCOL_VERSION, which are answered;
 * DO_SET_MISSION_CURRENT: no mission or an item out of range FAILED (common.xml), -1 keeps the item, reset
   flag 1 turns a completed mission back to paused, a reset flag other than 0/1 DENIED;
-* DO_CHANGE_SPEED: -1 (no change) and -2 (back to default) ACCEPTED, a bad speed type DENIED;
+* DO_CHANGE_SPEED: -1 (no change) and -2 (back to default) ACCEPTED, a bad speed type DENIED; in a mission
+  the next leg flies 1 m/s after (1, 1.0) and MPC_XY_CRUISE's pace again after (1, -2) (instance 131);
 * refusals waiting cannot fix are not TEMPORARILY_REJECTED: Mission mode without a mission and a reposition
   on the ground FAILED, a take-off altitude below home DENIED; PX4's INT32_MAX-in-COMMAND_LONG and
   NaN-as-int COMMAND_INT DENIED.
@@ -117,6 +118,49 @@ def test_mav_results_are_the_specs_and_px4s():
         assert result(gcs, s, R.MAV_CMD_DO_SET_MISSION_CURRENT, -1, 1) == R.MAV_RESULT_ACCEPTED
         m = mission_current(gcs, s)
         assert (m.seq, m.mission_state) == (seq, R.MISSION_STATE_PAUSED), (m.seq, m.mission_state)
+    finally:
+        vehicle.stop()
+        gcs.close()
+    assert vehicle.proc.returncode == 0 and "Traceback" not in vehicle.stderr
+
+
+def test_do_change_speed_is_flown_and_minus_2_restores_the_default():
+    """DO_CHANGE_SPEED during a mission: 1 m/s on the next leg, then -2: the leg after is back at
+    MPC_XY_CRUISE's pace (`vfc run --instance 131 --speed 8`)."""
+    gcs = Gcs()
+    vehicle = Vehicle(131, gcs.port, speed="8")
+    s = vehicle.sysid
+    try:
+        gcs.wait_vehicle(s)
+        assert result(gcs, s, R.MAV_CMD_SET_MESSAGE_INTERVAL, R.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 1e5) == 0
+        items = [item_int(0, 3, R.MAV_CMD_NAV_TAKEOFF, alt=2.0, sysid=s)]
+        for k in range(1, 4):
+            lat, lon = offset(8.0 * k, 0.0)
+            items.append(item_int(k, 3, R.MAV_CMD_NAV_WAYPOINT, lat=lat, lon=lon, alt=2.0, sysid=s))
+        items.append(item_int(4, 3, R.MAV_CMD_NAV_LAND, lat=lat, lon=lon, sysid=s))
+        assert upload(gcs, s, items) == R.MAV_MISSION_ACCEPTED
+        assert result(gcs, s, R.MAV_CMD_COMPONENT_ARM_DISARM, 1) == R.MAV_RESULT_ACCEPTED
+        assert result(gcs, s, R.MAV_CMD_MISSION_START, 0, 0) == R.MAV_RESULT_ACCEPTED
+        peak: dict[int, float] = {}
+        sent: set[int] = set()
+        current = 0
+        end = time.monotonic() + 40
+        while current < 4:
+            assert time.monotonic() < end, (current, peak)
+            gcs.pump(0.05)
+            mc = gcs.messages("MISSION_CURRENT", sysid=s)
+            current = mc[-1].seq if mc else 0
+            if current == 1 and 1 not in sent:
+                sent.add(1)
+                assert result(gcs, s, R.MAV_CMD_DO_CHANGE_SPEED, 1, 1.0, -1) == R.MAV_RESULT_ACCEPTED
+            if current == 2 and 2 not in sent:
+                sent.add(2)
+                assert result(gcs, s, R.MAV_CMD_DO_CHANGE_SPEED, 1, -2, -1) == R.MAV_RESULT_ACCEPTED
+            lp = gcs.messages("LOCAL_POSITION_NED", sysid=s)
+            if lp:
+                peak[current] = max(peak.get(current, 0.0), math.hypot(lp[-1].vx, lp[-1].vy))
+        assert peak[2] <= 1.05, peak  # the leg to item 2: 1 m/s
+        assert peak[3] >= 2.5, peak  # the leg to item 3: MPC_XY_CRUISE (5 m/s) again, ramps included
     finally:
         vehicle.stop()
         gcs.close()
