@@ -91,6 +91,14 @@ def test_system_time_requests_base_mode_and_mission_takeoff_state():
         assert cm.standard_mode == 1
         assert hb_after_mode(gcs, s, 2).base_mode == CUSTOM | MANUAL | STAB
         assert hb_after_mode(gcs, s, 4, 3).base_mode == CUSTOM | AUTO | GUIDED | STAB
+        # DO_SET_STANDARD_MODE (262) with a standard mode from the list; one vfc lacks is DENIED
+        since = gcs.mark()
+        ack, _ = gcs.command(s, 262, 1)  # POSITION_HOLD
+        assert ack.result == R.MAV_RESULT_ACCEPTED
+        gcs.wait("HEARTBEAT", lambda m: m.get_srcComponent() == 1 and m.custom_mode == POSCTL, 2.0, since, s)
+        ack, _ = gcs.command(s, 262, 3)  # CRUISE: fixed-wing only
+        assert ack.result == R.MAV_RESULT_DENIED
+        assert hb_after_mode(gcs, s, 4, 3).custom_mode == HOLD
 
         # a mission take-off: ON_GROUND -> TAKEOFF -> IN_AIR -> LANDING -> ON_GROUND
         lat, lon = offset(2.0, 0.0)

@@ -32,6 +32,7 @@ from vfc.commander import Reply
 from vfc.modes import Mode
 
 from .connection import Link
+from .heartbeat import STANDARD_MODE
 from .mavlink import (
     ACCEPTED,
     DENIED,
@@ -91,6 +92,7 @@ Result = tuple[int, str]  # MAV_RESULT, reason for a STATUSTEXT when refused
 
 REFUSED = {"retry": TEMPORARILY_REJECTED, "denied": DENIED, "failed": FAILED}
 BROADCAST_OK = {mav.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, mav.MAV_CMD_REQUEST_PROTOCOL_VERSION}
+MAV_CMD_DO_SET_STANDARD_MODE = 262  # common.xml 2023; pymavlink 2.4.50 lacks it
 NAN_AS_INT = 0x7FF80000  # a float NaN's upper bits sent as an int: PX4 refuses x = y = this with DENIED
 
 
@@ -110,6 +112,7 @@ class CommandService:
             mav.MAV_CMD_NAV_LAND: lambda c, lk: self._mode(Mode.LAND),
             mav.MAV_CMD_NAV_RETURN_TO_LAUNCH: lambda c, lk: self._mode(Mode.RETURN),
             mav.MAV_CMD_DO_SET_MODE: self.do_set_mode,
+            MAV_CMD_DO_SET_STANDARD_MODE: self.do_set_standard_mode,
             mav.MAV_CMD_MISSION_START: self.mission_start,
             mav.MAV_CMD_DO_SET_MISSION_CURRENT: self.set_mission_current,
             mav.MAV_CMD_DO_REPOSITION: self.reposition,
@@ -233,6 +236,14 @@ class CommandService:
         if not (math.isfinite(c.p(2)) and (math.isfinite(c.p(3)) or math.isnan(c.p(3)))):
             return DENIED, "Mode change denied: bad main mode"
         return self._px4_mode(int(c.p(2)), 0 if math.isnan(c.p(3)) else int(c.p(3)))
+
+    def do_set_standard_mode(self, c: Command, link: Link) -> Result:
+        """MAV_CMD_DO_SET_STANDARD_MODE (PX4 >= 1.15): param1 a MAV_STANDARD_MODE from AVAILABLE_MODES."""
+        wanted = c.p(1)
+        for mode, standard in STANDARD_MODE.items():
+            if standard and standard == wanted:
+                return self._mode(mode)
+        return DENIED, f"Mode change denied: standard mode {wanted:g} is not available"
 
     def mission_start(self, c: Command, link: Link) -> Result:
         nav = self.flight.ap.nav
