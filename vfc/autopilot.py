@@ -13,10 +13,10 @@ from dataclasses import dataclass
 
 from .commander import Commander
 from .control.attitude import AttitudeGains, rate_setpoint
-from .control.mixer import MixerConfig, mix
+from .control.mixer import MixerConfig, mix_saturation
 from .control.position import (
-    PositionGains, PositionState, acceleration_setpoint, attitude_from_thrust, collective_thrust, rate_feedforward,
-    thrust_vector,
+    PositionGains, PositionState, attitude_from_thrust, collective_thrust, position_control, rate_feedforward,
+    thrust_setpoint,
 )
 from .control.rate import RateGains, RateState, torque_command
 from .modes import Mode
@@ -49,6 +49,11 @@ class Autopilot:
         r = vehicle.rotors
         self.mixer = MixerConfig.from_allocation(vehicle.allocation(), r.w_min, r.w_max)
         self.mass = vehicle.mass + (vehicle.load.mass if vehicle.load else 0.0)
+        # the airframe's collective thrust at full throttle, and the fraction of it that hovers
+        self.thrust_max = 4.0 * r.k_thrust * r.w_max**2
+        self._airframe_hover_thrust(params)
+        self._last_rate_t: float | None = None
+        self._last_f: tuple[float, float, float] | None = None
         self.idle = max(r.w_min, IDLE_FRACTION * vehicle.hover_speed)
         self.pos_state = PositionState()
         self.rate_state = RateState.zero()
@@ -59,6 +64,7 @@ class Autopilot:
         self.rate_sp = (0.0, 0.0, 0.0)
         self.torque = (0.0, 0.0, 0.0)
         self.motor = (0.0, 0.0, 0.0, 0.0)
+        self.saturation = (0, 0, 0)
         self.sp = ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
         self.yaw_sp = 0.0
         self.idling = True
@@ -72,7 +78,9 @@ class Autopilot:
             xy_vel_p=p("MPC_XY_VEL_P_ACC"), xy_vel_i=p("MPC_XY_VEL_I_ACC"), xy_vel_d=p("MPC_XY_VEL_D_ACC"),
             z_vel_p=p("MPC_Z_VEL_P_ACC"), z_vel_i=p("MPC_Z_VEL_I_ACC"), z_vel_d=p("MPC_Z_VEL_D_ACC"),
             xy_vel_max=p("MPC_XY_VEL_MAX"), z_vel_max_up=p("MPC_Z_VEL_MAX_UP"), z_vel_max_dn=p("MPC_Z_VEL_MAX_DN"),
-            tilt_max=math.radians(p("MPC_TILTMAX_AIR")), slung_damp=p("VFC_SLUNG_DAMP"))
+            tilt_max=math.radians(p("MPC_TILTMAX_AIR")), slung_damp=p("VFC_SLUNG_DAMP"),
+            hover_thrust=p("MPC_THR_HOVER"), thr_min=p("MPC_THR_MIN"), thr_max=p("MPC_THR_MAX"),
+            thr_xy_marg=p("MPC_THR_XY_MARG"), thrust_max=self.thrust_max)
         self.att_gains = AttitudeGains(
             roll_p=p("MC_ROLL_P"), pitch_p=p("MC_PITCH_P"), yaw_p=p("MC_YAW_P"),
             rate_max=(math.radians(p("MC_ROLLRATE_MAX")), math.radians(p("MC_PITCHRATE_MAX")),
@@ -82,6 +90,14 @@ class Autopilot:
             i=(p("MC_ROLLRATE_I"), p("MC_PITCHRATE_I"), p("MC_YAWRATE_I")),
             d=(p("MC_ROLLRATE_D"), p("MC_PITCHRATE_D"), p("MC_YAWRATE_D")),
             int_lim=(p("MC_RR_INT_LIM"), p("MC_PR_INT_LIM"), p("MC_YR_INT_LIM")))
+
+    def _airframe_hover_thrust(self, params) -> None:
+        """Set MPC_THR_HOVER to this airframe's figure (mass incl. load over full thrust), as a PX4
+        airframe file does, unless the user has set it; clamped to the parameter's range."""
+        if "MPC_THR_HOVER" in params.changed_since_default():
+            return
+        d = params.definition("MPC_THR_HOVER")
+        params.set("MPC_THR_HOVER", min(max(self.mass * 9.81 / self.thrust_max, d.min), d.max))
 
     # ---- state snapshot for the outside (MAVLink layer, reports) ----------------------
     @property
@@ -101,6 +117,7 @@ class Autopilot:
         if not c.armed:
             self.pos_state.reset()
             self.rate_state.reset()
+            self._last_f = None
             self.thrust = 0.0
             self.idling = True
             return
@@ -113,23 +130,27 @@ class Autopilot:
             self.idling = True
             self.pos_state.reset()
             self.rate_state.reset()
+            self._last_f = None
             self.thrust = 0.0
             self.q_sp = est.q
             self.yaw_rate_ff = 0.0
             self.rate_ff = (0.0, 0.0)
             return
         self.idling = False
-        acc = acceleration_setpoint(sp, est.pos, est.vel, self.pos_gains, self.pos_state, dt,
-                                    integrate=not on_ground, load_rel_vel=est.load_rel_vel)
-        f = thrust_vector(acc, self.mass, self.pos_gains)
+        f = position_control(sp, est.pos, est.vel, self.pos_gains, self.pos_state, dt,
+                             integrate=not on_ground, load_rel_vel=est.load_rel_vel)
         self.q_sp = attitude_from_thrust(f, yaw)
         self.yaw_rate_ff = yaw_rate
-        # jerk of the trajectory (central difference of its exact acceleration) -> tilt-rate feed-forward
-        h = JERK_STEP
-        a1 = self.nav.segment.sample(est.t + h - self.nav.seg_t0)[2]
-        a0 = self.nav.segment.sample(est.t - h - self.nav.seg_t0)[2]
-        f_dot = tuple(self.mass * (a1[i] - a0[i]) / (2 * h) for i in range(3))
-        self.rate_ff = rate_feedforward(f, f_dot, self.q_sp)
+        # tilt-rate feed-forward from the commanded thrust vector itself (its change since the last
+        # position tick): it turns the attitude as fast as the tilt- and thrust-limited set-point turns,
+        # never faster, so it cannot push past MPC_TILTMAX_AIR (a feed-forward of the trajectory's jerk
+        # would, whenever the feedback or a limit makes the command differ from the trajectory)
+        if self._last_f is not None and dt > 0.0 and not self.pos_state.saturated:
+            f_dot = tuple((f[i] - self._last_f[i]) / dt for i in range(3))
+            self.rate_ff = rate_feedforward(f, f_dot, self.q_sp)
+        else:
+            self.rate_ff = (0.0, 0.0)
+        self._last_f = f
         self.thrust = collective_thrust(f, est.q)
 
     def attitude_task(self, est: Est) -> None:
@@ -140,6 +161,10 @@ class Autopilot:
 
     def rate_task(self, est: Est, dt: float) -> tuple[float, float, float, float]:
         c = self.commander
+        # the PID runs on the measured interval (2 or 3 ms for 400 Hz on a 1 kHz tick), not the nominal dt
+        if self._last_rate_t is not None and est.t > self._last_rate_t:
+            dt = est.t - self._last_rate_t
+        self._last_rate_t = est.t
         if not c.armed:
             self.motor = (0.0, 0.0, 0.0, 0.0)
             return self.motor
@@ -147,6 +172,6 @@ class Autopilot:
             self.motor = (self.idle,) * 4
             return self.motor
         self.torque = torque_command(self.rate_sp, est.rates, self.rate_gains, self.rate_state, dt,
-                                     integrate=not c.landed)
-        self.motor = mix(self.thrust, self.torque, self.mixer)
+                                     integrate=not c.landed, saturation=self.saturation)
+        self.motor, self.saturation = mix_saturation(self.thrust, self.torque, self.mixer)
         return self.motor

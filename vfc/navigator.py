@@ -33,6 +33,16 @@ class Est:
     load_rel_vel: tuple[float, float, float] | None = None
 
 
+G = 9.81
+
+
+def horizontal_accel_limit(params, margin: float = 0.8) -> float:
+    """The horizontal acceleration a trajectory may ask for: a share of g tan(MPC_TILTMAX_AIR), so the
+    set-point stays inside the tilt limit with room for the feedback (PX4 warns when MPC_ACC_HOR
+    asks for more than the tilt allows)."""
+    return margin * G * math.tan(math.radians(params.get("MPC_TILTMAX_AIR")))
+
+
 @dataclass
 class Step:
     kind: str  # "seg", "yaw", "wait", "land", "reached", "forever"
@@ -93,7 +103,7 @@ class Navigator:
         p = self.params
         return Speeds(cruise=p.get("MPC_XY_CRUISE"), climb=p.get("MPC_Z_V_AUTO_UP"),
                       descent=p.get("MPC_Z_V_AUTO_DN"), land=p.get("MPC_LAND_SPEED"),
-                      accel=p.get("MPC_ACC_HOR"), jerk=p.get("MPC_JERK_AUTO"),
+                      accel=min(p.get("MPC_ACC_HOR"), horizontal_accel_limit(p)), jerk=p.get("MPC_JERK_AUTO"),
                       yaw_rate=math.radians(p.get("MPC_YAWRAUTO_MAX")))
 
     # ---- set-point -----------------------------------------------------------

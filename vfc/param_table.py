@@ -188,7 +188,7 @@ PARAMS: tuple[ParamDef, ...] = (
           "Jerk limit in autonomous modes; lower is smoother but less agile"),
     _real("MPC_TILTMAX_AIR", 45.0, 20.0, 89.0, "deg", "Maximum tilt in velocity or acceleration controlled modes"),
     _real("MPC_THR_HOVER", 0.5, 0.1, 0.8, "norm",
-          "Collective thrust needed to hover; seeds the hover thrust estimate"),
+          "Collective thrust needed to hover (acc -> thrust scale); vfc sets the airframe's at start"),
     _real("MPC_THR_MIN", 0.12, 0.05, 0.5, "norm",
           "Minimum collective thrust in climb-rate controlled modes, keeps torque authority"),
     _real("MPC_THR_MAX", 1.0, 0.0, 1.0, "norm", "Maximum collective thrust in climb-rate controlled modes"),
@@ -240,8 +240,8 @@ PARAMS: tuple[ParamDef, ...] = (
     # --- vfc only: no PX4 equivalent ---
     _real("VFC_SLUNG_DAMP", 0.0, 0.0, 20.0, "1/s",
           "vfc only: acceleration (m/s^2) per m/s of the load's horizontal swing velocity; 0 = off"),
-    _real("VFC_POS_TANH_S", 1.0, 0.01, 10.0, "1/m",
-          "vfc only: seed 000's tanh sigma; position feedback is MPC_XY_P*tanh(sigma*e)/sigma"),
+    _real("VFC_POS_TANH_S", 0.0, 0.0, 10.0, "1/m",
+          "vfc only: seed 000's tanh sigma, P = MPC_XY_P*tanh(sigma*e)/sigma; 0 = linear P as PX4"),
     # --- Commander: arming, disarming, failsafes ---
     _real("COM_DISARM_LAND", 2.0, -1.0, 20.0, "s",  # vfc: bounds are PX4's older ones; PX4 main has none
           "Disarm this long after landing is detected; 0 or less disables"),
@@ -329,6 +329,9 @@ PARAMS: tuple[ParamDef, ...] = (
     _real("MPC_VEL_MANUAL", 10.0, 3.0, 20.0, "m/s", "Horizontal speed at full stick in Position mode"),
     _real("MPC_MAN_TILT_MAX", 35.0, 1.0, 90.0, "deg", "Tilt at full stick in Altitude mode"),
     _real("MC_YAW_WEIGHT", 0.4, 0.0, 1.0, "",
-          "How much the attitude loop weighs yaw against roll and pitch errors"),
+          "Yaw against roll/pitch priority in the attitude error; MC_YAW_P is divided by it (no gain effect)"),
+    # --- Multicopter position control: thrust saturation ---
+    _real("MPC_THR_XY_MARG", 0.3, 0.0, 0.5, "norm",
+          "Horizontal thrust kept in reserve when the vertical thrust saturates (vertical priority)"),
 )
 # fmt: on

@@ -31,6 +31,13 @@ class MixerConfig:
 
 def mix(thrust: float, u_torque, cfg: MixerConfig) -> tuple[float, float, float, float]:
     """Rotor speed commands (rad/s) for thrust (N) and normalized torques."""
+    return mix_saturation(thrust, u_torque, cfg)[0]
+
+
+def mix_saturation(thrust: float, u_torque, cfg: MixerConfig):
+    """(rotor speed commands, saturation) where saturation[k] is +1 (-1) when more positive
+    (negative) torque on axis k could not be produced: the rate loop's integrators stop
+    integrating into it (PX4's control-allocator saturation feedback)."""
     lo, hi = cfg.w2_min, cfg.w2_max
     a = cfg.a_inv
     tr = u_torque[0] * cfg.torque_max[0]
@@ -38,9 +45,12 @@ def mix(thrust: float, u_torque, cfg: MixerConfig) -> tuple[float, float, float,
     ty = u_torque[2] * cfg.torque_max[2]
     rp = [a[i][1] * tr + a[i][2] * tp for i in range(4)]
     spread = max(rp) - min(rp)
+    sat = [0, 0, 0]
     if spread > hi - lo:
         k = (hi - lo) / spread
         rp = [v * k for v in rp]
+        sat[0] = (tr > 0) - (tr < 0)
+        sat[1] = (tp > 0) - (tp < 0)
     w2 = [a[i][0] * thrust + rp[i] for i in range(4)]
     # shift the collective so roll/pitch fit (A^-1's thrust column is the same for every rotor)
     low, high = min(w2), max(w2)
@@ -58,8 +68,10 @@ def mix(thrust: float, u_torque, cfg: MixerConfig) -> tuple[float, float, float,
             k = min(k, max(0.0, (hi - w2[i]) / y))
         elif y < 0.0 and w2[i] + y < lo:
             k = min(k, max(0.0, (lo - w2[i]) / y))
+    if k < 1.0:
+        sat[2] = (ty > 0) - (ty < 0)
     for i in range(4):
         v = w2[i] + k * yaw[i]
         v = lo if v < lo else (hi if v > hi else v)
         out.append(math.sqrt(v))
-    return out[0], out[1], out[2], out[3]
+    return (out[0], out[1], out[2], out[3]), (sat[0], sat[1], sat[2])

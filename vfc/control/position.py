@@ -1,11 +1,19 @@
 """Position and velocity loop: trajectory set-point -> acceleration -> thrust vector and attitude.
 
-Seed 000's cascade (tanh-saturated position error, velocity damping, force =
-m a - m g) in PX4's form: the position error gives a corrective velocity
-MPC_XY_P * tanh(sigma e) / sigma (slope MPC_XY_P, saturating at MPC_XY_P / sigma),
-added to the trajectory's velocity; the velocity error gives an acceleration
+PX4's `PositionControl` in vfc's words: the position error gives a corrective
+velocity MPC_XY_P * e (linear; seed 000's tanh cap MPC_XY_P * tanh(sigma e) / sigma
+only when VFC_POS_TANH_S > 0), added to the trajectory's velocity and limited to
+MPC_XY_VEL_MAX / MPC_Z_VEL_MAX_*. The velocity error gives an acceleration
 through a PID, added to the trajectory's acceleration (feed-forward from
-differential flatness: seed 002 section 3(a)).
+differential flatness: seed 002 section 3(a)). The acceleration becomes a
+normalized thrust vector through the hover thrust (MPC_THR_HOVER: thrust =
+acc * hover / g), tilt-limited (MPC_TILTMAX_AIR) and saturated with vertical
+priority (MPC_THR_MIN, MPC_THR_MAX, MPC_THR_XY_MARG). The integrators are not
+clamped to a fixed figure: the vertical one stops while the thrust saturates
+(conditional integration) and is bounded by g, the horizontal one is bled by
+tracking anti-windup (gain 2 / MPC_XY_VEL_P_ACC) only while the tilt- and
+thrust-limited output cannot produce what is asked, so the loop holds a steady
+disturbance up to the tilt limit.
 """
 
 from __future__ import annotations
@@ -18,7 +26,7 @@ from dataclasses import dataclass
 class PositionGains:
     xy_p: float  # MPC_XY_P, 1/s
     z_p: float  # MPC_Z_P, 1/s
-    sigma: float  # VFC_POS_TANH_S, 1/m
+    sigma: float  # VFC_POS_TANH_S, 1/m (0: linear, as PX4)
     xy_vel_p: float  # MPC_XY_VEL_P_ACC, 1/s
     xy_vel_i: float  # MPC_XY_VEL_I_ACC, 1/s^2
     xy_vel_d: float  # MPC_XY_VEL_D_ACC, -
@@ -30,50 +38,123 @@ class PositionGains:
     z_vel_max_dn: float  # m/s
     tilt_max: float  # rad
     slung_damp: float  # VFC_SLUNG_DAMP, 1/s
+    hover_thrust: float = 0.5  # MPC_THR_HOVER, fraction of the airframe's maximum thrust
+    thr_min: float = 0.12  # MPC_THR_MIN
+    thr_max: float = 1.0  # MPC_THR_MAX
+    thr_xy_marg: float = 0.3  # MPC_THR_XY_MARG
+    thrust_max: float = 1.0  # N, the airframe's collective thrust at full throttle
     gravity: float = 9.81
 
 
 @dataclass
 class PositionState:
-    """The loop's memory: velocity-error integrals and the last velocity (for D)."""
+    """The loop's memory: velocity-error integrals (m/s^2) and the last velocity (for D)."""
 
     ix: float = 0.0
     iy: float = 0.0
     iz: float = 0.0
     last_v: tuple[float, float, float] | None = None
+    saturated: bool = False  # the last output was tilt- or thrust-limited
+    acc: tuple[float, float, float] = (0.0, 0.0, 0.0)  # the last acceleration set-point, m/s^2
 
     def reset(self) -> None:
         self.ix = self.iy = self.iz = 0.0
         self.last_v = None
+        self.saturated = False
 
 
-def _tanh_sat(e: float, sigma: float) -> float:
-    return math.tanh(sigma * e) / sigma
+def _p_term(e: float, gain: float, sigma: float) -> float:
+    """Corrective velocity of a position error: linear, or seed 000's tanh when sigma > 0."""
+    return gain * (math.tanh(sigma * e) / sigma if sigma > 0.0 else e)
 
 
-def acceleration_setpoint(sp, pos, vel, g: PositionGains, st: PositionState, dt: float,
-                          integrate: bool = True, load_rel_vel=None) -> tuple[float, float, float]:
-    """Desired acceleration (NED, m/s^2) to follow set-point sp = (p, v, a) tuples.
-
-    sp.p components may be NaN: that axis is then velocity-controlled only; a NaN
-    horizontal velocity makes the horizontal axes acceleration-controlled only.
-    load_rel_vel: the slung load's velocity relative to the vehicle (the cable
-    angle rate sensor); moving the suspension point with the swing damps it.
-    """
-    (px, py, pz), (vx_ff, vy_ff, vz_ff), (ax_ff, ay_ff, az_ff) = sp
+def velocity_setpoint(sp, pos, g: PositionGains) -> tuple[float, float, float]:
+    """Trajectory velocity plus the position P, limited as PX4 limits it (xy norm, z up/down)."""
+    (px, py, pz), (vx_ff, vy_ff, vz_ff), _ = sp
     ex = 0.0 if math.isnan(px) else px - pos[0]
     ey = 0.0 if math.isnan(py) else py - pos[1]
     ez = 0.0 if math.isnan(pz) else pz - pos[2]
     exy = math.hypot(ex, ey)
-    k = g.xy_p * (_tanh_sat(exy, g.sigma) / exy if exy > 1e-9 else 1.0)
+    k = _p_term(exy, g.xy_p, g.sigma) / exy if exy > 1e-9 else g.xy_p
     vsx = (0.0 if math.isnan(vx_ff) else vx_ff) + k * ex
     vsy = (0.0 if math.isnan(vy_ff) else vy_ff) + k * ey
-    vsz = vz_ff + g.z_p * _tanh_sat(ez, g.sigma)
+    vsz = vz_ff + _p_term(ez, g.z_p, g.sigma)
     vh = math.hypot(vsx, vsy)
     if vh > g.xy_vel_max > 0.0:
         vsx *= g.xy_vel_max / vh
         vsy *= g.xy_vel_max / vh
     vsz = min(max(vsz, -g.z_vel_max_up), g.z_vel_max_dn)
+    return vsx, vsy, vsz
+
+
+def limit_tilt(bx: float, by: float, bz: float, tilt_max: float) -> tuple[float, float, float]:
+    """Unit body-z (down) direction turned back onto the cone of half-angle tilt_max around +z."""
+    if bz >= math.cos(tilt_max):
+        return bx, by, bz
+    h = math.hypot(bx, by)
+    if h < 1e-12:
+        return 0.0, 0.0, 1.0
+    s = math.sin(tilt_max)
+    return bx / h * s, by / h * s, math.cos(tilt_max)
+
+
+def thrust_setpoint(acc, g: PositionGains) -> tuple[float, float, float, bool, int]:
+    """Acceleration set-point (NED, m/s^2) -> (normalized thrust vector, limited, vertical saturation).
+
+    limited: the tilt or a thrust limit cut the vector; vertical saturation is +1 at MPC_THR_MAX
+    (more climb impossible), -1 at MPC_THR_MIN (less thrust impossible), else 0.
+
+    PX4's _accelerationControl and saturation: body z from (-a_x, -a_y, g - a_z), tilt-limited;
+    thrust = a * hover / g projected on it, at least MPC_THR_MIN; then vertical priority within
+    MPC_THR_MAX, keeping MPC_THR_XY_MARG for the horizontal part.
+    """
+    ax, ay, az = acc
+    gr = g.gravity
+    hov = g.hover_thrust
+    bx, by, bz = -ax, -ay, gr - az
+    n = math.sqrt(bx * bx + by * by + bz * bz)
+    if n < 1e-9:
+        bx, by, bz = 0.0, 0.0, 1.0
+    else:
+        bx, by, bz = bx / n, by / n, bz / n
+    limited = bz < math.cos(g.tilt_max)
+    bx, by, bz = limit_tilt(bx, by, bz, g.tilt_max)
+    thr_ned_z = az * hov / gr - hov
+    collective = thr_ned_z / bz
+    vsat = 0
+    if collective > -g.thr_min:
+        collective = -g.thr_min
+        limited = True
+        vsat = -1
+    tx, ty, tz = bx * collective, by * collective, bz * collective
+    txy = math.hypot(tx, ty)
+    tmax2 = g.thr_max * g.thr_max
+    alloc_xy = min(txy, g.thr_xy_marg)
+    tz_min = -math.sqrt(max(tmax2 - alloc_xy * alloc_xy, 0.0))
+    if tz <= tz_min:
+        tz = tz_min
+        limited = True
+        vsat = 1
+    txy_max = math.sqrt(max(tmax2 - tz * tz, 0.0))
+    if txy > txy_max:
+        tx *= txy_max / txy
+        ty *= txy_max / txy
+        limited = True
+    return tx, ty, tz, limited, vsat
+
+
+def position_control(sp, pos, vel, g: PositionGains, st: PositionState, dt: float,
+                     integrate: bool = True, load_rel_vel=None) -> tuple[float, float, float]:
+    """Thrust vector (NED, N) to follow set-point sp = (p, v, a) tuples.
+
+    sp.p components may be NaN: that axis is then velocity-controlled only; a NaN
+    horizontal velocity makes the horizontal axes acceleration-controlled only.
+    load_rel_vel: the slung load's velocity relative to the vehicle (the cable
+    angle rate sensor); moving the suspension point with the swing damps it.
+    st.saturated tells the caller whether the output was limited.
+    """
+    _, (vx_ff, _, _), (ax_ff, ay_ff, az_ff) = sp
+    vsx, vsy, vsz = velocity_setpoint(sp, pos, g)
     evx = vsx - vel[0]
     evy = vsy - vel[1]
     evz = vsz - vel[2]
@@ -84,46 +165,40 @@ def acceleration_setpoint(sp, pos, vel, g: PositionGains, st: PositionState, dt:
         dvy = (vel[1] - st.last_v[1]) / dt
         dvz = (vel[2] - st.last_v[2]) / dt
     st.last_v = (vel[0], vel[1], vel[2])
-    if integrate:
-        st.ix += evx * dt
-        st.iy += evy * dt
-        st.iz += evz * dt
-        # anti-windup: the integrators alone may not ask for more than 3 m/s^2
-        lim_xy = 3.0 / g.xy_vel_i if g.xy_vel_i > 0 else 0.0
-        lim_z = 3.0 / g.z_vel_i if g.z_vel_i > 0 else 0.0
-        st.ix = min(max(st.ix, -lim_xy), lim_xy)
-        st.iy = min(max(st.iy, -lim_xy), lim_xy)
-        st.iz = min(max(st.iz, -lim_z), lim_z)
+    accel_only = math.isnan(vx_ff)  # Altitude mode's sticks
+    if accel_only:
+        st.ix = st.iy = 0.0
     # D acts on the derivative of the velocity error (a_ff - a), so it damps without
     # fighting the trajectory's own acceleration
-    ax = ax_ff + g.xy_vel_p * evx + g.xy_vel_i * st.ix + g.xy_vel_d * (ax_ff - dvx)
-    ay = ay_ff + g.xy_vel_p * evy + g.xy_vel_i * st.iy + g.xy_vel_d * (ay_ff - dvy)
-    az = az_ff + g.z_vel_p * evz + g.z_vel_i * st.iz + g.z_vel_d * (az_ff - dvz)
-    if math.isnan(vx_ff):  # acceleration-only axes (Altitude mode's sticks)
+    ax = ax_ff + g.xy_vel_p * evx + st.ix + g.xy_vel_d * (ax_ff - dvx)
+    ay = ay_ff + g.xy_vel_p * evy + st.iy + g.xy_vel_d * (ay_ff - dvy)
+    az = az_ff + g.z_vel_p * evz + st.iz + g.z_vel_d * (az_ff - dvz)
+    if accel_only:
         ax, ay = ax_ff, ay_ff
-        st.ix = st.iy = 0.0
     if load_rel_vel is not None and g.slung_damp > 0.0:
         ax += g.slung_damp * load_rel_vel[0]
         ay += g.slung_damp * load_rel_vel[1]
-    return ax, ay, az
 
+    tx, ty, tz, limited, vsat = thrust_setpoint((ax, ay, az), g)
+    if (vsat < 0 and evz >= 0.0) or (vsat > 0 and evz <= 0.0):
+        evz = 0.0  # vertical anti-windup: no integration into a saturated thrust
+    gr, hov = g.gravity, g.hover_thrust
 
-def thrust_vector(acc, mass: float, g: PositionGains) -> tuple[float, float, float]:
-    """Force the rotors must produce (NED, N): m (a - g e3), tilt-limited.
-
-    m a = F + m g e3, so F = m (a - g e3); F points up (negative z). The tilt
-    limit keeps the vertical part and shortens the horizontal one.
-    """
-    fx = mass * acc[0]
-    fy = mass * acc[1]
-    fz = mass * (acc[2] - g.gravity)
-    fz = min(fz, -0.1 * mass * g.gravity)  # never ask to be pulled down: keep some thrust
-    fh = math.hypot(fx, fy)
-    fh_max = -fz * math.tan(g.tilt_max)
-    if fh > fh_max:
-        fx *= fh_max / fh
-        fy *= fh_max / fh
-    return fx, fy, fz
+    # tracking anti-windup (Rundqwist 1990) on the horizontal integrators
+    if integrate:
+        pax, pay = tx * gr / hov, ty * gr / hov  # the horizontal acceleration the output produces
+        if ax * ax + ay * ay > pax * pax + pay * pay:
+            arw = 2.0 / g.xy_vel_p
+            evx -= arw * (ax - pax)
+            evy -= arw * (ay - pay)
+        st.ix += g.xy_vel_i * evx * dt
+        st.iy += g.xy_vel_i * evy * dt
+        st.iz += g.z_vel_i * evz * dt
+        st.iz = min(max(st.iz, -gr), gr)
+    st.saturated = limited
+    st.acc = (ax, ay, az)
+    k = g.thrust_max
+    return tx * k, ty * k, tz * k
 
 
 def attitude_from_thrust(f, yaw: float) -> tuple[float, float, float, float]:

@@ -7,6 +7,7 @@ measured rate's derivative (no set-point kick).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 
@@ -32,16 +33,26 @@ class RateState:
         self.last_rate = None
 
 
+I_FADE_RATE = math.radians(400.0)  # PX4: the integrator gain fades to 0 at a 400 deg/s rate error
+
+
 def torque_command(rate_sp, rate, g: RateGains, st: RateState, dt: float,
-                   integrate: bool = True) -> tuple[float, float, float]:
+                   integrate: bool = True, saturation=(0, 0, 0)) -> tuple[float, float, float]:
+    """Normalized torques; dt is the measured time since the last call (the 400 Hz loop on a
+    1 kHz tick runs at 2 and 3 ms). saturation: the mixer's last +1/-1/0 per axis; the
+    integrator does not grow into a saturated direction, and fades at large errors (PX4)."""
     out = [0.0, 0.0, 0.0]
     last = st.last_rate
     integ = st.integ
     for i in range(3):
         e = rate_sp[i] - rate[i]
-        d = (rate[i] - last[i]) / dt if last is not None else 0.0
-        if integrate:
-            v = integ[i] + g.i[i] * e * dt
+        d = (rate[i] - last[i]) / dt if (last is not None and dt > 0.0) else 0.0
+        if integrate and dt > 0.0:
+            ei = e
+            if (saturation[i] > 0 and ei > 0.0) or (saturation[i] < 0 and ei < 0.0):
+                ei = 0.0
+            fade = ei / I_FADE_RATE
+            v = integ[i] + g.i[i] * max(0.0, 1.0 - fade * fade) * ei * dt
             lim = g.int_lim[i]
             integ[i] = -lim if v < -lim else (lim if v > lim else v)
         u = g.p[i] * e + integ[i] - g.d[i] * d
