@@ -95,8 +95,10 @@ class Navigator:
         self.mission_finished = False
         self.landing = False
         self.speeds = self.default_speeds()
+        self._now = 0.0
         self.last_reached = -1
         self.home_local = (0.0, 0.0)  # where Return goes, north/east of the local origin (DO_SET_HOME moves it)
+        params.subscribe(self._param_changed)
 
     # ---- speeds --------------------------------------------------------------
     def default_speeds(self) -> Speeds:
@@ -106,9 +108,53 @@ class Navigator:
                       accel=min(p.get("MPC_ACC_HOR"), horizontal_accel_limit(p)), jerk=p.get("MPC_JERK_AUTO"),
                       yaw_rate=math.radians(p.get("MPC_YAWRAUTO_MAX")))
 
+    def limited(self) -> tuple[float, float, float]:
+        """(cruise, climb, descent) as flown: the asked speeds clamped to MPC_XY_VEL_MAX and
+        MPC_Z_VEL_MAX_UP/DN (PX4 takes min(cruise, MPC_XY_VEL_MAX) so the trajectory is not capped
+        behind its own back by the velocity loop)."""
+        p, s = self.params, self.speeds
+        xy_max = p.get("MPC_XY_VEL_MAX")
+        cruise = min(s.cruise, xy_max) if xy_max > 0 else s.cruise
+        return cruise, min(s.climb, p.get("MPC_Z_VEL_MAX_UP")), min(s.descent, p.get("MPC_Z_VEL_MAX_DN"))
+
+    def takeoff_speed(self) -> float:
+        """MPC_TKO_SPEED clamped to MPC_Z_VEL_MAX_UP, as PX4's parameters_update does."""
+        return min(self.params.get("MPC_TKO_SPEED"), self.params.get("MPC_Z_VEL_MAX_UP"))
+
+    def land_speed(self) -> float:
+        return min(self.speeds.land, self.params.get("MPC_Z_VEL_MAX_DN"))
+
+    _REPLAN = frozenset({"MPC_XY_VEL_MAX", "MPC_Z_VEL_MAX_UP", "MPC_Z_VEL_MAX_DN", "MPC_ACC_HOR",
+                         "MPC_ACC_UP_MAX", "MPC_ACC_DOWN_MAX", "MPC_JERK_AUTO", "MPC_TILTMAX_AIR",
+                         "MPC_YAWRAUTO_MAX"})
+
+    def _param_changed(self, name: str, value) -> None:
+        """A limit changed in flight: new limits for the next segments, and the leg being flown is
+        re-planned from where its set-point is now (position and speed) to the same end."""
+        if name not in self._REPLAN:
+            return
+        d = self.default_speeds()
+        self.speeds.accel, self.speeds.jerk, self.speeds.yaw_rate = d.accel, d.jerk, d.yaw_rate
+        seg = self.segment
+        if not isinstance(seg, Line) or not self.steps or self.steps[0].segment is not seg:
+            return
+        t = self._now
+        te = t - self.seg_t0
+        if te >= seg.duration:
+            return
+        pos, vel, _ = seg.sample(te)
+        v_along = sum(vel[i] * seg.unit[i] for i in range(3))
+        # the leg's own speeds (a take-off's, an RTL's cruise) within the new limits
+        new = self._line(pos, seg.b, v0=max(v_along, 0.0), v1=seg.v1,
+                         climb=min(seg.speed_up, self.params.get("MPC_Z_VEL_MAX_UP")), cruise=seg.speed_xy)
+        self.steps[0].segment = new
+        self.step_t0 = t
+        self._set_segment(new, t)
+
     # ---- set-point -----------------------------------------------------------
     def setpoint(self, t: float):
         """((p, v, a), yaw, yaw_rate) at time t."""
+        self._now = t
         sp = self.segment.sample(t - self.seg_t0)
         yaw, yaw_rate = self.yaw_move.sample(t - self.yaw_t0)
         return sp, yaw, yaw_rate
@@ -133,9 +179,15 @@ class Navigator:
     def yaw_setpoint(self, t: float) -> float:
         return self.yaw_move.sample(t - self.yaw_t0)[0]
 
-    def _line(self, a, b) -> Line:
-        s = self.speeds
-        return Line(a, b, s.cruise, s.climb, s.descent, s.accel, s.jerk)
+    def _line(self, a, b, v0: float = 0.0, v1: float = 0.0, climb: float | None = None,
+              cruise: float | None = None) -> Line:
+        """A leg within the limits: speeds clamped, vertical parts on MPC_ACC_UP_MAX / MPC_ACC_DOWN_MAX."""
+        s, p = self.speeds, self.params
+        vxy, vup, vdn = self.limited()
+        if cruise is not None:
+            vxy = min(cruise, vxy)
+        return Line(a, b, vxy, vup if climb is None else climb, vdn, s.accel, s.jerk, v0=v0, v1=v1,
+                    accel_up=p.get("MPC_ACC_UP_MAX"), accel_down=p.get("MPC_ACC_DOWN_MAX"))
 
     # ---- mode behaviours -------------------------------------------------------
     def reset_yaw(self, est: Est) -> None:
@@ -163,10 +215,8 @@ class Navigator:
         self.step_t0 = est.t
 
     def _vertical(self, start, z_target: float, est: Est) -> Line:
-        s = self.speeds
-        climb = self.params.get("MPC_TKO_SPEED") if est.on_ground else s.climb
-        return Line(start, (start[0], start[1], z_target), s.cruise, climb, s.descent,
-                    self.params.get("MPC_ACC_UP_MAX"), s.jerk)
+        climb = self.takeoff_speed() if est.on_ground else self.limited()[1]
+        return self._line(start, (start[0], start[1], z_target), climb=climb)
 
     def land(self, est: Est) -> None:
         self._stop_mission()
@@ -252,7 +302,7 @@ class Navigator:
             low = (here[0], here[1], -alt2)
             steps.append(Step("seg", self._line(here, low)))
             here = low
-        steps.append(Step("land", Descend(here, self.speeds.land, self.params.get("MPC_ACC_DOWN_MAX"))))
+        steps.append(Step("land", Descend(here, self.land_speed(), self.params.get("MPC_ACC_DOWN_MAX"))))
         return steps
 
     def _rtl_steps(self, start) -> list[Step]:
@@ -266,8 +316,7 @@ class Navigator:
         hn, he = self.home_local
         if math.hypot(here[0] - hn, here[1] - he) > 0.05:
             above = (hn, he, here[2])
-            steps.append(Step("seg", Line(here, above, p.get("MPC_XY_CRUISE"), self.speeds.climb,
-                                          self.speeds.descent, self.speeds.accel, self.speeds.jerk)))
+            steps.append(Step("seg", self._line(here, above, cruise=p.get("MPC_XY_CRUISE"))))
             here = above
         desc = p.get("RTL_DESCEND_ALT")
         if -here[2] > desc + 0.05:
@@ -289,6 +338,8 @@ class Navigator:
         angle = math.atan2(de, dn) if math.hypot(dn, de) > 1e-3 else 0.0
         entry = (centre[0] + r * math.cos(angle), centre[1] + r * math.sin(angle), z)
         direction = 1.0 if radius > 0 else -1.0
+        # PX4's FlightTaskOrbit: no faster than the centripetal acceleration limit allows, v^2 / r <= a_max
+        speed = min(speed, self.limited()[0], math.sqrt(self.speeds.accel * r))
         circle = Circle(centre, z, r, speed, direction, angle, turns, self.speeds.accel, self.speeds.jerk)
         return [Step("seg", self._line(start, entry)), Step("seg", circle)]
 
@@ -424,9 +475,7 @@ class Navigator:
         east = start[1] if math.isnan(tgt.east) else tgt.east
         point = (north, east, tgt.down)
         if cmd == mi.NAV_TAKEOFF:
-            steps = [Step("seg", Line(start, (start[0], start[1], tgt.down), self.speeds.cruise,
-                                      self.params.get("MPC_TKO_SPEED"), self.speeds.descent,
-                                      self.params.get("MPC_ACC_UP_MAX"), self.speeds.jerk),
+            steps = [Step("seg", self._line(start, (start[0], start[1], tgt.down), climb=self.takeoff_speed()),
                           heading=_yaw_or_none(it.param4))]
             if math.hypot(north - start[0], east - start[1]) > 0.05:
                 steps.append(Step("seg", self._line((start[0], start[1], tgt.down), point)))

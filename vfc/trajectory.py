@@ -19,35 +19,66 @@ ZERO: Vec = (0.0, 0.0, 0.0)
 
 @dataclass(frozen=True)
 class Profile:
-    """Rest-to-rest distance profile s(t) over `length` with cruise speed and acceleration limit."""
+    """Distance profile s(t) over `length`: start speed v0 -> cruise -> end speed v1, cosine ramps.
+
+    Rest-to-rest when v0 = v1 = 0 (a stop); a non-zero end speed flies through the end point
+    (a corner), a non-zero start speed continues a motion (a re-plan in flight, the leg after
+    a corner). t_ramp is the first ramp's duration, t_down the last one's.
+    """
 
     length: float
     cruise: float
     t_ramp: float
+    v0: float = 0.0
+    v1: float = 0.0
+    t_down: float = -1.0  # -1: the same as t_ramp (rest to rest)
+
+    def __post_init__(self) -> None:
+        if self.t_down < 0.0:
+            object.__setattr__(self, "t_down", self.t_ramp)
 
     @classmethod
-    def plan(cls, length: float, speed: float, accel: float, jerk: float = math.inf) -> "Profile":
+    def plan(cls, length: float, speed: float, accel: float, jerk: float = math.inf,
+             v0: float = 0.0, v1: float = 0.0) -> "Profile":
         """Fastest cosine-ramped profile within the speed, acceleration and jerk limits."""
         if length <= 1e-9:  # a sub-nanometre leg is float noise (an armed vehicle's ~1e-27 m drift): no leg
             return cls(0.0, 0.0, 0.0)
         speed = max(speed, 1e-6)
-        t_ramp = ramp_time(speed, accel, jerk)
-        if speed * t_ramp > length:
-            # too short to reach cruise: the largest speed whose ramps fit (v t_a(v) = length)
-            lo, hi = 0.0, speed
+        v1 = min(v1, speed)
+
+        def extent(vc: float) -> tuple[float, float, float]:
+            t1 = ramp_time(abs(vc - v0), accel, jerk)
+            t2 = ramp_time(abs(vc - v1), accel, jerk)
+            return t1, t2, 0.5 * (v0 + vc) * t1 + 0.5 * (vc + v1) * t2
+
+        t1, t2, d = extent(speed)
+        if d > length:
+            # too short to reach cruise: the largest cruise whose ramps fit
+            lo = max(min(v0, speed), v1)
+            if extent(lo)[2] > length:
+                # the limits cannot take v0 to v1 within the length: one ramp over all of it
+                t1 = 2.0 * length / (v0 + v1) if v0 + v1 > 0.0 else 0.0
+                return cls(length, max(v1, 1e-6), t1, v0, v1, 0.0)
+            hi = speed
             for _ in range(60):
                 mid = 0.5 * (lo + hi)
-                lo, hi = (mid, hi) if mid * ramp_time(mid, accel, jerk) <= length else (lo, mid)
+                lo, hi = (mid, hi) if extent(mid)[2] <= length else (lo, mid)
             speed = lo
-            t_ramp = ramp_time(speed, accel, jerk)
-        return cls(length, speed, t_ramp)
+            t1, t2, d = extent(speed)
+        return cls(length, speed, t1, v0, v1, t2)
+
+    @property
+    def _cruise_length(self) -> float:
+        return self.length - 0.5 * (self.v0 + self.cruise) * self.t_ramp - 0.5 * (self.cruise + self.v1) * self.t_down
 
     @property
     def duration(self) -> float:
-        return 0.0 if self.length <= 0.0 else self.length / self.cruise + self.t_ramp
+        if self.length <= 0.0:
+            return 0.0
+        return self.t_ramp + max(self._cruise_length, 0.0) / self.cruise + self.t_down
 
     def moving_time(self, threshold: float) -> float:
-        """Time spent at or above `threshold` m/s: the duration less the slow ends of both ramps."""
+        """Time spent at or above `threshold` m/s (rest to rest): the duration less the slow ends of both ramps."""
         if self.length <= 0.0 or threshold >= self.cruise:
             return 0.0
         slow = self.t_ramp / math.pi * math.acos(1.0 - 2.0 * threshold / self.cruise)
@@ -55,17 +86,31 @@ class Profile:
 
     def sample(self, t: float) -> tuple[float, float, float]:
         """(s, s', s'') at time t since the start."""
-        if self.length <= 0.0 or t <= 0.0:
+        if self.length <= 0.0:
             return 0.0, 0.0, 0.0
-        v, ta, total = self.cruise, self.t_ramp, self.duration
+        if t <= 0.0:
+            return self.v0 * t if self.v0 > 0.0 else 0.0, self.v0, 0.0
+        v, t1, t2, total = self.cruise, self.t_ramp, self.t_down, self.duration
         if t >= total:
-            return self.length, 0.0, 0.0
-        if t < ta:
-            return ramp_up(t, v, ta)
-        if t <= total - ta:
-            return 0.5 * v * ta + v * (t - ta), v, 0.0
-        s, ds, dds = self.sample(total - t)
-        return self.length - s, ds, -dds
+            return self.length + self.v1 * (t - total), self.v1, 0.0
+        if t < t1:
+            return ramp_between(t, self.v0, v, t1)
+        s1 = 0.5 * (self.v0 + v) * t1
+        if t <= total - t2:
+            return s1 + v * (t - t1), v, 0.0
+        tc = total - t2
+        s, ds, dds = ramp_between(t - tc, v, self.v1, t2)
+        return s1 + v * (tc - t1) + s, ds, dds
+
+
+def ramp_between(t: float, va: float, vb: float, ta: float) -> tuple[float, float, float]:
+    """(s, s', s'') of the cosine speed ramp va -> vb over ta, at 0 <= t <= ta."""
+    if ta <= 0.0:
+        return vb * t, vb, 0.0
+    w = math.pi / ta
+    dv = vb - va
+    return (va * t + 0.5 * dv * (t - math.sin(w * t) / w), va + 0.5 * dv * (1 - math.cos(w * t)),
+            0.5 * dv * w * math.sin(w * t))
 
 
 def ramp_up(t: float, v: float, ta: float) -> tuple[float, float, float]:
@@ -158,17 +203,26 @@ class Line(Segment):
     speed_down: float
     accel: float
     jerk: float = math.inf
+    v0: float = 0.0  # speed along the line at the start (a re-plan in flight, the leg after a corner)
+    v1: float = 0.0  # speed along the line at the end (0: stop there; > 0: fly through a corner)
+    accel_up: float | None = None  # MPC_ACC_UP_MAX for the climbing part (None: accel)
+    accel_down: float | None = None  # MPC_ACC_DOWN_MAX for the descending part
 
     def __post_init__(self) -> None:
         d = [self.b[i] - self.a[i] for i in range(3)]
         length = math.sqrt(sum(x * x for x in d))
+        self.length = length
         self.unit = tuple(x / length for x in d) if length > 0 else ZERO
-        # the speed along the line that keeps each axis within its limit
+        # the speed and acceleration along the line that keep each axis within its limits
         h = math.hypot(self.unit[0], self.unit[1])
-        vz_lim = self.speed_down if self.unit[2] > 0 else self.speed_up
-        speed = min(self.speed_xy / h if h > 1e-9 else math.inf,
-                    vz_lim / abs(self.unit[2]) if abs(self.unit[2]) > 1e-9 else math.inf)
-        self.profile = Profile.plan(length, speed, self.accel, self.jerk)
+        uz = abs(self.unit[2])
+        climbing = self.unit[2] < 0
+        vz_lim = self.speed_up if climbing else self.speed_down
+        az = self.accel_up if climbing else self.accel_down
+        az_lim = self.accel if az is None else az
+        speed = min(self.speed_xy / h if h > 1e-9 else math.inf, vz_lim / uz if uz > 1e-9 else math.inf)
+        accel = min(self.accel / h if h > 1e-9 else math.inf, az_lim / uz if uz > 1e-9 else math.inf)
+        self.profile = Profile.plan(length, speed, accel, self.jerk, self.v0, self.v1)
         self.duration = self.profile.duration
 
     def sample(self, t: float) -> Sample:

@@ -79,11 +79,15 @@ def velocity_setpoint(sp, pos, g: PositionGains) -> tuple[float, float, float]:
     vsx = (0.0 if math.isnan(vx_ff) else vx_ff) + k * ex
     vsy = (0.0 if math.isnan(vy_ff) else vy_ff) + k * ey
     vsz = vz_ff + _p_term(ez, g.z_p, g.sigma)
+    # the limits cap the set-point, but never below the trajectory's own speed: after a limit is
+    # lowered in flight the trajectory ramps down to it within the acceleration limit, and the loop
+    # follows that ramp instead of braking on its own (and leaving the set-point behind)
     vh = math.hypot(vsx, vsy)
-    if vh > g.xy_vel_max > 0.0:
-        vsx *= g.xy_vel_max / vh
-        vsy *= g.xy_vel_max / vh
-    vsz = min(max(vsz, -g.z_vel_max_up), g.z_vel_max_dn)
+    vh_max = max(g.xy_vel_max, math.hypot(0.0 if math.isnan(vx_ff) else vx_ff, 0.0 if math.isnan(vy_ff) else vy_ff))
+    if vh > vh_max > 0.0:
+        vsx *= vh_max / vh
+        vsy *= vh_max / vh
+    vsz = min(max(vsz, -max(g.z_vel_max_up, -vz_ff)), max(g.z_vel_max_dn, vz_ff))
     return vsx, vsy, vsz
 
 
