@@ -9,7 +9,7 @@ hover, allocation, the seed 000 slung load, ground contact.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Callable
 
 import numpy as np
@@ -19,7 +19,7 @@ from .layout import (
     S_TIME, S_TOUCHDOWN_V, S_VEL,
 )
 from .plant import Environment, Plant, load_angles
-from .vehicle import load_vehicle
+from .vehicle import load_vehicle, seed_ideal
 
 
 @dataclass(frozen=True)
@@ -95,8 +95,10 @@ def manoeuvre_inputs(seed: int, hover: float) -> Callable[[float], np.ndarray]:
     return lambda t: hover + (amp * np.sin(freq * t + phase)).sum(axis=1)
 
 
-def rk4_vs_dop853(seed: int = 7, t_end: float = 5.0, dt: float = 1e-3) -> list[Verdict]:
-    """The full model (rotor lag, battery, load) by RK4 against scipy's DOP853 at rtol 1e-12."""
+def rk4_vs_dop853(seed: int = 3, t_end: float = 5.0, dt: float = 1e-3) -> list[Verdict]:
+    """The full model (rotor lag and drag, momentum-theory power, battery, load) by RK4 against
+    scipy's DOP853 at rtol 1e-12. The seed's manoeuvre keeps the cable taut throughout: a cable
+    going slack and snatching taut is a velocity jump by design, which no smooth integrator matches."""
     from scipy.integrate import solve_ivp
 
     v = load_vehicle("slung").with_load(0.5)
@@ -125,9 +127,15 @@ def rk4_vs_dop853(seed: int = 7, t_end: float = 5.0, dt: float = 1e-3) -> list[V
                             detail="relative to max(1, |x|)")]
 
 
+def _no_drag(v):
+    """The vehicle without body or rotor drag: the analytic and conservation cases assume none."""
+    return replace(v, linear_drag=0.0, rotors=replace(v.rotors, rotor_drag=0.0))
+
+
 def hover(t_short: float = 10.0, t_long: float = 120.0, dt: float = 1e-3) -> list[Verdict]:
-    """Seed 001: the F450 at 400 rad/s holds position and draws ~50.7 W."""
-    v = load_vehicle("f450")
+    """Seed 001: the F450 at 400 rad/s holds position and draws ~50.7 W (the seed's ideal power model,
+    `seed_ideal`; vfc's momentum model with FM 0.65 draws 78 W, see the momentum case)."""
+    v = _no_drag(seed_ideal(load_vehicle("f450")))
     plant = Plant(v, Environment(ground=False))
     x0 = plant.initial_state(position=(0, 0, -1), rotor_speed=400.0)
     cmd = np.full(4, 400.0)
@@ -215,7 +223,7 @@ def _load_energy(plant: Plant, x: np.ndarray) -> float:
 
 def load_conservation(dt: float = 1e-3, t_end: float = 10.0) -> list[Verdict]:
     """Zero g, no thrust: momentum is conserved. With thrust: dE = work of the thrust."""
-    v = load_vehicle("slung").with_load(0.7)
+    v = _no_drag(load_vehicle("slung").with_load(0.7))
     free = Plant(v, Environment(ground=False, gravity=0.0))
     x = free.initial_state(velocity=(0.3, -0.2, 0.1), load_angles_rad=(0.4, 1.0), load_rates=(1.5, -2.0))
     m0 = _load_momentum(free, x)
@@ -241,28 +249,32 @@ def load_conservation(dt: float = 1e-3, t_end: float = 10.0) -> list[Verdict]:
         de = _load_energy(plant, x) - e0
         rel = max(rel, abs(de - work) / max(abs(work), 1e-9))
 
-    # the load straight above the vehicle (seed 000, beta(0) = -pi) at hover thrust, swinging
-    # sideways through alpha = 90 deg, where the seed's (alpha, beta) equations divide by zero
+    # the load straight above the vehicle (seed 000, beta(0) = -pi) at hover thrust, moving sideways:
+    # a cable cannot push, so it goes slack, the load falls past the vehicle and the cable snatches
+    # taut below it; the vector form has no singular point on the way (the seed's divides by cos alpha)
     up = Plant(v, Environment(ground=False))
     x = up.initial_state(position=(0, 0, -20), load_angles_rad=(0.0, -math.pi), load_rates=(2.0, 0.0))
     hover_u = np.array([(v.mass + v.load.mass) * up.env.gravity, 0.0, 0.0, 0.0])
     ok = True
+    shortest = v.load.cable_length
     for _ in range(int(round(t_end / dt))):
         x = up.step(x, hover_u, dt, MODE_WRENCH)
         length = float(np.linalg.norm(x[S_LOAD_R:S_LOAD_R + 3]))
-        ok = ok and bool(np.all(np.isfinite(x[:24]))) and abs(length - v.load.cable_length) < 1e-9
+        shortest = min(shortest, length)
+        ok = ok and bool(np.all(np.isfinite(x[:24]))) and length <= v.load.cable_length + 1e-9
+    ok = ok and shortest < 0.9 * v.load.cable_length and x[S_LOAD_R + 2] > 0.0
     alpha, beta = load_angles(x)
     return [
         Verdict.at_most("load, zero g: total momentum drift (relative)", dm, 1e-9),
         Verdict.at_most("load, thrust: |dE - work| / work", rel, 1e-6),
-        Verdict("load, beta(0) = -pi: 10 s finite, |r| = L", 1.0 if ok else 0.0, 1.0, "", ok,
-                detail=f"ends at alpha {alpha:+.3f}, beta {beta:+.3f} rad"),
+        Verdict("load, beta(0) = -pi: slack, falls, snatches taut below; |r| <= L, finite", 1.0 if ok else 0.0,
+                1.0, "", ok, detail=f"shortest |r| {shortest:.3f} m; ends at alpha {alpha:+.3f}, beta {beta:+.3f} rad"),
     ]
 
 
 def ground(dt: float = 1e-3) -> list[Verdict]:
     """Dropped from 1 m it lands at sqrt(2 g h) and rests; thrust below weight keeps it landed."""
-    v = load_vehicle("f450")
+    v = _no_drag(load_vehicle("f450"))
     plant = Plant(v)
     x = plant.initial_state(position=(0, 0, -1.0), rotor_speed=0.0)
     lowest = -1.0

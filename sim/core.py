@@ -26,11 +26,15 @@ from numba import njit
 
 from .layout import (
     ERR_INPUT, ERR_STATE, MODE_MOTOR, N_GUST, N_INTEGRATED, N_OCV, OK, P_AINV, P_CP,
-    P_CRASH_V, P_DRAG, P_ECAP, P_G, P_GROUND, P_GUST, P_HAS_BATT, P_HOLD, P_J, P_JINV,
-    P_KD, P_KT, P_LOAD_L, P_LOAD_M, P_MASS, P_NCELL, P_OCV, P_RINT, P_RX, P_RY, P_SPIN,
-    P_TAU, P_WIND, P_WMAX, P_WMIN, S_CRASHED, S_EMPTY, S_ENERGY, S_HOP, S_LANDED, S_LOAD_R,
-    S_LOAD_V, S_POS, S_QUAT, S_RATE, S_ROTOR, S_TIME, S_TOUCHDOWN_V, S_VEL,
+    P_CRASH_V, P_DRAG, P_ECAP, P_FM, P_G, P_GROUND, P_GUST, P_HAS_BATT, P_HOLD, P_INV2RA, P_J,
+    P_JINV, P_JROT, P_KD, P_KT, P_KV, P_LOAD_L, P_LOAD_M, P_LOAD_MU, P_MASS, P_NCELL, P_OCV,
+    P_RDRAG, P_RINT, P_RX, P_RY, P_SPIN, P_TAU, P_TAU_DN, P_WIND, P_WMAX, P_WMIN, S_CRASHED,
+    S_EMPTY, S_ENERGY, S_HOP, S_LANDED, S_LOAD_R, S_LOAD_REST, S_LOAD_V, S_POS, S_POWER, S_QUAT,
+    S_RATE, S_ROTOR, S_TIME, S_TOUCHDOWN_V, S_VEL, S_VOLT,
 )
+
+TAUT_BAND = 1e-3  # relative: a cable this close to its length counts as at its length
+SOC_KNEE = 0.02  # below this state of charge the cell voltage collapses linearly to 0 (past cut-off)
 
 _CACHE = True
 
@@ -38,10 +42,15 @@ _CACHE = True
 @njit(cache=_CACHE)
 def ocv_per_cell(prm, soc):
     """Open-circuit cell voltage by linear interpolation of the LiPo curve."""
-    s = min(max(soc, 0.0), 1.0) * (N_OCV - 1)
+    scale = 1.0
+    if soc < SOC_KNEE:
+        # an empty pack fades: the voltage (and with it the motors' top speed) falls to 0
+        scale = max(soc, 0.0) / SOC_KNEE
+        soc = SOC_KNEE
+    s = min(soc, 1.0) * (N_OCV - 1)
     i = min(int(s), N_OCV - 2)
     f = s - i
-    return prm[P_OCV + i] * (1.0 - f) + prm[P_OCV + i + 1] * f
+    return scale * (prm[P_OCV + i] * (1.0 - f) + prm[P_OCV + i + 1] * f)
 
 
 @njit(cache=_CACHE)
@@ -76,32 +85,75 @@ def wind_at(prm, t, axis):
 
 
 @njit(cache=_CACHE)
-def wrench_from_speeds(prm, x):
-    """Total thrust and body torques of the rotors' current speeds (allocation A w^2)."""
+def windy(prm):
+    """Any constant wind or gust (gusts have all their amplitudes set or none)."""
+    return prm[P_WIND] != 0.0 or prm[P_WIND + 1] != 0.0 or prm[P_WIND + 2] != 0.0 or prm[P_GUST] != 0.0
+
+
+@njit(cache=_CACHE)
+def rotor_aero(prm, x, vc):
+    """(thrust, tau_x, tau_y, tau_z, shaft power) of the rotors at the state's speeds.
+
+    vc is the axial climb speed of the air through the disks (m/s, up positive). With a figure
+    of merit FM > 0 (vfc's model) each rotor's shaft power is momentum theory's ideal power over
+    FM, P_i = T_i (vc/2 + sqrt(vc^2/4 + v_h^2)) / FM with v_h^2 = T_i / (2 rho A), and its
+    reaction torque is that shaft power over the speed, Q_i = P_i / w_i, so yaw authority and
+    energy agree. FM = 0 is seed 001's ideal hover model: P = CP w^3 and Q = k_drag w^2.
+    """
     kt = prm[P_KT]
-    kd = prm[P_KD]
+    fm = prm[P_FM]
     thrust = 0.0
     tx = 0.0
     ty = 0.0
     tz = 0.0
+    pw = 0.0
     for i in range(4):
-        w2 = x[S_ROTOR + i] * x[S_ROTOR + i]
+        w = x[S_ROTOR + i]
+        w2 = w * w
         f = kt * w2
         thrust += f
         tx -= prm[P_RY + i] * f
         ty += prm[P_RX + i] * f
-        tz += prm[P_SPIN + i] * kd * w2
+        if fm > 0.0:
+            # Q = P / w = k_T w (vc/2 + sqrt(vc^2/4 + v_h^2)) / FM, P = Q w
+            q = kt * w * (0.5 * vc + math.sqrt(0.25 * vc * vc + f * prm[P_INV2RA])) / fm
+            p = q * w
+        else:
+            p = prm[P_CP] * w2 * abs(w)
+            q = prm[P_KD] * w2
+        pw += p
+        tz += prm[P_SPIN + i] * q
+    return thrust, tx, ty, tz, pw
+
+
+@njit(cache=_CACHE)
+def wrench_from_speeds(prm, x):
+    """Total thrust and body torques of the rotors' current speeds in still air (allocation A w^2)."""
+    thrust, tx, ty, tz, pw = rotor_aero(prm, x, 0.0)
     return thrust, tx, ty, tz
 
 
 @njit(cache=_CACHE)
+def climb_speed(prm, x):
+    """Axial speed of the air through the rotor disks, m/s, up positive: -(v - wind) . body z."""
+    qw = x[S_QUAT]
+    qx = x[S_QUAT + 1]
+    qy = x[S_QUAT + 2]
+    qz = x[S_QUAT + 3]
+    t = x[S_TIME]
+    r02 = 2.0 * (qx * qz + qw * qy)
+    r12 = 2.0 * (qy * qz - qw * qx)
+    r22 = 1.0 - 2.0 * (qx * qx + qy * qy)
+    if not windy(prm):
+        return -(x[S_VEL] * r02 + x[S_VEL + 1] * r12 + x[S_VEL + 2] * r22)
+    return -((x[S_VEL] - wind_at(prm, t, 0)) * r02 + (x[S_VEL + 1] - wind_at(prm, t, 1)) * r12
+             + (x[S_VEL + 2] - wind_at(prm, t, 2)) * r22)
+
+
+@njit(cache=_CACHE)
 def rotor_power(prm, x):
-    """Seed 001 eq. 11: P = sum CP w_i^3."""
-    p = 0.0
-    for i in range(4):
-        w = x[S_ROTOR + i]
-        p += prm[P_CP] * w * w * abs(w)
-    return p
+    """Shaft power of the rotors, W (momentum theory with the climb inflow, or seed 001 eq. 11)."""
+    return rotor_aero(prm, x, climb_speed(prm, x))[4]
 
 
 @njit(cache=_CACHE)
@@ -115,16 +167,44 @@ def derivative(x, u, mode, prm, out):
     r02 = 2.0 * (qx * qz + qw * qy)
     r12 = 2.0 * (qy * qz - qw * qx)
     r22 = 1.0 - 2.0 * (qx * qx + qy * qy)
+    # the vehicle's velocity through the air, and its component up through the rotor disks
+    vax = x[S_VEL]
+    vay = x[S_VEL + 1]
+    vaz = x[S_VEL + 2]
+    if windy(prm):
+        t = x[S_TIME]
+        vax -= wind_at(prm, t, 0)
+        vay -= wind_at(prm, t, 1)
+        vaz -= wind_at(prm, t, 2)
+    vc = -(vax * r02 + vay * r12 + vaz * r22)
 
-    empty = prm[P_HAS_BATT] > 0.0 and x[S_ENERGY] <= 0.0
-    tau = prm[P_TAU]
+    has_batt = prm[P_HAS_BATT] > 0.0
+    empty = has_batt and x[S_ENERGY] <= 0.0
+    thrust, tx, ty, tz, pw = rotor_aero(prm, x, vc)
+    # battery: the pack delivers the shaft power at its terminal voltage and loses OCV * I of
+    # stored energy (so I^2 R heat is paid too); the terminal voltage caps the motors' top speed
+    wcap = prm[P_WMAX]
+    if has_batt and x[S_ENERGY] > 0.0:
+        ocv, v, i = battery_terminal(prm, x[S_ENERGY], pw)
+        out[S_ENERGY] = -ocv * i
+        if prm[P_KV] > 0.0:
+            wcap = min(wcap, prm[P_KV] * v)
+    else:
+        out[S_ENERGY] = 0.0
     if mode == MODE_MOTOR:
+        tau = prm[P_TAU]
+        tau_dn = prm[P_TAU_DN]
+        jr = prm[P_JROT]
         for i in range(4):
-            cmd = min(max(u[i], prm[P_WMIN]), prm[P_WMAX])
+            cmd = min(max(u[i], prm[P_WMIN]), wcap)
             if empty:
                 cmd = 0.0
-            out[S_ROTOR + i] = (cmd - x[S_ROTOR + i]) / tau if tau > 0.0 else 0.0
-        thrust, tx, ty, tz = wrench_from_speeds(prm, x)
+            w = x[S_ROTOR + i]
+            tc_i = tau if cmd >= w else tau_dn
+            wd = (cmd - w) / tc_i if tc_i > 0.0 else 0.0
+            out[S_ROTOR + i] = wd
+            # the motor's torque also spins the rotor up: J_r w' reacts on the airframe
+            tz += prm[P_SPIN + i] * jr * wd
     else:
         for i in range(4):
             out[S_ROTOR + i] = 0.0
@@ -138,25 +218,27 @@ def derivative(x, u, mode, prm, out):
             ty = 0.0
             tz = 0.0
 
-    # battery: the pack delivers the rotor power at its terminal voltage and
-    # loses OCV * I of stored energy (so I^2 R heat is paid too)
-    if prm[P_HAS_BATT] > 0.0 and x[S_ENERGY] > 0.0:
-        ocv, v, i = battery_terminal(prm, x[S_ENERGY], rotor_power(prm, x))
-        out[S_ENERGY] = -ocv * i
-    else:
-        out[S_ENERGY] = 0.0
-
     m = prm[P_MASS]
     g = prm[P_G]
-    t = x[S_TIME]
     cd = prm[P_DRAG]
     fx = -thrust * r02
     fy = -thrust * r12
     fz = -thrust * r22 + m * g
     if cd != 0.0:
-        fx -= cd * (x[S_VEL] - wind_at(prm, t, 0))
-        fy -= cd * (x[S_VEL + 1] - wind_at(prm, t, 1))
-        fz -= cd * (x[S_VEL + 2] - wind_at(prm, t, 2))
+        fx -= cd * vax
+        fy -= cd * vay
+        fz -= cd * vaz
+    crd = prm[P_RDRAG]
+    if crd != 0.0:
+        # rotor drag (blade flapping / induced drag, as PX4's Gazebo and RotorPy model it):
+        # -c w_i times the air velocity in the rotor plane, summed over the rotors
+        sw = 0.0
+        for i in range(4):
+            sw += abs(x[S_ROTOR + i])
+        k = crd * sw
+        fx -= k * (vax + vc * r02)
+        fy -= k * (vay + vc * r12)
+        fz -= k * (vaz + vc * r22)
 
     inv_mq = 0.0 if prm[P_HOLD] > 0.0 else 1.0 / m
     mp = prm[P_LOAD_M]
@@ -168,21 +250,68 @@ def derivative(x, u, mode, prm, out):
         vx = x[S_LOAD_V]
         vy = x[S_LOAD_V + 1]
         vz = x[S_LOAD_V + 2]
-        nx = rx / length
-        ny = ry / length
-        nz = rz / length
-        mu = 1.0 / (1.0 / mp + inv_mq)
-        tc = mu * (nx * (-fx * inv_mq) + ny * (-fy * inv_mq) + nz * (g - fz * inv_mq)
-                   + (vx * vx + vy * vy + vz * vz) / length)
+        r2 = rx * rx + ry * ry + rz * rz
+        resting = x[S_LOAD_REST] > 0.0
+        tc = 0.0
+        nx = 0.0
+        ny = 0.0
+        nz = 0.0
+        rn = length  # n = r / L (not r / |r|) keeps d^2 |r|^2 / dt^2 = 0 exact off the sphere too
+        if r2 >= (length * (1.0 - TAUT_BAND)) ** 2:
+            # the cable is at its length: taut if it has to pull (a cable cannot push). The band
+            # covers RK4's stage states, which sit up to ~(dt |v|)^2 / L inside the sphere
+            nx = rx / rn
+            ny = ry / rn
+            nz = rz / rn
+            u2 = vx * vx + vy * vy + vz * vz
+            if resting:
+                if inv_mq > 0.0:
+                    # the ground holds the load: the cable tethers the vehicle to a fixed point
+                    tc = u2 / (rn * inv_mq) - (nx * fx + ny * fy + nz * fz)
+                    if tc * (-nz) > mp * g:
+                        resting = False  # the cable's pull beats the load's weight: lift-off
+                    elif tc < 0.0:
+                        tc = 0.0
+                else:
+                    tc = 0.0
+            if not resting:
+                mu = 1.0 / (1.0 / mp + inv_mq)
+                tc = mu * (nx * (-fx * inv_mq) + ny * (-fy * inv_mq) + nz * (g - fz * inv_mq) + u2 / rn)
+                if tc < 0.0:
+                    tc = 0.0
         aqx = (fx + tc * nx) * inv_mq
         aqy = (fy + tc * ny) * inv_mq
         aqz = (fz + tc * nz) * inv_mq
         out[S_LOAD_R] = vx
         out[S_LOAD_R + 1] = vy
         out[S_LOAD_R + 2] = vz
-        out[S_LOAD_V] = -tc * nx / mp - aqx
-        out[S_LOAD_V + 1] = -tc * ny / mp - aqy
-        out[S_LOAD_V + 2] = g - tc * nz / mp - aqz
+        if resting:
+            # on the ground: Coulomb friction mu N against the sliding (or against the cable's
+            # horizontal pull, which moves the load only once it beats mu N)
+            apx = 0.0
+            apy = 0.0
+            normal = mp * g - tc * (-nz)
+            fric = prm[P_LOAD_MU] * (normal if normal > 0.0 else 0.0)
+            sx = vx + x[S_VEL]
+            sy = vy + x[S_VEL + 1]
+            sv = math.sqrt(sx * sx + sy * sy)
+            hx = -tc * nx
+            hy = -tc * ny
+            if sv > 1e-4:
+                apx = (hx - fric * sx / sv) / mp
+                apy = (hy - fric * sy / sv) / mp
+            else:
+                hn = math.sqrt(hx * hx + hy * hy)
+                if hn > fric:
+                    apx = hx * (1.0 - fric / hn) / mp
+                    apy = hy * (1.0 - fric / hn) / mp
+            out[S_LOAD_V] = apx - aqx
+            out[S_LOAD_V + 1] = apy - aqy
+            out[S_LOAD_V + 2] = -aqz
+        else:
+            out[S_LOAD_V] = -tc * nx / mp - aqx
+            out[S_LOAD_V + 1] = -tc * ny / mp - aqy
+            out[S_LOAD_V + 2] = g - tc * nz / mp - aqz
     else:
         aqx = fx * inv_mq
         aqy = fy * inv_mq
@@ -214,6 +343,23 @@ def derivative(x, u, mode, prm, out):
     out[S_RATE] = prm[P_JINV] * hx + prm[P_JINV + 1] * hy + prm[P_JINV + 2] * hz
     out[S_RATE + 1] = prm[P_JINV + 3] * hx + prm[P_JINV + 4] * hy + prm[P_JINV + 5] * hz
     out[S_RATE + 2] = prm[P_JINV + 6] * hx + prm[P_JINV + 7] * hy + prm[P_JINV + 8] * hz
+
+
+@njit(cache=_CACHE)
+def set_outputs(x, prm):
+    """The algebraic battery slots of a state: battery power (OCV * I) and terminal voltage."""
+    pw = rotor_power(prm, x)
+    if prm[P_HAS_BATT] > 0.0:
+        if x[S_ENERGY] > 0.0:
+            ocv, v, i = battery_terminal(prm, x[S_ENERGY], pw)
+            x[S_POWER] = ocv * i
+            x[S_VOLT] = v
+        else:
+            x[S_POWER] = 0.0
+            x[S_VOLT] = 0.0
+    else:
+        x[S_POWER] = pw
+        x[S_VOLT] = 0.0
 
 
 @njit(cache=_CACHE)
@@ -254,7 +400,8 @@ def _ground(x, prm):
     qx = x[S_QUAT + 1]
     qy = x[S_QUAT + 2]
     up = thrust * (1.0 - 2.0 * (qx * qx + qy * qy))
-    weight = (prm[P_MASS] + prm[P_LOAD_M]) * prm[P_G]
+    # a load resting on the ground weighs nothing on the vehicle (its cable is slack or pulls on the ground)
+    weight = (prm[P_MASS] + (0.0 if x[S_LOAD_REST] > 0.0 else prm[P_LOAD_M])) * prm[P_G]
     if up > weight and x[S_VEL + 2] < 0.0:
         x[S_LANDED] = 0.0
         return
@@ -277,7 +424,52 @@ def _ground(x, prm):
 
 
 @njit(cache=_CACHE)
-def rk4_step(x, u0, um, u1, mode, prm, dt, xn):
+def _cable(xn, prm):
+    """The cable's and the ground's constraints on the load after a step.
+
+    Longer than L: back onto the sphere, and the relative velocity along the cable removed by an
+    impulse that keeps the total momentum (an inelastic snatch when a slack cable goes taut; only
+    the O(dt^5) drift of RK4 when it was taut). The load at or below the ground plane rests on it:
+    put on the plane with no vertical speed (sliding against friction, see derivative) until the
+    derivative's lift-off test lets it rise.
+    """
+    length = prm[P_LOAD_L]
+    mp = prm[P_LOAD_M]
+    held = prm[P_HOLD] > 0.0
+    resting = xn[S_LOAD_REST] > 0.0
+    rn = math.sqrt(xn[S_LOAD_R] ** 2 + xn[S_LOAD_R + 1] ** 2 + xn[S_LOAD_R + 2] ** 2)
+    if rn > length:
+        # past the cable's length: back onto the sphere, and an outward relative speed removed
+        # (a snatch when the cable was slack, RK4's O(dt^5) drift when it was taut)
+        radial = 0.0
+        for k in range(3):
+            xn[S_LOAD_R + k] *= length / rn
+            radial += xn[S_LOAD_V + k] * xn[S_LOAD_R + k] / length
+        if radial > 0.0:
+            # share of the impulse the vehicle takes: all of it against a resting load, m_P / (m_P + m_Q) else
+            share = 0.0 if held else (1.0 if resting else mp / (mp + prm[P_MASS]))
+            for k in range(3):
+                nk = xn[S_LOAD_R + k] / length
+                xn[S_LOAD_V + k] -= radial * nk
+                xn[S_VEL + k] += share * radial * nk
+    if prm[P_GROUND] > 0.0 and not held:
+        zp = xn[S_POS + 2] + xn[S_LOAD_R + 2]
+        if zp >= 0.0:
+            xn[S_LOAD_R + 2] = -xn[S_POS + 2]
+            xn[S_LOAD_V + 2] = -xn[S_VEL + 2]  # on the ground: no vertical speed (an inelastic touchdown)
+            # sliding that friction has (all but) stopped stays stopped: no creep from the RK4 stages
+            sx = xn[S_LOAD_V] + xn[S_VEL]
+            sy = xn[S_LOAD_V + 1] + xn[S_VEL + 1]
+            if resting and sx * sx + sy * sy < 1e-8:
+                xn[S_LOAD_V] = -xn[S_VEL]
+                xn[S_LOAD_V + 1] = -xn[S_VEL + 1]
+            xn[S_LOAD_REST] = 1.0
+        elif resting:
+            xn[S_LOAD_REST] = 0.0
+
+
+@njit(cache=_CACHE)
+def rk4_step(x, u0, um, u1, mode, prm, dt, xn, outputs=True):
     """One classic RK4 step of dt into xn. Inputs sampled at t, t+dt/2, t+dt.
 
     Returns a status code (layout.OK, ERR_INPUT, ERR_STATE); on an error xn is
@@ -319,15 +511,6 @@ def rk4_step(x, u0, um, u1, mode, prm, dt, xn):
     qn = math.sqrt(xn[S_QUAT] ** 2 + xn[S_QUAT + 1] ** 2 + xn[S_QUAT + 2] ** 2 + xn[S_QUAT + 3] ** 2)
     for k in range(4):
         xn[S_QUAT + k] /= qn
-    if prm[P_LOAD_M] > 0.0:
-        length = prm[P_LOAD_L]
-        rn = math.sqrt(xn[S_LOAD_R] ** 2 + xn[S_LOAD_R + 1] ** 2 + xn[S_LOAD_R + 2] ** 2)
-        radial = 0.0
-        for k in range(3):
-            xn[S_LOAD_R + k] *= length / rn
-            radial += xn[S_LOAD_V + k] * xn[S_LOAD_R + k] / length
-        for k in range(3):
-            xn[S_LOAD_V + k] -= radial * xn[S_LOAD_R + k] / length
     if prm[P_HAS_BATT] > 0.0 and xn[S_ENERGY] <= 0.0:
         xn[S_ENERGY] = 0.0
         xn[S_EMPTY] = 1.0
@@ -337,12 +520,16 @@ def rk4_step(x, u0, um, u1, mode, prm, dt, xn):
             xn[S_VEL + k] = 0.0
     elif prm[P_GROUND] > 0.0:
         _ground(xn, prm)
+    if prm[P_LOAD_M] > 0.0:
+        _cable(xn, prm)
 
     for k in range(n):
         if not math.isfinite(xn[k]):
             for j in range(x.shape[0]):
                 xn[j] = x[j]
             return ERR_STATE
+    if outputs:
+        set_outputs(xn, prm)
     return OK
 
 
@@ -350,14 +537,17 @@ def rk4_step(x, u0, um, u1, mode, prm, dt, xn):
 def rk4_run(x, u, mode, prm, dt, steps, xn):
     """`steps` RK4 steps with u held (zero-order hold) into xn; returns a status code."""
     cur = x.copy()
+    for k in range(x.shape[0]):
+        xn[k] = x[k]
     for _ in range(steps):
-        status = rk4_step(cur, u, u, u, mode, prm, dt, xn)
+        status = rk4_step(cur, u, u, u, mode, prm, dt, xn, False)
         if status != OK:
             for k in range(x.shape[0]):
                 xn[k] = cur[k]
             return status
         for k in range(x.shape[0]):
             cur[k] = xn[k]
+    set_outputs(xn, prm)
     return OK
 
 

@@ -22,7 +22,10 @@ S_TOUCHDOWN_V = 26  # downward speed at the last touchdown, m/s (NaN before any)
 S_CRASHED = 27   # 1.0 once a touchdown exceeded the vehicle's crash speed
 S_EMPTY = 28     # 1.0 once the battery is empty (no thrust from then on)
 S_HOP = 29       # greatest height above the ground since the last lift-off, m
-N_STATE = 30
+S_POWER = 30     # battery power at this state (OCV * I, what the pack loses), W (algebraic, set each step)
+S_VOLT = 31      # battery terminal voltage at this state, V (algebraic, set each step)
+S_LOAD_REST = 32  # 1.0 while the slung load rests on the ground
+N_STATE = 33
 
 # ---- input modes ----------------------------------------------------------
 MODE_MOTOR = 0   # u = commanded rotor speeds w1..w4, rad/s
@@ -64,4 +67,11 @@ P_HOLD = 96      # 1.0: the vehicle's translation is held fixed (a test stand)
 P_GROUND = 97    # 1.0: a flat ground plane at z = 0
 P_CRASH_V = 98   # touchdown speed above which the landing is a crash, m/s
 P_AINV = 99      # 99..114 inverse allocation matrix (row-major 4x4), for wrench-mode bookkeeping
-N_PARAM = 115
+P_FM = 115       # rotor figure of merit; 0 = seed 001's ideal model (P = CP w^3, torque k_drag w^2)
+P_INV2RA = 116   # 1 / (2 rho A_disk), (m/s)^2 per N: momentum theory's hover induced velocity^2 per thrust
+P_KV = 117       # motor top speed per terminal volt under load, rad/s/V (0 = no voltage limit)
+P_RDRAG = 118    # rotor drag, N per (rad/s * m/s) of in-plane air velocity, per rotor
+P_JROT = 119     # rotor + bell inertia about the shaft, kg m^2 (reaction torque J_r w')
+P_TAU_DN = 120   # motor time constant when slowing down, s
+P_LOAD_MU = 121  # friction coefficient of the load on the ground
+N_PARAM = 122

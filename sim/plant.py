@@ -12,7 +12,7 @@ configuration, the initial state and the inputs.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -20,12 +20,15 @@ from . import core
 from .frames import euler_from_quat, quat_from_euler, rotation_matrix
 from .layout import (
     ERR_INPUT, MODE_MOTOR, MODE_WRENCH, N_GUST, N_OCV, N_PARAM, N_STATE, OK, P_AINV,
-    P_CP, P_CRASH_V, P_DRAG, P_ECAP, P_G, P_GROUND, P_GUST, P_HAS_BATT, P_HOLD, P_J,
-    P_JINV, P_KD, P_KT, P_LOAD_L, P_LOAD_M, P_MASS, P_NCELL, P_OCV, P_RHO, P_RINT, P_RX,
-    P_RY, P_SPIN, P_TAU, P_WIND, P_WMAX, P_WMIN, S_ENERGY, S_LANDED, S_LOAD_R, S_LOAD_V,
-    S_HOP, S_POS, S_QUAT, S_RATE, S_ROTOR, S_TIME, S_TOUCHDOWN_V, S_VEL,
+    P_CP, P_CRASH_V, P_DRAG, P_ECAP, P_FM, P_G, P_GROUND, P_GUST, P_HAS_BATT, P_HOLD, P_INV2RA,
+    P_J, P_JINV, P_JROT, P_KD, P_KT, P_KV, P_LOAD_L, P_LOAD_M, P_LOAD_MU, P_MASS, P_NCELL, P_OCV,
+    P_RDRAG, P_RHO, P_RINT, P_RX, P_RY, P_SPIN, P_TAU, P_TAU_DN, P_WIND, P_WMAX, P_WMIN,
+    S_ENERGY, S_LANDED, S_LOAD_R, S_LOAD_REST, S_LOAD_V, S_HOP, S_POS, S_POWER, S_QUAT, S_RATE,
+    S_ROTOR, S_TIME, S_TOUCHDOWN_V, S_VEL, S_VOLT,
 )
-from .vehicle import G_DEFAULT, LIPO_OCV, RHO_DEFAULT, Vehicle, allocation_matrix, power_coefficient
+from .vehicle import (
+    G_DEFAULT, LIPO_OCV, RHO_DEFAULT, Vehicle, allocation_matrix, isa_density, power_coefficient,
+)
 
 
 class PlantInputError(ValueError):
@@ -37,13 +40,24 @@ class Environment:
     """Gravity, air, wind, ground. Gusts are a seeded sum of sinusoids (pure in t)."""
 
     gravity: float = G_DEFAULT
-    air_density: float = RHO_DEFAULT
+    air_density: float | None = None  # kg/m^3; None: ISA sea level here, ISA at home altitude in a Flight
     wind: tuple[float, float, float] = (0.0, 0.0, 0.0)  # NED, m/s (the air's velocity)
     gust_std: float = 0.0  # m/s RMS per horizontal axis (vertical: half)
     seed: int = 0
     ground: bool = True
     hold_vehicle: bool = False  # translation fixed, as on a test stand
+    load_friction: float = 0.8  # friction coefficient of a load resting on the ground
     extra: dict = field(default_factory=dict)
+
+    @property
+    def density(self) -> float:
+        return RHO_DEFAULT if self.air_density is None else self.air_density
+
+    def at_altitude(self, altitude_m: float) -> "Environment":
+        """This environment with the ISA density of the home altitude, unless a density was given."""
+        if self.air_density is not None:
+            return self
+        return replace(self, air_density=isa_density(altitude_m))
 
 
 def build_params(vehicle: Vehicle, env: Environment = Environment()) -> np.ndarray:
@@ -51,17 +65,28 @@ def build_params(vehicle: Vehicle, env: Environment = Environment()) -> np.ndarr
     prm = np.zeros(N_PARAM)
     r = vehicle.rotors
     j = np.array(vehicle.inertia, float)
+    rho = env.density
     prm[P_MASS] = vehicle.mass
     prm[P_G] = env.gravity
-    prm[P_RHO] = env.air_density
+    prm[P_RHO] = rho
     prm[P_J:P_J + 9] = j.ravel()
     prm[P_JINV:P_JINV + 9] = np.linalg.inv(j).ravel()
-    prm[P_KT] = r.k_thrust
+    # a rotor's thrust at a given speed scales with the air density (T = C_T rho A (w R)^2): the
+    # vehicle file's k_T is at sea level (seed 001's 400 rad/s hover)
+    kt = r.k_thrust * rho / RHO_DEFAULT
+    prm[P_KT] = kt
     prm[P_KD] = r.k_drag
     prm[P_TAU] = r.time_constant
+    prm[P_TAU_DN] = r.time_constant if r.time_constant_down is None else r.time_constant_down
     prm[P_WMIN] = r.w_min
     prm[P_WMAX] = r.w_max
-    prm[P_CP] = power_coefficient(r, env.air_density)
+    prm[P_CP] = power_coefficient(replace(r, k_thrust=kt), rho)
+    prm[P_FM] = r.figure_of_merit if r.power_model == "momentum" else 0.0
+    prm[P_INV2RA] = 1.0 / (2.0 * rho * r.disk_area())
+    prm[P_KV] = vehicle.kv
+    prm[P_RDRAG] = r.rotor_drag
+    prm[P_JROT] = r.rotor_inertia
+    prm[P_LOAD_MU] = env.load_friction
     pos = r.positions()
     prm[P_RX:P_RX + 4] = pos[:, 0]
     prm[P_RY:P_RY + 4] = pos[:, 1]
@@ -154,8 +179,14 @@ class Plant:
         if self.env.ground and not self.env.hold_vehicle and x[S_POS + 2] >= 0.0:
             x[S_POS + 2] = 0.0
             x[S_LANDED] = 1.0
+            if self.vehicle.load is not None:
+                # on the ground the load rests beside the vehicle with its cable slack
+                x[S_LOAD_R:S_LOAD_R + 3] = (-min(0.05, 0.1 * self.vehicle.load.cable_length), 0.0, 0.0)
+                x[S_LOAD_V:S_LOAD_V + 3] = 0.0
+                x[S_LOAD_REST] = 1.0
         else:
             x[S_HOP] = max(0.0, -x[S_POS + 2])
+        core.set_outputs(x, self.params)
         return x
 
     # ---- stepping -------------------------------------------------------
@@ -191,7 +222,8 @@ class Plant:
         return core.derivative_full(x, np.asarray(u, float), mode, self.params)
 
     def power(self, x: np.ndarray) -> float:
-        """Rotor (shaft) power, W: seed 001 eq. 11."""
+        """Rotor shaft power, W: momentum theory with the climb inflow over the figure of merit
+        (or seed 001 eq. 11 with the seed-ideal model)."""
         return float(core.rotor_power(self.params, x))
 
     def battery(self, x: np.ndarray) -> dict:

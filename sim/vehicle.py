@@ -41,6 +41,13 @@ class Rotors:
     w_max: float  # rad/s
     time_constant: float  # s, first-order motor lag (0 = ideal)
     prop_radius: float  # m
+    power_model: str = "momentum"  # "momentum" (vfc) or "seed-ideal" (seed 001: P = CP w^3, Q = k_drag w^2)
+    figure_of_merit: float = 0.70  # ideal induced power / shaft power (momentum model)
+    seed_k_drag: float = 0.0  # the file's k_drag: the reaction torque of the seed-ideal model
+    rotor_drag: float = 0.0  # N per (rad/s * m/s) of in-plane air velocity, per rotor
+    rotor_inertia: float = 0.0  # kg m^2, rotor + motor bell about the shaft
+    time_constant_down: float | None = None  # s, motor lag when slowing (None: time_constant)
+    top_speed_voltage: float | None = None  # V at which the motor reaches w_max (None: the pack's nominal)
 
     def positions(self) -> np.ndarray:
         """Rotor hub positions (x forward, y right), shape (4, 2).
@@ -103,6 +110,18 @@ class Vehicle:
         m = self.mass + (self.load.mass if self.load else 0.0)
         return math.sqrt(m * G_DEFAULT / (4.0 * self.rotors.k_thrust))
 
+    @property
+    def kv(self) -> float:
+        """Motor top speed per terminal volt on this prop, rad/s/V (0: no battery, no voltage limit)."""
+        if self.battery is None:
+            return 0.0
+        v = self.rotors.top_speed_voltage or self.battery.nominal_voltage
+        return self.rotors.w_max / v
+
+    @property
+    def has_drag(self) -> bool:
+        return self.linear_drag > 0.0 or self.rotors.rotor_drag > 0.0
+
     def allocation(self) -> np.ndarray:
         """Seed 001 eq. 29: [T, tau1, tau2, tau3] = A [w1^2 .. w4^2]."""
         return allocation_matrix(self.rotors)
@@ -147,6 +166,26 @@ def speeds_for_wrench(a_inv: np.ndarray, wrench, w_min: float, w_max: float) -> 
 def power_coefficient(rotors: Rotors, rho: float = RHO_DEFAULT) -> float:
     """Seed 001 eq. 11: CP = k_T^1.5 / sqrt(2 rho A_disk) (ideal momentum theory)."""
     return rotors.k_thrust**1.5 / math.sqrt(2.0 * rho * rotors.disk_area())
+
+
+def reaction_torque_coefficient(rotors: Rotors) -> float:
+    """k_Q with Q = k_Q w^2 at hover: the shaft power over the speed, CP / FM (momentum model),
+    so that the yaw torque and the power the battery pays agree; the file's k_drag for seed-ideal."""
+    if rotors.power_model == "seed-ideal":
+        return rotors.seed_k_drag
+    return power_coefficient(rotors) / rotors.figure_of_merit
+
+
+def seed_ideal(vehicle: "Vehicle") -> "Vehicle":
+    """The same vehicle with seed 001's ideal power model (50.7 W hover for the F450, k_drag = 1e-6):
+    for reproducing the seed's figures (`vfc sim-check`)."""
+    r = replace(vehicle.rotors, power_model="seed-ideal")
+    return replace(vehicle, rotors=replace(r, k_drag=reaction_torque_coefficient(r)))
+
+
+def isa_density(altitude_m: float) -> float:
+    """ISA troposphere air density, kg/m^3, at a geopotential altitude (1.225 at 0 m, 1.058 at 1500 m)."""
+    return RHO_DEFAULT * (1.0 - 2.25577e-5 * altitude_m) ** 4.2559
 
 
 def _num(table: dict, key: str, where: str, default=None) -> float:
@@ -210,16 +249,31 @@ def vehicle_from_dict(data: dict, name: str = "vehicle") -> Vehicle:
         # the motor's full-throttle static thrust (kgf) sets the top speed
         f_max = _num(rt, "max_thrust_kg", "rotors") * G_DEFAULT
         w_max = math.sqrt(f_max / kt) if kt > 0 else 0.0
+    model = rt.get("power_model", "momentum")
+    if model not in ("momentum", "seed-ideal"):
+        raise VehicleError(f"rotors.power_model: expected 'momentum' or 'seed-ideal', got {model!r}")
+    tau = _num(rt, "time_constant", "rotors", 0.0)
     rotors = Rotors(
         layout=layout,
         arm_length=_num(rt, "arm_length", "rotors"),
         k_thrust=kt,
-        k_drag=_num(rt, "k_drag", "rotors"),
+        k_drag=0.0,
         w_min=_num(rt, "w_min", "rotors", 0.0),
         w_max=w_max,
-        time_constant=_num(rt, "time_constant", "rotors", 0.0),
+        time_constant=tau,
         prop_radius=_num(rt, "prop_radius", "rotors"),
+        power_model=model,
+        figure_of_merit=_num(rt, "figure_of_merit", "rotors", 0.70),
+        seed_k_drag=_num(rt, "k_drag", "rotors", 0.0 if model == "momentum" else None),
+        rotor_drag=_num(rt, "rotor_drag", "rotors", 0.0),
+        rotor_inertia=_num(rt, "rotor_inertia", "rotors", 0.0),
+        time_constant_down=_num(rt, "time_constant_down", "rotors", tau),
+        top_speed_voltage=_num(rt, "top_speed_voltage", "rotors", -1.0),
     )
+    if rotors.top_speed_voltage == -1.0:
+        rotors = replace(rotors, top_speed_voltage=None)
+    rotors = replace(rotors, k_drag=reaction_torque_coefficient(rotors)) if rotors.figure_of_merit > 0 \
+        and rotors.k_thrust > 0 and rotors.prop_radius > 0 else rotors
     battery = None
     bt = data.get("battery")
     if isinstance(bt, dict):
@@ -254,9 +308,20 @@ def validate(v: Vehicle) -> None:
     if not 0.1 <= v.mass <= 10.0:
         raise VehicleError(f"body.mass: {v.mass} kg is outside 0.1-10 kg (seed 001 ER4)")
     r = v.rotors
-    for name in ("arm_length", "k_thrust", "k_drag", "prop_radius"):
+    for name in ("arm_length", "k_thrust", "prop_radius"):
         if getattr(r, name) <= 0:
             raise VehicleError(f"rotors.{name}: {getattr(r, name)} must be positive")
+    if r.power_model == "seed-ideal" and r.seed_k_drag <= 0:
+        raise VehicleError(f"rotors.k_drag: {r.seed_k_drag} must be positive")
+    if not 0.0 < r.figure_of_merit <= 1.0:
+        raise VehicleError(f"rotors.figure_of_merit: {r.figure_of_merit} must be in (0, 1] (momentum theory)")
+    for name in ("rotor_drag", "rotor_inertia"):
+        if getattr(r, name) < 0:
+            raise VehicleError(f"rotors.{name}: {getattr(r, name)} must be >= 0")
+    if r.time_constant_down is not None and r.time_constant_down < 0:
+        raise VehicleError(f"rotors.time_constant_down: {r.time_constant_down} must be >= 0")
+    if r.top_speed_voltage is not None and r.top_speed_voltage <= 0:
+        raise VehicleError(f"rotors.top_speed_voltage: {r.top_speed_voltage} must be positive")
     if r.time_constant < 0:
         raise VehicleError(f"rotors.time_constant: {r.time_constant} must be >= 0")
     if r.w_min < 0:

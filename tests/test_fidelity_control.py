@@ -16,7 +16,8 @@ from vfc.params import ParamRegistry
 
 
 def _hold_in_wind(wind: float, drag: float, t_wind: float = 40.0):
-    v = replace(load_vehicle("f450"), linear_drag=drag)
+    f450 = load_vehicle("f450")
+    v = replace(f450, linear_drag=drag, rotors=replace(f450.rotors, rotor_drag=0.0))  # body drag only
     f = Flight(v, ParamRegistry())
     f.start_airborne(10)
     f.run(t_max=2)
@@ -65,7 +66,8 @@ def test_hover_thrust_parameter_scales_acceleration_to_thrust():
     """MPC_THR_HOVER is the airframe's at start; a wrong value makes the vehicle climb at first."""
     p = ParamRegistry()
     f = Flight(load_vehicle("f450"), p)
-    assert p.get("MPC_THR_HOVER") == pytest.approx(0.943 * 9.81 / (4 * 0.6 * 9.81), abs=1e-6)
+    # the airframe's hover thrust at the home's ISA density (488 m: 1.169 kg/m^3, 4.5 % less thrust)
+    assert p.get("MPC_THR_HOVER") == pytest.approx(0.943 / (4 * 0.6) * 1.225 / 1.1686, abs=1e-3)
     p2 = ParamRegistry()
     p2.set("MPC_THR_HOVER", 0.6)  # the user's value stands
     f2 = Flight(load_vehicle("f450"), p2)
@@ -74,7 +76,7 @@ def test_hover_thrust_parameter_scales_acceleration_to_thrust():
         flight.start_airborne(10)
         flight.run(t_max=1.0)
     assert abs(f.x[2] + 10) < 1e-3
-    assert f2.x[2] + 10 < -0.05  # 0.6 / 0.393 of the needed thrust: it rises before the integrator catches up
+    assert f2.x[2] + 10 < -0.05  # 0.6 / 0.41 of the needed thrust: it rises before the integrator catches up
 
 
 def test_yaw_step_of_90_deg_reaches_90_percent_within_1_2_s_without_overshoot():

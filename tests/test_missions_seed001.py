@@ -18,9 +18,11 @@ def test_hover_mission_holds_1m_within_1cm_and_leaves_the_energy_the_power_model
     tr = flight.trace.as_dict()
     integrated = tr["energy_j"][0] - np.trapezoid(tr["power_w"], tr["t"])
     assert report["energy_left_j"] == pytest.approx(integrated, rel=1e-4)
-    # the seed's figure: about 50.7 W of rotor power at hover (the battery delivers a little more)
+    # momentum theory over the figure of merit at the home's ISA density: seed 001's ideal 50.7 W
+    # becomes 50.7 / FM (0.70) * sqrt(rho0 / rho) at 488 m = 74.1 W of shaft power (the battery
+    # delivers a little more); the seed's own figure is `vfc sim-check --case hover` (seed-ideal model)
     hovering = (tr["t"] > 20) & (tr["t"] < 100)
-    assert np.median(tr["power_w"][hovering]) == pytest.approx(51.2, rel=0.01)
+    assert np.median(tr["power_w"][hovering]) == pytest.approx(50.7 / 0.70 * (1.225 / 1.1686) ** 0.5, rel=0.02)
 
 
 def test_circle_mission_radius_rms_under_1cm_speed_within_5cm_s(flown):

@@ -7,7 +7,7 @@ import pytest
 
 from sim import MODE_MOTOR, MODE_WRENCH, Environment, Plant, PlantInputError, VehicleError, load_vehicle
 from sim.frames import euler_from_quat, quat_from_euler, rotation_matrix
-from sim.layout import S_EMPTY, S_ENERGY, S_LANDED, S_POS, S_QUAT, S_ROTOR, S_VEL
+from sim.layout import S_ENERGY, S_LANDED, S_POS, S_QUAT, S_ROTOR, S_VEL
 from sim.vehicle import speeds_for_wrench, vehicle_from_dict
 
 F450 = load_vehicle("f450")
@@ -76,13 +76,15 @@ def test_battery_voltage_sags_by_i_times_r():
     assert idle["voltage_v"] == pytest.approx(idle["ocv_v"])
 
 
-def test_empty_battery_gives_no_thrust_and_the_vehicle_falls():
+def test_an_exhausted_battery_gives_no_thrust_and_the_vehicle_falls():
+    # issue 12: the pack's voltage collapses near empty and the motors' top speed (Kv x V) with it,
+    # so the rotors fade through the motor lag (the energy then only tends to 0)
     plant = Plant(F450, Environment(ground=False))
     x = plant.initial_state(position=(0, 0, -10), rotor_speed=400.0, energy=5.0)
     x = plant.run(x, np.full(4, 400.0), 1e-3, 2000)
-    assert x[S_EMPTY] == 1.0 and x[S_ENERGY] == 0.0
-    assert np.all(x[S_ROTOR:S_ROTOR + 4] < 1.0)  # spun down through the motor lag
-    assert x[S_VEL + 2] > 15.0  # falling at nearly g
+    assert x[S_ENERGY] < 5.0
+    assert np.all(x[S_ROTOR:S_ROTOR + 4] < 5.0)  # spun down through the motor lag
+    assert x[S_VEL + 2] > 14.0  # falling at nearly g (less the body drag)
 
 
 def test_linear_drag_carries_the_vehicle_with_the_wind():

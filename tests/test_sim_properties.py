@@ -24,4 +24,6 @@ def test_any_motor_commands_keep_state_finite_for_1s(commands, plant, z0):
         assert abs(np.linalg.norm(x[S_QUAT:S_QUAT + 4]) - 1.0) < 1e-12
         assert x[S_POS + 2] <= 0.0  # never below the ground
         if plant.vehicle.load is not None:
-            assert abs(np.linalg.norm(x[S_LOAD_R:S_LOAD_R + 3]) - plant.vehicle.load.cable_length) < 1e-9
+            # a cable (issue 12): never longer than its length, slack allowed; the load never underground
+            assert np.linalg.norm(x[S_LOAD_R:S_LOAD_R + 3]) <= plant.vehicle.load.cable_length + 1e-9
+            assert x[S_POS + 2] + x[S_LOAD_R + 2] <= 1e-12

@@ -11,6 +11,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from sim.vehicle import RHO_DEFAULT, isa_density
+
 from .commander import Commander
 from .control.attitude import AttitudeGains, rate_setpoint
 from .control.mixer import MixerConfig, mix_saturation
@@ -23,7 +25,7 @@ from .modes import Mode
 from .navigator import Est, Event, Navigator
 
 IDLE_FRACTION = 0.25  # armed on the ground: rotors idle at this fraction of hover speed
-JERK_STEP = 0.005  # s, central-difference step for the trajectory's jerk
+VOLTAGE_MARGIN = 0.98  # the mixer plans below Kv x V: the voltage sags further as the command rises
 
 
 @dataclass(frozen=True)
@@ -47,10 +49,23 @@ class Autopilot:
         self.nav = Navigator(params, home, self.events)
         self.commander = Commander(params, self.nav, self.events)
         r = vehicle.rotors
-        self.mixer = MixerConfig.from_allocation(vehicle.allocation(), r.w_min, r.w_max)
         self.mass = vehicle.mass + (vehicle.load.mass if vehicle.load else 0.0)
-        # the airframe's collective thrust at full throttle, and the fraction of it that hovers
-        self.thrust_max = 4.0 * r.k_thrust * r.w_max**2
+        # the airframe at its home: the rotors' thrust scales with the ISA air density there
+        # (the vehicle file's k_T is at sea level), so the mixer and the thrust scale use it
+        self.density_ratio = isa_density(home[2]) / RHO_DEFAULT
+        alloc = vehicle.allocation()
+        alloc[0] *= self.density_ratio
+        alloc[1] *= self.density_ratio
+        alloc[2] *= self.density_ratio
+        alloc[3] *= self.density_ratio  # CP and with it k_Q = CP / FM scale with the density too
+        self.mixer = MixerConfig.from_allocation(alloc, r.w_min, r.w_max)
+        # the collective thrust at full throttle, and the fraction of it that hovers
+        self.thrust_max = 4.0 * r.k_thrust * self.density_ratio * r.w_max**2
+        m_total = self.mass
+        w_h = math.sqrt(m_total * 9.81 / (4.0 * r.k_thrust * self.density_ratio))
+        self.drag_xy = (vehicle.linear_drag + 4.0 * w_h * r.rotor_drag) / m_total
+        self.drag_z = vehicle.linear_drag / m_total
+        self.kv = vehicle.kv  # motor top speed per battery volt: the mixer's ceiling follows the pack
         self._airframe_hover_thrust(params)
         self._last_rate_t: float | None = None
         self._last_f: tuple[float, float, float] | None = None
@@ -80,7 +95,8 @@ class Autopilot:
             xy_vel_max=p("MPC_XY_VEL_MAX"), z_vel_max_up=p("MPC_Z_VEL_MAX_UP"), z_vel_max_dn=p("MPC_Z_VEL_MAX_DN"),
             tilt_max=math.radians(p("MPC_TILTMAX_AIR")), slung_damp=p("VFC_SLUNG_DAMP"),
             hover_thrust=p("MPC_THR_HOVER"), thr_min=p("MPC_THR_MIN"), thr_max=p("MPC_THR_MAX"),
-            thr_xy_marg=p("MPC_THR_XY_MARG"), thrust_max=self.thrust_max)
+            thr_xy_marg=p("MPC_THR_XY_MARG"), thrust_max=self.thrust_max, drag_xy=self.drag_xy,
+            drag_z=self.drag_z)
         self.att_gains = AttitudeGains(
             roll_p=p("MC_ROLL_P"), pitch_p=p("MC_PITCH_P"), yaw_p=p("MC_YAW_P"),
             rate_max=(math.radians(p("MC_ROLLRATE_MAX")), math.radians(p("MC_PITCHRATE_MAX")),
@@ -173,5 +189,6 @@ class Autopilot:
             return self.motor
         self.torque = torque_command(self.rate_sp, est.rates, self.rate_gains, self.rate_state, dt,
                                      integrate=not c.landed, saturation=self.saturation)
-        self.motor, self.saturation = mix_saturation(self.thrust, self.torque, self.mixer)
+        w_top = self.kv * est.voltage * VOLTAGE_MARGIN if self.kv > 0.0 and est.voltage == est.voltage else None
+        self.motor, self.saturation = mix_saturation(self.thrust, self.torque, self.mixer, w_top)
         return self.motor

@@ -18,12 +18,12 @@ from sim.layout import (
     S_CRASHED, S_EMPTY, S_ENERGY, S_LANDED, S_LOAD_R, S_LOAD_V, S_POS, S_QUAT, S_RATE, S_ROTOR, S_TIME,
     S_TOUCHDOWN_V, S_VEL,
 )
-from sim.layout import N_OCV, P_CP, P_ECAP, P_HAS_BATT, P_NCELL, P_OCV, P_RINT
+from sim.layout import P_ECAP, P_HAS_BATT, S_POWER, S_VOLT
 
 from .autopilot import Autopilot, LoopRates
 from .clock import Pacer, Scheduler, Task
 from .modes import Mode
-from .navigator import Est
+from .navigator import Est, Event
 
 TRACE_COLUMNS = ("t", "x", "y", "z", "vx", "vy", "vz", "roll", "pitch", "yaw", "p", "q", "r",
                  "w1", "w2", "w3", "w4", "power_w", "energy_j", "voltage_v", "mode", "mission_seq", "landed",
@@ -81,12 +81,9 @@ def _columns(plant: Plant, xs: np.ndarray, extra: list[tuple]) -> dict[str, np.n
     rotors = xs[:, S_ROTOR:S_ROTOR + 4]
     energy = xs[:, S_ENERGY]
     if prm[P_HAS_BATT] > 0:
-        power = prm[P_CP] * np.sum(rotors**2 * np.abs(rotors), axis=1)
-        power = np.where(energy > 0, power, 0.0)
-        soc = np.clip(energy / prm[P_ECAP], 0.0, 1.0)
-        ocv = np.interp(soc, np.linspace(0.0, 1.0, N_OCV), prm[P_OCV:P_OCV + N_OCV]) * prm[P_NCELL]
-        volt = 0.5 * (ocv + np.sqrt(np.maximum(ocv * ocv - 4 * power * prm[P_RINT], 0.0)))
-        p_batt = ocv * power / volt
+        # the plant keeps the battery power and terminal voltage of every state it returns
+        p_batt = xs[:, S_POWER]
+        volt = xs[:, S_VOLT]
     else:
         p_batt = np.zeros(len(xs))
         volt = np.full(len(xs), np.nan)
@@ -123,6 +120,7 @@ MODE_CODES = {m: i for i, m in enumerate(Mode)}
 class Flight:
     def __init__(self, vehicle, params, home=(47.397742, 8.545594, 488.0), env: Environment = Environment(),
                  rates: LoopRates = LoopRates(), trace_hz: float = 50.0, link_clock: Callable[[], float] | None = None):
+        env = env.at_altitude(home[2])  # ISA air density at the home altitude unless one was given
         self.plant = Plant(vehicle, env)
         self.vehicle = vehicle
         self.ap = Autopilot(vehicle, params, home, rates)
@@ -149,6 +147,9 @@ class Flight:
         self._nav_dt = dt_nav
         self.pacer = Pacer(math.inf)
         self.ap.commander.update(self.est(), 0.0)
+        if (any(env.wind) or env.gust_std > 0) and not vehicle.has_drag:
+            self.ap.events.append(Event(0.0, "status", severity=4, text=(
+                f"Warning: wind has no effect: vehicle {vehicle.name} has neither body nor rotor drag")))
         # load the compiled plant now, not on the first paced tick (it takes ~0.2 s from the cache)
         rk4_run(self.x, np.zeros(4), MODE_MOTOR, self.plant.params, self.dt, 0, np.empty_like(self.x))
 
@@ -169,7 +170,7 @@ class Flight:
         self._est = Est(t=x[S_TIME], pos=(x[S_POS], x[S_POS + 1], x[S_POS + 2]),
                         vel=(x[S_VEL], x[S_VEL + 1], x[S_VEL + 2]), q=q,
                         rates=(x[S_RATE], x[S_RATE + 1], x[S_RATE + 2]), yaw=yaw, soc=soc,
-                        on_ground=bool(x[S_LANDED]), load_rel_vel=load_v)
+                        on_ground=bool(x[S_LANDED]), load_rel_vel=load_v, voltage=x[S_VOLT])
         self._est_tick = self.scheduler.tick
         return self._est
 

@@ -31,6 +31,7 @@ class Est:
     soc: float
     on_ground: bool  # the ground-contact switch (a rangefinder reading 0)
     load_rel_vel: tuple[float, float, float] | None = None
+    voltage: float = math.nan  # battery terminal voltage, V (the power module's reading)
 
 
 G = 9.81

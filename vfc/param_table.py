@@ -226,7 +226,8 @@ PARAMS: tuple[ParamDef, ...] = (
           "Pitch rate I gain; trims out thrust imbalance and centre-of-gravity offset"),
     _real("MC_PITCHRATE_D", 0.003, 0.0, 0.01, "",  # vfc: PX4 gives no max; roll's 0.01
           "Pitch rate D gain; damps fast oscillations"),
-    _real("MC_YAWRATE_P", 0.2, 0.0, 0.6, "", "Yaw rate P gain: normalized torque per rad/s of error"),
+    _real("MC_YAWRATE_P", 0.6, 0.0, 0.6, "",  # vfc: PX4 0.2; the F450's real yaw torque (k_Q = CP/FM, a third of seed 001's k_drag) needs 3x
+          "Yaw rate P gain: normalized torque per rad/s of error"),
     _real("MC_YAWRATE_I", 0.1, 0.0, 1.5, "",  # vfc: PX4 gives no max
           "Yaw rate I gain; trims out a steady yaw torque imbalance"),
     _real("MC_YAWRATE_D", 0.0, 0.0, 0.01, "",  # vfc: PX4 gives no max; roll's 0.01

@@ -72,7 +72,8 @@ def rate_setpoint(q, q_sp, yaw_rate_ff: float, g: AttitudeGains,
     rx = s * qe[1] * g.roll_p + rate_ff[0]
     ry = s * qe[2] * g.pitch_p + rate_ff[1]
     # PX4 divides the yaw gain by the yaw weight, so MC_YAW_P alone sets the yaw response
-    rz = s * qe[3] * (g.yaw_p / g.yaw_weight if g.yaw_weight > 1e-4 else g.yaw_p)
+    k_yaw = g.yaw_p / g.yaw_weight if g.yaw_weight > 1e-4 else g.yaw_p
+    rz = s * qe[3] * k_yaw
     if yaw_rate_ff != 0.0:
         # world z expressed in the body frame carries the yaw-rate feed-forward
         w_, x_, y_, z_ = q

@@ -34,11 +34,16 @@ def mix(thrust: float, u_torque, cfg: MixerConfig) -> tuple[float, float, float,
     return mix_saturation(thrust, u_torque, cfg)[0]
 
 
-def mix_saturation(thrust: float, u_torque, cfg: MixerConfig):
+def mix_saturation(thrust: float, u_torque, cfg: MixerConfig, w_top: float | None = None):
     """(rotor speed commands, saturation) where saturation[k] is +1 (-1) when more positive
     (negative) torque on axis k could not be produced: the rate loop's integrators stop
-    integrating into it (PX4's control-allocator saturation feedback)."""
+    integrating into it (PX4's control-allocator saturation feedback).
+
+    w_top: the top speed the motors can reach now (Kv x the battery voltage), if below w_max:
+    a sagging pack then costs thrust, never attitude."""
     lo, hi = cfg.w2_min, cfg.w2_max
+    if w_top is not None and w_top * w_top < hi:
+        hi = max(w_top * w_top, lo)
     a = cfg.a_inv
     tr = u_torque[0] * cfg.torque_max[0]
     tp = u_torque[1] * cfg.torque_max[1]

@@ -43,6 +43,8 @@ class PositionGains:
     thr_max: float = 1.0  # MPC_THR_MAX
     thr_xy_marg: float = 0.3  # MPC_THR_XY_MARG
     thrust_max: float = 1.0  # N, the airframe's collective thrust at full throttle
+    drag_xy: float = 0.0  # 1/s: the airframe's known horizontal drag (body + rotor at hover) per mass
+    drag_z: float = 0.0  # 1/s: its vertical (body) drag per mass
     gravity: float = 9.81
 
 
@@ -157,8 +159,13 @@ def position_control(sp, pos, vel, g: PositionGains, st: PositionState, dt: floa
     angle rate sensor); moving the suspension point with the swing damps it.
     st.saturated tells the caller whether the output was limited.
     """
-    _, (vx_ff, _, _), (ax_ff, ay_ff, az_ff) = sp
+    _, (vx_ff, vy_ff, vz_ff), (ax_ff, ay_ff, az_ff) = sp
     vsx, vsy, vsz = velocity_setpoint(sp, pos, g)
+    # model-based feed-forward of the airframe's own drag at the trajectory's speed (still air;
+    # wind is left to the integrators); not part of the D term's acceleration reference
+    dxf = g.drag_xy * vx_ff if g.drag_xy > 0.0 and not math.isnan(vx_ff) else 0.0
+    dyf = g.drag_xy * vy_ff if g.drag_xy > 0.0 and not math.isnan(vy_ff) else 0.0
+    dzf = g.drag_z * vz_ff if g.drag_z > 0.0 and not math.isnan(vz_ff) else 0.0
     evx = vsx - vel[0]
     evy = vsy - vel[1]
     evz = vsz - vel[2]
@@ -174,9 +181,9 @@ def position_control(sp, pos, vel, g: PositionGains, st: PositionState, dt: floa
         st.ix = st.iy = 0.0
     # D acts on the derivative of the velocity error (a_ff - a), so it damps without
     # fighting the trajectory's own acceleration
-    ax = ax_ff + g.xy_vel_p * evx + st.ix + g.xy_vel_d * (ax_ff - dvx)
-    ay = ay_ff + g.xy_vel_p * evy + st.iy + g.xy_vel_d * (ay_ff - dvy)
-    az = az_ff + g.z_vel_p * evz + st.iz + g.z_vel_d * (az_ff - dvz)
+    ax = ax_ff + dxf + g.xy_vel_p * evx + st.ix + g.xy_vel_d * (ax_ff - dvx)
+    ay = ay_ff + dyf + g.xy_vel_p * evy + st.iy + g.xy_vel_d * (ay_ff - dvy)
+    az = az_ff + dzf + g.z_vel_p * evz + st.iz + g.z_vel_d * (az_ff - dvz)
     if accel_only:
         ax, ay = ax_ff, ay_ff
     if load_rel_vel is not None and g.slung_damp > 0.0:
