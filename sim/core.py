@@ -34,7 +34,7 @@ from .layout import (
 )
 
 TAUT_BAND = 1e-3  # relative: a cable this close to its length counts as at its length
-SOC_KNEE = 0.02  # below this state of charge the cell voltage collapses linearly to 0 (past cut-off)
+SOC_KNEE = 0.05  # below this state of charge the cell voltage collapses linearly to 0 (past cut-off)
 
 _CACHE = True
 
@@ -454,7 +454,10 @@ def _cable(xn, prm):
                 xn[S_VEL + k] += share * radial * nk
     if prm[P_GROUND] > 0.0 and not held:
         zp = xn[S_POS + 2] + xn[S_LOAD_R + 2]
-        if zp >= 0.0:
+        # a resting load leaves the ground only on a taut cable (the derivative's lift-off test);
+        # anything else that moved it up is the vehicle's own ground contact, not a lift
+        taut = math.sqrt(xn[S_LOAD_R] ** 2 + xn[S_LOAD_R + 1] ** 2 + xn[S_LOAD_R + 2] ** 2) >= length * (1.0 - TAUT_BAND)
+        if zp >= 0.0 or (resting and not taut):
             xn[S_LOAD_R + 2] = -xn[S_POS + 2]
             xn[S_LOAD_V + 2] = -xn[S_VEL + 2]  # on the ground: no vertical speed (an inelastic touchdown)
             # sliding that friction has (all but) stopped stays stopped: no creep from the RK4 stages

@@ -96,13 +96,13 @@ def test_nav_dll_act_disabled_keeps_flying_the_mission():
 
 def test_a_pack_run_down_in_flight_fades_and_sets_the_vehicle_down_before_it_is_empty():
     # issue 12: the motors' top speed follows the pack voltage (Kv x V) and the voltage collapses
-    # below 2 % charge, so thrust fades instead of stopping at once: the vehicle sinks and lands
+    # below 5 % charge, so thrust fades instead of stopping at once: the vehicle sinks and lands
     # (it used to fall from 1 m when the energy reached 0, recorded as "battery empty in flight")
     flight, _ = prepare(fly_args("hover.plan", battery_soc=0.09, param=[("COM_LOW_BAT_ACT", 0)]))
     flight.run(until=lambda f: f.ap.commander.landed and f.t > 5.0 and not f.ap.armed, t_max=400.0)
     assert not flight.crashed and not flight.battery_empty
     assert flight.touchdown_speed < 3.0
-    assert flight.energy_left < 0.02 * flight.e_cap  # it flew into the collapse, not a failsafe
+    assert flight.energy_left < 0.05 * flight.e_cap  # it flew into the collapse, not a failsafe
     assert any("Emergency battery" in t for t in _texts(flight))
 
 

@@ -94,3 +94,20 @@ def test_yaw_step_of_90_deg_reaches_90_percent_within_1_2_s_without_overshoot():
     assert t90 <= 1.2
     assert yaw.max() - 90.0 <= 1.0
     assert abs(yaw[-1] - 90.0) < 0.5
+
+
+def test_shipped_f450_holds_position_up_to_the_wind_at_its_tilt_limit():
+    """Acceptance 1: the largest wind held within 1 m is the tilt-limit wind within 10 % (benchmarks/wind_hold.py)."""
+    import sys
+    from pathlib import Path
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "benchmarks"))
+    from wind_hold import holds, tilt_limit_wind
+    from sim.layout import P_KT
+
+    probe = Flight(load_vehicle("f450"), ParamRegistry())
+    w_tilt = tilt_limit_wind(probe.vehicle, probe.plant.params[P_KT], 45.0)
+    assert 15.0 < w_tilt < 40.0
+    ok, off, tilt = holds(0.92 * w_tilt)
+    assert ok and off < 0.1 and tilt == pytest.approx(45.0, abs=4.0)
+    ok, off, tilt = holds(1.05 * w_tilt)
+    assert not ok  # past the tilt limit it cannot hold: the limit, not the controller, sets the figure

@@ -239,8 +239,8 @@ PARAMS: tuple[ParamDef, ...] = (
     _real("MC_YR_INT_LIM", 0.3, 0.0, 1.0, "",  # vfc: PX4 gives no max; torque saturates at 1
           "Yaw rate integrator limit (normalized torque)"),
     # --- vfc only: no PX4 equivalent ---
-    _real("VFC_SLUNG_DAMP", 0.0, 0.0, 20.0, "1/s",
-          "vfc only: acceleration (m/s^2) per m/s of the load's horizontal swing velocity; 0 = off"),
+    _real("VFC_SLUNG_DAMP", 0.0, 0.0, 12.0, "1/s",  # vfc: narrowed from 20: above ~14 it couples with the position loop into a growing swing
+          "vfc only: acceleration (m/s^2) per m/s of the load's swing velocity; 0 = off; max 12: stable range"),
     _real("VFC_POS_TANH_S", 0.0, 0.0, 10.0, "1/m",
           "vfc only: seed 000's tanh sigma, P = MPC_XY_P*tanh(sigma*e)/sigma; 0 = linear P as PX4"),
     # --- Commander: arming, disarming, failsafes ---
