@@ -23,17 +23,25 @@ def test_static_setpoint_with_1kg_load_ends_within_10cm_with_the_load_below(flow
         assert v["set-point: time until the swing stays under 5 deg"]["value"] <= 20.0
 
 
-def _late_swing(report) -> float:
-    return float(np.mean([a for t, a in report["load_swing_deg"] if t >= 10.0]))
+def _late_swing(report, flight=None) -> float:
+    if flight is None:
+        return float(np.mean([a for t, a in report["load_swing_deg"] if t >= 10.0]))
+    # issue 12: on a cable the load lands before the vehicle and lies on the ground, where its
+    # "swing angle" means nothing: the swing after 10 s, counted while the load is in the air
+    tr = flight.trace.as_dict()
+    air = (tr["t"] >= 10.0) & (tr["load_z"] < -0.05)
+    r = np.stack([tr["load_x"] - tr["x"], tr["load_y"] - tr["y"], tr["load_z"] - tr["z"]])
+    swing = np.degrees(np.arccos(np.clip(r[2] / np.linalg.norm(r, axis=0), -1.0, 1.0)))
+    return float(np.mean(swing[air]))
 
 
 def test_ellipse_with_half_kg_load_tracks_and_damping_halves_the_swing(flown):
-    plain, _ = flown("payload-ellipse.plan", vehicle="slung", load_mass=0.5, load_angles=(1.2, 1.2))
-    damped, _ = flown("payload-ellipse.plan", vehicle="slung", load_mass=0.5, load_angles=(1.2, 1.2),
-                      param=[(DAMP, 3.0)])
+    plain, plain_flight = flown("payload-ellipse.plan", vehicle="slung", load_mass=0.5, load_angles=(1.2, 1.2))
+    damped, damped_flight = flown("payload-ellipse.plan", vehicle="slung", load_mass=0.5, load_angles=(1.2, 1.2),
+                                  param=[(DAMP, 3.0)])
     for report in (plain, damped):
         assert not failed(report), failed(report)
         v = verdicts(report)
         assert v["ellipse: max distance from the set-point"]["value"] < 1.0
         assert v["ellipse: error growth, second half vs first (no divergence)"]["value"] <= 0.0
-    assert _late_swing(damped) < 0.6 * _late_swing(plain)
+    assert _late_swing(damped, damped_flight) < 0.6 * _late_swing(plain, plain_flight)

@@ -10,12 +10,12 @@ its position is reached, as MAVLink's MISSION_ITEM_REACHED means.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 from ground.missionfile import MissionItem
 
 from . import mission as mi
-from .trajectory import Brake, Circle, Descend, Hold, Line, Segment, YawMove, wrap_pi
+from .trajectory import Arc, Brake, Circle, Descend, Hold, Line, Segment, YawMove, ramp_time, wrap_pi
 
 
 @dataclass(slots=True)
@@ -35,6 +35,8 @@ class Est:
 
 
 G = 9.81
+CORNER_MAX_DEG = 120.0  # turns sharper than this stop at the waypoint (a reversal is no corner)
+CHAIN_SLACK_S = 0.1  # a through-segment that ended longer ago than this starts its successor now
 
 
 def horizontal_accel_limit(params, margin: float = 0.8) -> float:
@@ -52,6 +54,7 @@ class Step:
     heading: float | None = None  # absolute yaw to turn to during a "seg"/"yaw" step
     rate: float = 0.0
     accept: float = 0.0  # horizontal acceptance radius of a "seg" step, m (0: NAV_ACC_RAD)
+    through: bool = False  # a "seg" that ends moving (a corner flown through): the next starts at its end
 
 
 @dataclass
@@ -97,6 +100,7 @@ class Navigator:
         self.landing = False
         self.speeds = self.default_speeds()
         self._now = 0.0
+        self._pending_arc: tuple[Arc | None, float] | None = None  # the corner the next item starts with
         self.last_reached = -1
         self.home_local = (0.0, 0.0)  # where Return goes, north/east of the local origin (DO_SET_HOME moves it)
         params.subscribe(self._param_changed)
@@ -136,6 +140,11 @@ class Navigator:
             return
         d = self.default_speeds()
         self.speeds.accel, self.speeds.jerk, self.speeds.yaw_rate = d.accel, d.jerk, d.yaw_rate
+        cruise = self.limited()[0]
+        if self._pending_arc is not None:  # the corner ahead is flown within the new limit too
+            arc, vc = self._pending_arc
+            vc = min(vc, cruise)
+            self._pending_arc = (replace(arc, speed=vc) if arc is not None else None, vc)
         seg = self.segment
         if not isinstance(seg, Line) or not self.steps or self.steps[0].segment is not seg:
             return
@@ -146,7 +155,7 @@ class Navigator:
         pos, vel, _ = seg.sample(te)
         v_along = sum(vel[i] * seg.unit[i] for i in range(3))
         # the leg's own speeds (a take-off's, an RTL's cruise) within the new limits
-        new = self._line(pos, seg.b, v0=max(v_along, 0.0), v1=seg.v1,
+        new = self._line(pos, seg.b, v0=max(v_along, 0.0), v1=min(seg.v1, cruise),
                          climb=min(seg.speed_up, self.params.get("MPC_Z_VEL_MAX_UP")), cruise=seg.speed_xy)
         self.steps[0].segment = new
         self.step_t0 = t
@@ -390,11 +399,13 @@ class Navigator:
         if self.mission_finished or self.current >= len(self.mission):
             self.current = 0
         self.running_mission = True
+        self._pending_arc = None
         self._set_segment(Brake(est.pos, est.vel, self.speeds.accel, self.speeds.jerk), est.t)
         self._start_item(est.t)
 
     def set_current(self, seq: int, est: Est | None) -> None:
         self.current = seq
+        self._pending_arc = None
         self.events.append(Event(est.t if est else 0.0, "mission_current", seq))
         if self.running_mission and est is not None:
             self._start_item(est.t)
@@ -402,6 +413,7 @@ class Navigator:
     def _stop_mission(self) -> None:
         """Leave the mission; outside one the speeds are the parameters' (re-read: they may have changed)."""
         self.running_mission = False
+        self._pending_arc = None
         self.steps = []
         self.speeds = self.default_speeds()
 
@@ -498,8 +510,24 @@ class Navigator:
         # waypoint and loiters: fly there, report reached, then wait
         heading = _yaw_or_none(it.param4) if cmd in (mi.NAV_WAYPOINT, mi.NAV_LOITER_TIME) else None
         accept = it.param2 if cmd == mi.NAV_WAYPOINT and it.param2 > 0 else 0.0
-        steps = [Step("seg", self._line(start, point), heading=heading, accept=accept),
-                 Step("reached", value=seq)]
+        steps = []
+        v0 = 0.0
+        pending, self._pending_arc = self._pending_arc, None
+        if pending is not None and cmd == mi.NAV_WAYPOINT:
+            # the corner at the previous waypoint, flown through on its arc
+            arc, v0 = pending
+            if arc is not None:
+                steps.append(Step("seg", arc, through=True))
+                start = arc.end
+        corner = self._corner(it, start, point) if cmd == mi.NAV_WAYPOINT else None
+        if corner is not None:
+            entry, arc, vc = corner
+            steps += [Step("seg", self._line(start, entry, v0=v0, v1=vc), heading=heading, accept=accept,
+                           through=True), Step("reached", value=seq)]
+            self._pending_arc = (arc, vc)
+            return steps
+        steps += [Step("seg", self._line(start, point, v0=v0), heading=heading, accept=accept),
+                  Step("reached", value=seq)]
         if cmd == mi.NAV_WAYPOINT and it.param1 > 0:
             steps.append(Step("wait", value=it.param1))
         elif cmd == mi.NAV_LOITER_TIME:
@@ -507,6 +535,59 @@ class Navigator:
         elif cmd == mi.NAV_LOITER_UNLIM:
             steps.append(Step("forever"))
         return steps
+
+    def _corner(self, it: MissionItem, a, b):
+        """(entry point, arc, speed) to fly through waypoint b towards the next waypoint, or None to stop.
+
+        PX4's corner behaviour: a waypoint with no hold time and no heading, followed by another
+        waypoint at the same altitude, is not a stop. The turn is an arc tangent to both legs that
+        starts and ends within the acceptance radius (at most half of either leg), flown at the
+        speed whose centripetal acceleration is MPC_ACC_HOR (v = sqrt(a R)), and no faster than
+        the next leg can still stop from. Sharper than CORNER_MAX_DEG: a stop.
+        """
+        k = self.current + 1
+        if it.param1 > 0 or math.isfinite(it.param4) or k >= len(self.mission):
+            return None
+        nxt = self.mission[k]
+        if nxt.command != mi.NAV_WAYPOINT:
+            return None
+        tgt = mi.target_of(nxt, self.home)
+        c = (b[0] if math.isnan(tgt.north) else tgt.north, b[1] if math.isnan(tgt.east) else tgt.east, tgt.down)
+        if abs(b[2] - a[2]) > 0.01 or abs(c[2] - b[2]) > 0.01:
+            return None  # only level corners are blended
+        d1n, d1e, d2n, d2e = b[0] - a[0], b[1] - a[1], c[0] - b[0], c[1] - b[1]
+        l1, l2 = math.hypot(d1n, d1e), math.hypot(d2n, d2e)
+        if l1 < 1e-3 or l2 < 1e-3:
+            return None
+        cross = (d1n * d2e - d1e * d2n) / (l1 * l2)
+        dot = (d1n * d2n + d1e * d2e) / (l1 * l2)
+        theta = math.atan2(cross, dot)  # signed turn, positive clockwise seen from above
+        if abs(theta) > math.radians(CORNER_MAX_DEG):
+            return None
+        accel, jerk = self.speeds.accel, self.speeds.jerk
+        cruise = self.limited()[0]
+        accept = it.param2 if it.param2 > 0 else self.params.get("NAV_ACC_RAD")
+        d = min(accept, 0.5 * l1, 0.5 * l2)
+        if abs(theta) < 1e-6:
+            vc, arc = cruise, None
+            d = 0.0
+        else:
+            radius = d / math.tan(0.5 * abs(theta))
+            vc = min(cruise, math.sqrt(accel * radius))
+            arc = None
+        # no faster than the next leg (what is left of it after this corner) can stop from
+        room = l2 - d
+        lo, hi = 0.0, vc
+        for _ in range(40):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if 0.5 * mid * ramp_time(mid, accel, jerk) <= room else (lo, mid)
+        vc = lo
+        if vc <= 1e-3:
+            return None
+        entry = (b[0] - d * d1n / l1, b[1] - d * d1e / l1, b[2])
+        if abs(theta) >= 1e-6:
+            arc = Arc(entry, math.atan2(d1e, d1n), d / math.tan(0.5 * abs(theta)), theta, vc)
+        return entry, arc, vc
 
     # ---- the 20 Hz update -------------------------------------------------------
     def update(self, est: Est, landed: bool) -> None:
@@ -533,8 +614,14 @@ class Navigator:
                 if not landed:
                     return
                 self.landing = False
+            t_next = t
+            if s.kind == "seg" and s.through:
+                # a corner flown through: the next segment starts exactly where and when this one ended
+                t_end = self.seg_t0 + s.segment.duration
+                if t - t_end <= CHAIN_SLACK_S:
+                    t_next = t_end
             self.steps.pop(0)
-            self._enter_step(t)
+            self._enter_step(t_next)
 
     def _arrived(self, est: Est, seg: Segment, accept: float = 0.0) -> bool:
         """Within the acceptance radius (the item's, else NAV_ACC_RAD) and NAV_MC_ALT_RAD of the end."""

@@ -324,3 +324,41 @@ class YawMove:
 
     def done(self, t: float) -> bool:
         return t >= self.duration
+
+
+@dataclass
+class Arc(Segment):
+    """A horizontal circular arc at constant speed: a corner flown through (PX4 and ArduPilot blend
+    waypoints within the acceptance radius). From `start`, turning by `sweep` rad (positive: clockwise
+    seen from above) about a centre at `radius`; after its end it continues along the exit tangent."""
+
+    start: Vec
+    heading: float  # direction of travel at the start, rad from north
+    radius: float
+    sweep: float
+    speed: float
+
+    def __post_init__(self) -> None:
+        self.duration = abs(self.sweep) * self.radius / self.speed if self.speed > 0 else 0.0
+        self.turn = 1.0 if self.sweep >= 0 else -1.0
+        # the centre sits to the right of the heading for a clockwise turn
+        side = self.heading + self.turn * math.pi / 2
+        self.centre = (self.start[0] + self.radius * math.cos(side), self.start[1] + self.radius * math.sin(side))
+
+    def sample(self, t: float) -> Sample:
+        r, v, d = self.radius, self.speed, self.turn
+        te = min(max(t, 0.0), self.duration)
+        psi = self.heading + d * v * te / r  # heading now
+        bearing = psi - d * math.pi / 2  # from the centre to the vehicle
+        p = (self.centre[0] + r * math.cos(bearing), self.centre[1] + r * math.sin(bearing), self.start[2])
+        vel = (v * math.cos(psi), v * math.sin(psi), 0.0)
+        if t > self.duration:  # past the end: straight on along the exit tangent
+            extra = (t - self.duration) * v
+            return (p[0] + extra * vel[0] / v, p[1] + extra * vel[1] / v, p[2]), vel, ZERO
+        a = v * v / r
+        acc = (-a * math.cos(bearing), -a * math.sin(bearing), 0.0)
+        return p, vel, acc
+
+    @property
+    def end(self) -> Vec:
+        return self.sample(self.duration)[0]
