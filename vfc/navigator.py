@@ -110,8 +110,20 @@ class Navigator:
         p = self.params
         return Speeds(cruise=p.get("MPC_XY_CRUISE"), climb=p.get("MPC_Z_V_AUTO_UP"),
                       descent=p.get("MPC_Z_V_AUTO_DN"), land=p.get("MPC_LAND_SPEED"),
-                      accel=min(p.get("MPC_ACC_HOR"), horizontal_accel_limit(p)), jerk=p.get("MPC_JERK_AUTO"),
+                      accel=min(self._dyn("MPC_ACC_HOR"), horizontal_accel_limit(p)), jerk=self._dyn("MPC_JERK_AUTO"),
                       yaw_rate=math.radians(p.get("MPC_YAWRAUTO_MAX")))
+
+    # SYS_VEHICLE_RESP >= 0 sets these from one figure, as PX4's mc_pos_control does (lerp over r^2)
+    _RESPONSIVE = {"MPC_ACC_HOR": (2.0, 15.0), "MPC_ACC_UP_MAX": (1.0, 15.0), "MPC_ACC_DOWN_MAX": (0.8, 15.0),
+                   "MPC_JERK_AUTO": (1.0, 25.0)}
+
+    def _dyn(self, name: str) -> float:
+        """An acceleration or jerk limit: the parameter, or SYS_VEHICLE_RESP's value when that is >= 0."""
+        resp = self.params.get("SYS_VEHICLE_RESP")
+        if resp >= 0.0 and name in self._RESPONSIVE:
+            lo, hi = self._RESPONSIVE[name]
+            return lo + (hi - lo) * resp * resp
+        return self.params.get(name)
 
     def limited(self) -> tuple[float, float, float]:
         """(cruise, climb, descent) as flown: the asked speeds clamped to MPC_XY_VEL_MAX and
@@ -131,7 +143,7 @@ class Navigator:
 
     _REPLAN = frozenset({"MPC_XY_VEL_MAX", "MPC_Z_VEL_MAX_UP", "MPC_Z_VEL_MAX_DN", "MPC_ACC_HOR",
                          "MPC_ACC_UP_MAX", "MPC_ACC_DOWN_MAX", "MPC_JERK_AUTO", "MPC_TILTMAX_AIR",
-                         "MPC_YAWRAUTO_MAX"})
+                         "MPC_YAWRAUTO_MAX", "SYS_VEHICLE_RESP"})
 
     def _param_changed(self, name: str, value) -> None:
         """A limit changed in flight: new limits for the next segments, and the leg being flown is
@@ -197,7 +209,7 @@ class Navigator:
         if cruise is not None:
             vxy = min(cruise, vxy)
         return Line(a, b, vxy, vup if climb is None else climb, vdn, s.accel, s.jerk, v0=v0, v1=v1,
-                    accel_up=p.get("MPC_ACC_UP_MAX"), accel_down=p.get("MPC_ACC_DOWN_MAX"))
+                    accel_up=self._dyn("MPC_ACC_UP_MAX"), accel_down=self._dyn("MPC_ACC_DOWN_MAX"))
 
     # ---- mode behaviours -------------------------------------------------------
     def reset_yaw(self, est: Est) -> None:
@@ -307,12 +319,34 @@ class Navigator:
         if math.hypot(at[0] - start[0], at[1] - start[1]) > 0.05:
             here = (at[0], at[1], start[2])
             steps.append(Step("seg", self._line(start, here)))
-        alt2 = self.params.get("MPC_LAND_ALT2")
+        alt1, alt2 = self.params.get("MPC_LAND_ALT1"), self.params.get("MPC_LAND_ALT2")
+        alt1 = max(alt1, alt2)
+        v_land = self.land_speed()
+        v_down = self.limited()[2]
+        v_start = 0.0
         if -here[2] > alt2 + 0.1:
+            ramped = alt1 > alt2 + 0.1 and v_down > v_land
+            if ramped and -here[2] > alt1 + 0.1:
+                mid = (here[0], here[1], -alt1)
+                steps.append(Step("seg", self._line(here, mid, v1=v_down), through=True))
+                here = mid
             low = (here[0], here[1], -alt2)
-            steps.append(Step("seg", self._line(here, low)))
+            if ramped:
+                # PX4: from MPC_LAND_ALT1 down to MPC_LAND_ALT2 the descent slows to MPC_LAND_SPEED:
+                # one speed ramp over that height, then the landing speed without a stop
+                v0 = v_down if steps else 0.0
+                d = here[2] - low[2]
+                d = -d
+                a = math.pi * abs(v0 - v_land) * (v0 + v_land) / (4.0 * d) if d > 0 else 1.0
+                a = max(a, 1e-3)
+                steps.append(Step("seg", Line(here, low, self.limited()[0], self.limited()[1], max(v0, v_land),
+                                              self.speeds.accel, math.inf, v0=v0, v1=v_land, accel_down=a),
+                                  through=True))
+                v_start = v_land
+            else:
+                steps.append(Step("seg", self._line(here, low)))
             here = low
-        steps.append(Step("land", Descend(here, self.land_speed(), self.params.get("MPC_ACC_DOWN_MAX"))))
+        steps.append(Step("land", Descend(here, v_land, self._dyn("MPC_ACC_DOWN_MAX"), v_start=v_start)))
         return steps
 
     def _rtl_steps(self, start) -> list[Step]:
@@ -605,8 +639,10 @@ class Navigator:
                 if not self.yaw_move.done(t - self.yaw_t0):
                     return
                 err = abs(wrap_pi(est.yaw - self.yaw_setpoint(t)))
-                if err > math.radians(self.params.get("MIS_YAW_ERR")):
-                    return
+                timeout = self.params.get("MIS_YAW_TMT")
+                timed_out = timeout >= 0 and t - self.yaw_t0 >= self.yaw_move.duration + timeout
+                if err > math.radians(self.params.get("MIS_YAW_ERR")) and not timed_out:
+                    return  # PX4: wait for the heading, for at most MIS_YAW_TMT s (-1: for ever)
             elif s.kind == "wait":
                 if dt < s.value:
                     return

@@ -290,8 +290,6 @@ PARAMS: tuple[ParamDef, ...] = (
           "Capacity of battery 1; -1 if unknown"),
     _int("BAT1_SOURCE", 0, -1, 2, "", "Where battery 1 readings come from",
          {-1: "Disabled", 0: "Power Module", 1: "External", 2: "ESCs"}),
-    _real("BAT1_R_INTERNAL", -1.0, -1.0, 0.2, "Ohm",
-          "Per-cell internal resistance of battery 1; negative means estimate it"),
     # --- Return mode ---
     _real("RTL_RETURN_ALT", 5.0, 0.0, 150.0, "m",  # vfc: PX4 60; a small-field default; max is PX4's older bound
           "Minimum altitude above home for the flight back in Return mode"),

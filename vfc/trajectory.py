@@ -241,11 +241,15 @@ class Descend(Segment):
     accel: float
 
     min_ramp: float = 2.0  # s: a gentle start, so a slow landing speed is never overshot
+    v_start: float = 0.0  # already descending at the landing speed (after PX4's MPC_LAND_ALT1 ramp)
 
     def __post_init__(self) -> None:
         self.t_ramp = max(math.pi * self.speed / (2.0 * self.accel), self.min_ramp)
 
     def sample(self, t: float) -> Sample:
+        if self.v_start > 0.0:
+            x, y, z = self.start
+            return (x, y, z + self.speed * t), (0.0, 0.0, self.speed), ZERO
         s, ds, dds = ramp_then_cruise(t, self.speed, self.t_ramp)
         x, y, z = self.start
         return (x, y, z + s), (0.0, 0.0, ds), (0.0, 0.0, dds)
