@@ -111,3 +111,42 @@ def test_shipped_f450_holds_position_up_to_the_wind_at_its_tilt_limit():
     assert ok and off < 0.1 and tilt == pytest.approx(45.0, abs=4.0)
     ok, off, tilt = holds(1.05 * w_tilt)
     assert not ok  # past the tilt limit it cannot hold: the limit, not the controller, sets the figure
+
+
+def test_rate_integrators_stop_in_a_direction_the_mixer_saturates_and_use_the_measured_interval():
+    from vfc.control.mixer import MixerConfig, mix_saturation
+    from vfc.control.rate import RateGains, RateState, torque_command
+
+    v = load_vehicle("f450")
+    cfg = MixerConfig.from_allocation(v.allocation(), v.rotors.w_min, v.rotors.w_max)
+    hover = v.mass * 9.81
+    _, sat = mix_saturation(hover, (0.0, 0.0, 0.01), cfg)
+    assert sat == (0, 0, 0)
+    _, sat = mix_saturation(hover, (0.0, 0.0, 3.0), cfg)  # more yaw than the rotors' headroom
+    assert sat == (0, 0, 1)
+    _, sat = mix_saturation(hover, (-5.0, 0.0, 0.0), cfg)
+    assert sat[0] == -1
+    g = RateGains(p=(0.1,) * 3, i=(0.2,) * 3, d=(0.0,) * 3, int_lim=(1.0,) * 3)
+    free, held = RateState.zero(), RateState.zero()
+    for _ in range(10):
+        torque_command((0.0, 0.0, 1.0), (0.0, 0.0, 0.0), g, free, 0.0025)
+        torque_command((0.0, 0.0, 1.0), (0.0, 0.0, 0.0), g, held, 0.0025, saturation=(0, 0, 1))
+    assert free.integ[2] > 0.0 and held.integ[2] == 0.0
+    # the integral follows the interval the loop really ran at (2 and 3 ms for 400 Hz on a 1 kHz tick)
+    a, b = RateState.zero(), RateState.zero()
+    torque_command((0.0, 0.0, 1.0), (0.0, 0.0, 0.0), g, a, 0.002)
+    torque_command((0.0, 0.0, 1.0), (0.0, 0.0, 0.0), g, b, 0.003)
+    assert b.integ[2] == pytest.approx(1.5 * a.integ[2])
+    f = Flight(v, ParamRegistry())
+    f.start_airborne(5)
+    seen = []
+    task = f.ap.rate_task
+
+    def spy(est, dt):
+        seen.append(est.t)
+        return task(est, dt)
+    f.ap.rate_task = spy
+    f.scheduler.tasks[3].fn = lambda t: f.ap.rate_task(f.est(), 1.0 / 400)
+    f.run(t_max=0.1)
+    steps = np.round(np.diff(seen) * 1000).astype(int)
+    assert set(steps) == {2, 3}  # what the PID now integrates over, instead of a fixed 2.5 ms
