@@ -65,6 +65,7 @@ class Autopilot:
         w_h = math.sqrt(m_total * 9.81 / (4.0 * r.k_thrust * self.density_ratio))
         self.drag_xy = (vehicle.linear_drag + 4.0 * w_h * r.rotor_drag) / m_total
         self.drag_z = vehicle.linear_drag / m_total
+        self.nav.drag_xy = self.drag_xy
         self.kv = vehicle.kv  # motor top speed per battery volt: the mixer's ceiling follows the pack
         self._airframe_hover_thrust(params)
         self._last_rate_t: float | None = None

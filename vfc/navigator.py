@@ -36,6 +36,7 @@ class Est:
 
 G = 9.81
 CORNER_MAX_DEG = 120.0  # turns sharper than this stop at the waypoint (a reversal is no corner)
+CORNER_ACCEL_SHARE = 0.5  # of MPC_ACC_HOR as the arc's centripetal acceleration: the arc starts with a step
 CHAIN_SLACK_S = 0.1  # a through-segment that ended longer ago than this starts its successor now
 
 
@@ -100,6 +101,7 @@ class Navigator:
         self.landing = False
         self.speeds = self.default_speeds()
         self._now = 0.0
+        self.drag_xy = 0.0  # the airframe's drag per mass, 1/s (the autopilot's model), for the accel budget
         self._pending_arc: tuple[Arc | None, float] | None = None  # the corner the next item starts with
         self.last_reached = -1
         self.home_local = (0.0, 0.0)  # where Return goes, north/east of the local origin (DO_SET_HOME moves it)
@@ -208,7 +210,9 @@ class Navigator:
         vxy, vup, vdn = self.limited()
         if cruise is not None:
             vxy = min(cruise, vxy)
-        return Line(a, b, vxy, vup if climb is None else climb, vdn, s.accel, s.jerk, v0=v0, v1=v1,
+        # at speed the airframe's drag takes part of the tilt: what is left may accelerate the leg
+        accel = max(min(s.accel, horizontal_accel_limit(p) - self.drag_xy * max(vxy, v0)), 0.5)
+        return Line(a, b, vxy, vup if climb is None else climb, vdn, accel, s.jerk, v0=v0, v1=v1,
                     accel_up=self._dyn("MPC_ACC_UP_MAX"), accel_down=self._dyn("MPC_ACC_DOWN_MAX"))
 
     # ---- mode behaviours -------------------------------------------------------
@@ -576,7 +580,8 @@ class Navigator:
         PX4's corner behaviour: a waypoint with no hold time and no heading, followed by another
         waypoint at the same altitude, is not a stop. The turn is an arc tangent to both legs that
         starts and ends within the acceptance radius (at most half of either leg), flown at the
-        speed whose centripetal acceleration is MPC_ACC_HOR (v = sqrt(a R)), and no faster than
+        speed whose centripetal acceleration is half of MPC_ACC_HOR (the arc begins with a step into
+        it, not a jerk-limited ramp), and no faster than
         the next leg can still stop from. Sharper than CORNER_MAX_DEG: a stop.
         """
         k = self.current + 1
@@ -607,7 +612,7 @@ class Navigator:
             d = 0.0
         else:
             radius = d / math.tan(0.5 * abs(theta))
-            vc = min(cruise, math.sqrt(accel * radius))
+            vc = min(cruise, math.sqrt(CORNER_ACCEL_SHARE * accel * radius))
             arc = None
         # no faster than the next leg (what is left of it after this corner) can stop from
         room = l2 - d
