@@ -10,12 +10,12 @@ its position is reached, as MAVLink's MISSION_ITEM_REACHED means.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 from ground.missionfile import MissionItem
 
 from . import mission as mi
-from .trajectory import Brake, Circle, Descend, Hold, Line, Segment, YawMove, wrap_pi
+from .trajectory import Arc, Brake, Circle, Descend, Hold, Line, Segment, YawMove, ramp_time, wrap_pi
 
 
 @dataclass(slots=True)
@@ -31,6 +31,20 @@ class Est:
     soc: float
     on_ground: bool  # the ground-contact switch (a rangefinder reading 0)
     load_rel_vel: tuple[float, float, float] | None = None
+    voltage: float = math.nan  # battery terminal voltage, V (the power module's reading)
+
+
+G = 9.81
+CORNER_MAX_DEG = 120.0  # turns sharper than this stop at the waypoint (a reversal is no corner)
+CORNER_ACCEL_SHARE = 0.5  # of MPC_ACC_HOR as the arc's centripetal acceleration: the arc starts with a step
+CHAIN_SLACK_S = 0.1  # a through-segment that ended longer ago than this starts its successor now
+
+
+def horizontal_accel_limit(params, margin: float = 0.8) -> float:
+    """The horizontal acceleration a trajectory may ask for: a share of g tan(MPC_TILTMAX_AIR), so the
+    set-point stays inside the tilt limit with room for the feedback (PX4 warns when MPC_ACC_HOR
+    asks for more than the tilt allows)."""
+    return margin * G * math.tan(math.radians(params.get("MPC_TILTMAX_AIR")))
 
 
 @dataclass
@@ -41,6 +55,7 @@ class Step:
     heading: float | None = None  # absolute yaw to turn to during a "seg"/"yaw" step
     rate: float = 0.0
     accept: float = 0.0  # horizontal acceptance radius of a "seg" step, m (0: NAV_ACC_RAD)
+    through: bool = False  # a "seg" that ends moving (a corner flown through): the next starts at its end
 
 
 @dataclass
@@ -85,20 +100,85 @@ class Navigator:
         self.mission_finished = False
         self.landing = False
         self.speeds = self.default_speeds()
+        self._now = 0.0
+        self.drag_xy = 0.0  # the airframe's drag per mass, 1/s (the autopilot's model), for the accel budget
+        self._pending_arc: tuple[Arc | None, float] | None = None  # the corner the next item starts with
         self.last_reached = -1
         self.home_local = (0.0, 0.0)  # where Return goes, north/east of the local origin (DO_SET_HOME moves it)
+        params.subscribe(self._param_changed)
 
     # ---- speeds --------------------------------------------------------------
     def default_speeds(self) -> Speeds:
         p = self.params
         return Speeds(cruise=p.get("MPC_XY_CRUISE"), climb=p.get("MPC_Z_V_AUTO_UP"),
                       descent=p.get("MPC_Z_V_AUTO_DN"), land=p.get("MPC_LAND_SPEED"),
-                      accel=p.get("MPC_ACC_HOR"), jerk=p.get("MPC_JERK_AUTO"),
+                      accel=min(self._dyn("MPC_ACC_HOR"), horizontal_accel_limit(p)), jerk=self._dyn("MPC_JERK_AUTO"),
                       yaw_rate=math.radians(p.get("MPC_YAWRAUTO_MAX")))
+
+    # SYS_VEHICLE_RESP >= 0 sets these from one figure, as PX4's mc_pos_control does (lerp over r^2)
+    _RESPONSIVE = {"MPC_ACC_HOR": (2.0, 15.0), "MPC_ACC_UP_MAX": (1.0, 15.0), "MPC_ACC_DOWN_MAX": (0.8, 15.0),
+                   "MPC_JERK_AUTO": (1.0, 25.0)}
+
+    def _dyn(self, name: str) -> float:
+        """An acceleration or jerk limit: the parameter, or SYS_VEHICLE_RESP's value when that is >= 0."""
+        resp = self.params.get("SYS_VEHICLE_RESP")
+        if resp >= 0.0 and name in self._RESPONSIVE:
+            lo, hi = self._RESPONSIVE[name]
+            return lo + (hi - lo) * resp * resp
+        return self.params.get(name)
+
+    def limited(self) -> tuple[float, float, float]:
+        """(cruise, climb, descent) as flown: the asked speeds clamped to MPC_XY_VEL_MAX and
+        MPC_Z_VEL_MAX_UP/DN (PX4 takes min(cruise, MPC_XY_VEL_MAX) so the trajectory is not capped
+        behind its own back by the velocity loop)."""
+        p, s = self.params, self.speeds
+        xy_max = p.get("MPC_XY_VEL_MAX")
+        cruise = min(s.cruise, xy_max) if xy_max > 0 else s.cruise
+        return cruise, min(s.climb, p.get("MPC_Z_VEL_MAX_UP")), min(s.descent, p.get("MPC_Z_VEL_MAX_DN"))
+
+    def takeoff_speed(self) -> float:
+        """MPC_TKO_SPEED clamped to MPC_Z_VEL_MAX_UP, as PX4's parameters_update does."""
+        return min(self.params.get("MPC_TKO_SPEED"), self.params.get("MPC_Z_VEL_MAX_UP"))
+
+    def land_speed(self) -> float:
+        return min(self.speeds.land, self.params.get("MPC_Z_VEL_MAX_DN"))
+
+    _REPLAN = frozenset({"MPC_XY_VEL_MAX", "MPC_Z_VEL_MAX_UP", "MPC_Z_VEL_MAX_DN", "MPC_ACC_HOR",
+                         "MPC_ACC_UP_MAX", "MPC_ACC_DOWN_MAX", "MPC_JERK_AUTO", "MPC_TILTMAX_AIR",
+                         "MPC_YAWRAUTO_MAX", "SYS_VEHICLE_RESP"})
+
+    def _param_changed(self, name: str, value) -> None:
+        """A limit changed in flight: new limits for the next segments, and the leg being flown is
+        re-planned from where its set-point is now (position and speed) to the same end."""
+        if name not in self._REPLAN:
+            return
+        d = self.default_speeds()
+        self.speeds.accel, self.speeds.jerk, self.speeds.yaw_rate = d.accel, d.jerk, d.yaw_rate
+        cruise = self.limited()[0]
+        if self._pending_arc is not None:  # the corner ahead is flown within the new limit too
+            arc, vc = self._pending_arc
+            vc = min(vc, cruise)
+            self._pending_arc = (replace(arc, speed=vc) if arc is not None else None, vc)
+        seg = self.segment
+        if not isinstance(seg, Line) or not self.steps or self.steps[0].segment is not seg:
+            return
+        t = self._now
+        te = t - self.seg_t0
+        if te >= seg.duration:
+            return
+        pos, vel, _ = seg.sample(te)
+        v_along = sum(vel[i] * seg.unit[i] for i in range(3))
+        # the leg's own speeds (a take-off's, an RTL's cruise) within the new limits
+        new = self._line(pos, seg.b, v0=max(v_along, 0.0), v1=min(seg.v1, cruise),
+                         climb=min(seg.speed_up, self.params.get("MPC_Z_VEL_MAX_UP")), cruise=seg.speed_xy)
+        self.steps[0].segment = new
+        self.step_t0 = t
+        self._set_segment(new, t)
 
     # ---- set-point -----------------------------------------------------------
     def setpoint(self, t: float):
         """((p, v, a), yaw, yaw_rate) at time t."""
+        self._now = t
         sp = self.segment.sample(t - self.seg_t0)
         yaw, yaw_rate = self.yaw_move.sample(t - self.yaw_t0)
         return sp, yaw, yaw_rate
@@ -123,9 +203,17 @@ class Navigator:
     def yaw_setpoint(self, t: float) -> float:
         return self.yaw_move.sample(t - self.yaw_t0)[0]
 
-    def _line(self, a, b) -> Line:
-        s = self.speeds
-        return Line(a, b, s.cruise, s.climb, s.descent, s.accel, s.jerk)
+    def _line(self, a, b, v0: float = 0.0, v1: float = 0.0, climb: float | None = None,
+              cruise: float | None = None) -> Line:
+        """A leg within the limits: speeds clamped, vertical parts on MPC_ACC_UP_MAX / MPC_ACC_DOWN_MAX."""
+        s, p = self.speeds, self.params
+        vxy, vup, vdn = self.limited()
+        if cruise is not None:
+            vxy = min(cruise, vxy)
+        # at speed the airframe's drag takes part of the tilt: what is left may accelerate the leg
+        accel = max(min(s.accel, horizontal_accel_limit(p) - self.drag_xy * max(vxy, v0)), 0.5)
+        return Line(a, b, vxy, vup if climb is None else climb, vdn, accel, s.jerk, v0=v0, v1=v1,
+                    accel_up=self._dyn("MPC_ACC_UP_MAX"), accel_down=self._dyn("MPC_ACC_DOWN_MAX"))
 
     # ---- mode behaviours -------------------------------------------------------
     def reset_yaw(self, est: Est) -> None:
@@ -153,10 +241,8 @@ class Navigator:
         self.step_t0 = est.t
 
     def _vertical(self, start, z_target: float, est: Est) -> Line:
-        s = self.speeds
-        climb = self.params.get("MPC_TKO_SPEED") if est.on_ground else s.climb
-        return Line(start, (start[0], start[1], z_target), s.cruise, climb, s.descent,
-                    self.params.get("MPC_ACC_UP_MAX"), s.jerk)
+        climb = self.takeoff_speed() if est.on_ground else self.limited()[1]
+        return self._line(start, (start[0], start[1], z_target), climb=climb)
 
     def land(self, est: Est) -> None:
         self._stop_mission()
@@ -237,12 +323,34 @@ class Navigator:
         if math.hypot(at[0] - start[0], at[1] - start[1]) > 0.05:
             here = (at[0], at[1], start[2])
             steps.append(Step("seg", self._line(start, here)))
-        alt2 = self.params.get("MPC_LAND_ALT2")
+        alt1, alt2 = self.params.get("MPC_LAND_ALT1"), self.params.get("MPC_LAND_ALT2")
+        alt1 = max(alt1, alt2)
+        v_land = self.land_speed()
+        v_down = self.limited()[2]
+        v_start = 0.0
         if -here[2] > alt2 + 0.1:
+            ramped = alt1 > alt2 + 0.1 and v_down > v_land
+            if ramped and -here[2] > alt1 + 0.1:
+                mid = (here[0], here[1], -alt1)
+                steps.append(Step("seg", self._line(here, mid, v1=v_down), through=True))
+                here = mid
             low = (here[0], here[1], -alt2)
-            steps.append(Step("seg", self._line(here, low)))
+            if ramped:
+                # PX4: from MPC_LAND_ALT1 down to MPC_LAND_ALT2 the descent slows to MPC_LAND_SPEED:
+                # one speed ramp over that height, then the landing speed without a stop
+                v0 = v_down if steps else 0.0
+                d = here[2] - low[2]
+                d = -d
+                a = math.pi * abs(v0 - v_land) * (v0 + v_land) / (4.0 * d) if d > 0 else 1.0
+                a = max(a, 1e-3)
+                steps.append(Step("seg", Line(here, low, self.limited()[0], self.limited()[1], max(v0, v_land),
+                                              self.speeds.accel, math.inf, v0=v0, v1=v_land, accel_down=a),
+                                  through=True))
+                v_start = v_land
+            else:
+                steps.append(Step("seg", self._line(here, low)))
             here = low
-        steps.append(Step("land", Descend(here, self.speeds.land, self.params.get("MPC_ACC_DOWN_MAX"))))
+        steps.append(Step("land", Descend(here, v_land, self._dyn("MPC_ACC_DOWN_MAX"), v_start=v_start)))
         return steps
 
     def _rtl_steps(self, start) -> list[Step]:
@@ -256,8 +364,7 @@ class Navigator:
         hn, he = self.home_local
         if math.hypot(here[0] - hn, here[1] - he) > 0.05:
             above = (hn, he, here[2])
-            steps.append(Step("seg", Line(here, above, p.get("MPC_XY_CRUISE"), self.speeds.climb,
-                                          self.speeds.descent, self.speeds.accel, self.speeds.jerk)))
+            steps.append(Step("seg", self._line(here, above, cruise=p.get("MPC_XY_CRUISE"))))
             here = above
         desc = p.get("RTL_DESCEND_ALT")
         if -here[2] > desc + 0.05:
@@ -279,6 +386,8 @@ class Navigator:
         angle = math.atan2(de, dn) if math.hypot(dn, de) > 1e-3 else 0.0
         entry = (centre[0] + r * math.cos(angle), centre[1] + r * math.sin(angle), z)
         direction = 1.0 if radius > 0 else -1.0
+        # PX4's FlightTaskOrbit: no faster than the centripetal acceleration limit allows, v^2 / r <= a_max
+        speed = min(speed, self.limited()[0], math.sqrt(self.speeds.accel * r))
         circle = Circle(centre, z, r, speed, direction, angle, turns, self.speeds.accel, self.speeds.jerk)
         return [Step("seg", self._line(start, entry)), Step("seg", circle)]
 
@@ -328,11 +437,13 @@ class Navigator:
         if self.mission_finished or self.current >= len(self.mission):
             self.current = 0
         self.running_mission = True
+        self._pending_arc = None
         self._set_segment(Brake(est.pos, est.vel, self.speeds.accel, self.speeds.jerk), est.t)
         self._start_item(est.t)
 
     def set_current(self, seq: int, est: Est | None) -> None:
         self.current = seq
+        self._pending_arc = None
         self.events.append(Event(est.t if est else 0.0, "mission_current", seq))
         if self.running_mission and est is not None:
             self._start_item(est.t)
@@ -340,6 +451,7 @@ class Navigator:
     def _stop_mission(self) -> None:
         """Leave the mission; outside one the speeds are the parameters' (re-read: they may have changed)."""
         self.running_mission = False
+        self._pending_arc = None
         self.steps = []
         self.speeds = self.default_speeds()
 
@@ -414,9 +526,7 @@ class Navigator:
         east = start[1] if math.isnan(tgt.east) else tgt.east
         point = (north, east, tgt.down)
         if cmd == mi.NAV_TAKEOFF:
-            steps = [Step("seg", Line(start, (start[0], start[1], tgt.down), self.speeds.cruise,
-                                      self.params.get("MPC_TKO_SPEED"), self.speeds.descent,
-                                      self.params.get("MPC_ACC_UP_MAX"), self.speeds.jerk),
+            steps = [Step("seg", self._line(start, (start[0], start[1], tgt.down), climb=self.takeoff_speed()),
                           heading=_yaw_or_none(it.param4))]
             if math.hypot(north - start[0], east - start[1]) > 0.05:
                 steps.append(Step("seg", self._line((start[0], start[1], tgt.down), point)))
@@ -438,8 +548,24 @@ class Navigator:
         # waypoint and loiters: fly there, report reached, then wait
         heading = _yaw_or_none(it.param4) if cmd in (mi.NAV_WAYPOINT, mi.NAV_LOITER_TIME) else None
         accept = it.param2 if cmd == mi.NAV_WAYPOINT and it.param2 > 0 else 0.0
-        steps = [Step("seg", self._line(start, point), heading=heading, accept=accept),
-                 Step("reached", value=seq)]
+        steps = []
+        v0 = 0.0
+        pending, self._pending_arc = self._pending_arc, None
+        if pending is not None and cmd == mi.NAV_WAYPOINT:
+            # the corner at the previous waypoint, flown through on its arc
+            arc, v0 = pending
+            if arc is not None:
+                steps.append(Step("seg", arc, through=True))
+                start = arc.end
+        corner = self._corner(it, start, point) if cmd == mi.NAV_WAYPOINT else None
+        if corner is not None:
+            entry, arc, vc = corner
+            steps += [Step("seg", self._line(start, entry, v0=v0, v1=vc), heading=heading, accept=accept,
+                           through=True), Step("reached", value=seq)]
+            self._pending_arc = (arc, vc)
+            return steps
+        steps += [Step("seg", self._line(start, point, v0=v0), heading=heading, accept=accept),
+                  Step("reached", value=seq)]
         if cmd == mi.NAV_WAYPOINT and it.param1 > 0:
             steps.append(Step("wait", value=it.param1))
         elif cmd == mi.NAV_LOITER_TIME:
@@ -447,6 +573,60 @@ class Navigator:
         elif cmd == mi.NAV_LOITER_UNLIM:
             steps.append(Step("forever"))
         return steps
+
+    def _corner(self, it: MissionItem, a, b):
+        """(entry point, arc, speed) to fly through waypoint b towards the next waypoint, or None to stop.
+
+        PX4's corner behaviour: a waypoint with no hold time and no heading, followed by another
+        waypoint at the same altitude, is not a stop. The turn is an arc tangent to both legs that
+        starts and ends within the acceptance radius (at most half of either leg), flown at the
+        speed whose centripetal acceleration is half of MPC_ACC_HOR (the arc begins with a step into
+        it, not a jerk-limited ramp), and no faster than
+        the next leg can still stop from. Sharper than CORNER_MAX_DEG: a stop.
+        """
+        k = self.current + 1
+        if it.param1 > 0 or math.isfinite(it.param4) or k >= len(self.mission):
+            return None
+        nxt = self.mission[k]
+        if nxt.command != mi.NAV_WAYPOINT:
+            return None
+        tgt = mi.target_of(nxt, self.home)
+        c = (b[0] if math.isnan(tgt.north) else tgt.north, b[1] if math.isnan(tgt.east) else tgt.east, tgt.down)
+        if abs(b[2] - a[2]) > 0.01 or abs(c[2] - b[2]) > 0.01:
+            return None  # only level corners are blended
+        d1n, d1e, d2n, d2e = b[0] - a[0], b[1] - a[1], c[0] - b[0], c[1] - b[1]
+        l1, l2 = math.hypot(d1n, d1e), math.hypot(d2n, d2e)
+        if l1 < 1e-3 or l2 < 1e-3:
+            return None
+        cross = (d1n * d2e - d1e * d2n) / (l1 * l2)
+        dot = (d1n * d2n + d1e * d2e) / (l1 * l2)
+        theta = math.atan2(cross, dot)  # signed turn, positive clockwise seen from above
+        if abs(theta) > math.radians(CORNER_MAX_DEG):
+            return None
+        accel, jerk = self.speeds.accel, self.speeds.jerk
+        cruise = self.limited()[0]
+        accept = it.param2 if it.param2 > 0 else self.params.get("NAV_ACC_RAD")
+        d = min(accept, 0.5 * l1, 0.5 * l2)
+        if abs(theta) < 1e-6:
+            vc, arc = cruise, None
+            d = 0.0
+        else:
+            radius = d / math.tan(0.5 * abs(theta))
+            vc = min(cruise, math.sqrt(CORNER_ACCEL_SHARE * accel * radius))
+            arc = None
+        # no faster than the next leg (what is left of it after this corner) can stop from
+        room = l2 - d
+        lo, hi = 0.0, vc
+        for _ in range(40):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if 0.5 * mid * ramp_time(mid, accel, jerk) <= room else (lo, mid)
+        vc = lo
+        if vc <= 1e-3:
+            return None
+        entry = (b[0] - d * d1n / l1, b[1] - d * d1e / l1, b[2])
+        if abs(theta) >= 1e-6:
+            arc = Arc(entry, math.atan2(d1e, d1n), d / math.tan(0.5 * abs(theta)), theta, vc)
+        return entry, arc, vc
 
     # ---- the 20 Hz update -------------------------------------------------------
     def update(self, est: Est, landed: bool) -> None:
@@ -464,8 +644,10 @@ class Navigator:
                 if not self.yaw_move.done(t - self.yaw_t0):
                     return
                 err = abs(wrap_pi(est.yaw - self.yaw_setpoint(t)))
-                if err > math.radians(self.params.get("MIS_YAW_ERR")):
-                    return
+                timeout = self.params.get("MIS_YAW_TMT")
+                timed_out = timeout >= 0 and t - self.yaw_t0 >= self.yaw_move.duration + timeout
+                if err > math.radians(self.params.get("MIS_YAW_ERR")) and not timed_out:
+                    return  # PX4: wait for the heading, for at most MIS_YAW_TMT s (-1: for ever)
             elif s.kind == "wait":
                 if dt < s.value:
                     return
@@ -473,8 +655,14 @@ class Navigator:
                 if not landed:
                     return
                 self.landing = False
+            t_next = t
+            if s.kind == "seg" and s.through:
+                # a corner flown through: the next segment starts exactly where and when this one ended
+                t_end = self.seg_t0 + s.segment.duration
+                if t - t_end <= CHAIN_SLACK_S:
+                    t_next = t_end
             self.steps.pop(0)
-            self._enter_step(t)
+            self._enter_step(t_next)
 
     def _arrived(self, est: Est, seg: Segment, accept: float = 0.0) -> bool:
         """Within the acceptance radius (the item's, else NAV_ACC_RAD) and NAV_MC_ALT_RAD of the end."""

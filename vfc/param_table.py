@@ -188,7 +188,7 @@ PARAMS: tuple[ParamDef, ...] = (
           "Jerk limit in autonomous modes; lower is smoother but less agile"),
     _real("MPC_TILTMAX_AIR", 45.0, 20.0, 89.0, "deg", "Maximum tilt in velocity or acceleration controlled modes"),
     _real("MPC_THR_HOVER", 0.5, 0.1, 0.8, "norm",
-          "Collective thrust needed to hover; seeds the hover thrust estimate"),
+          "Collective thrust needed to hover (acc -> thrust scale); vfc sets the airframe's at start"),
     _real("MPC_THR_MIN", 0.12, 0.05, 0.5, "norm",
           "Minimum collective thrust in climb-rate controlled modes, keeps torque authority"),
     _real("MPC_THR_MAX", 1.0, 0.0, 1.0, "norm", "Maximum collective thrust in climb-rate controlled modes"),
@@ -226,7 +226,8 @@ PARAMS: tuple[ParamDef, ...] = (
           "Pitch rate I gain; trims out thrust imbalance and centre-of-gravity offset"),
     _real("MC_PITCHRATE_D", 0.003, 0.0, 0.01, "",  # vfc: PX4 gives no max; roll's 0.01
           "Pitch rate D gain; damps fast oscillations"),
-    _real("MC_YAWRATE_P", 0.2, 0.0, 0.6, "", "Yaw rate P gain: normalized torque per rad/s of error"),
+    _real("MC_YAWRATE_P", 0.6, 0.0, 0.6, "",  # vfc: PX4 0.2; the F450's real yaw torque (k_Q = CP/FM, a third of seed 001's k_drag) needs 3x
+          "Yaw rate P gain: normalized torque per rad/s of error"),
     _real("MC_YAWRATE_I", 0.1, 0.0, 1.5, "",  # vfc: PX4 gives no max
           "Yaw rate I gain; trims out a steady yaw torque imbalance"),
     _real("MC_YAWRATE_D", 0.0, 0.0, 0.01, "",  # vfc: PX4 gives no max; roll's 0.01
@@ -238,10 +239,10 @@ PARAMS: tuple[ParamDef, ...] = (
     _real("MC_YR_INT_LIM", 0.3, 0.0, 1.0, "",  # vfc: PX4 gives no max; torque saturates at 1
           "Yaw rate integrator limit (normalized torque)"),
     # --- vfc only: no PX4 equivalent ---
-    _real("VFC_SLUNG_DAMP", 0.0, 0.0, 20.0, "1/s",
-          "vfc only: acceleration (m/s^2) per m/s of the load's horizontal swing velocity; 0 = off"),
-    _real("VFC_POS_TANH_S", 1.0, 0.01, 10.0, "1/m",
-          "vfc only: seed 000's tanh sigma; position feedback is MPC_XY_P*tanh(sigma*e)/sigma"),
+    _real("VFC_SLUNG_DAMP", 0.0, 0.0, 12.0, "1/s",  # vfc: narrowed from 20: above ~14 it couples with the position loop into a growing swing
+          "vfc only: acceleration (m/s^2) per m/s of the load's swing velocity; 0 = off; max 12: stable range"),
+    _real("VFC_POS_TANH_S", 0.0, 0.0, 10.0, "1/m",
+          "vfc only: seed 000's tanh sigma, P = MPC_XY_P*tanh(sigma*e)/sigma; 0 = linear P as PX4"),
     # --- Commander: arming, disarming, failsafes ---
     _real("COM_DISARM_LAND", 2.0, -1.0, 20.0, "s",  # vfc: bounds are PX4's older ones; PX4 main has none
           "Disarm this long after landing is detected; 0 or less disables"),
@@ -289,8 +290,6 @@ PARAMS: tuple[ParamDef, ...] = (
           "Capacity of battery 1; -1 if unknown"),
     _int("BAT1_SOURCE", 0, -1, 2, "", "Where battery 1 readings come from",
          {-1: "Disabled", 0: "Power Module", 1: "External", 2: "ESCs"}),
-    _real("BAT1_R_INTERNAL", -1.0, -1.0, 0.2, "Ohm",
-          "Per-cell internal resistance of battery 1; negative means estimate it"),
     # --- Return mode ---
     _real("RTL_RETURN_ALT", 5.0, 0.0, 150.0, "m",  # vfc: PX4 60; a small-field default; max is PX4's older bound
           "Minimum altitude above home for the flight back in Return mode"),
@@ -329,6 +328,9 @@ PARAMS: tuple[ParamDef, ...] = (
     _real("MPC_VEL_MANUAL", 10.0, 3.0, 20.0, "m/s", "Horizontal speed at full stick in Position mode"),
     _real("MPC_MAN_TILT_MAX", 35.0, 1.0, 90.0, "deg", "Tilt at full stick in Altitude mode"),
     _real("MC_YAW_WEIGHT", 0.4, 0.0, 1.0, "",
-          "How much the attitude loop weighs yaw against roll and pitch errors"),
+          "Yaw against roll/pitch priority in the attitude error; MC_YAW_P is divided by it (no gain effect)"),
+    # --- Multicopter position control: thrust saturation ---
+    _real("MPC_THR_XY_MARG", 0.3, 0.0, 0.5, "norm",
+          "Horizontal thrust kept in reserve when the vertical thrust saturates (vertical priority)"),
 )
 # fmt: on
