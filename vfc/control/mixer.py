@@ -29,6 +29,11 @@ class MixerConfig:
         return cls(tuple(tuple(float(v) for v in row) for row in a_inv), w_min**2, w_max**2, tmax)
 
 
+def _sign(v: float) -> int:
+    """-1, 0 or 1 (for saturation flags; safe for numpy scalars too)."""
+    return 1 if v > 0 else (-1 if v < 0 else 0)
+
+
 def mix(thrust: float, u_torque, cfg: MixerConfig) -> tuple[float, float, float, float]:
     """Rotor speed commands (rad/s) for thrust (N) and normalized torques."""
     return mix_saturation(thrust, u_torque, cfg)[0]
@@ -54,8 +59,8 @@ def mix_saturation(thrust: float, u_torque, cfg: MixerConfig, w_top: float | Non
     if spread > hi - lo:
         k = (hi - lo) / spread
         rp = [v * k for v in rp]
-        sat[0] = (tr > 0) - (tr < 0)
-        sat[1] = (tp > 0) - (tp < 0)
+        sat[0] = _sign(tr)
+        sat[1] = _sign(tp)
     w2 = [a[i][0] * thrust + rp[i] for i in range(4)]
     # shift the collective so roll/pitch fit (A^-1's thrust column is the same for every rotor)
     low, high = min(w2), max(w2)
@@ -74,7 +79,7 @@ def mix_saturation(thrust: float, u_torque, cfg: MixerConfig, w_top: float | Non
         elif y < 0.0 and w2[i] + y < lo:
             k = min(k, max(0.0, (lo - w2[i]) / y))
     if k < 1.0:
-        sat[2] = (ty > 0) - (ty < 0)
+        sat[2] = _sign(ty)
     for i in range(4):
         v = w2[i] + k * yaw[i]
         v = lo if v < lo else (hi if v > hi else v)
