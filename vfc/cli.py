@@ -58,6 +58,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.register(sub)
     openloop.register(sub)
     demo.register(sub)
+    from .sweep import cli as sweep_cli
+
+    sweep_cli.register(sub)
     return parser
 
 
