@@ -120,7 +120,8 @@ def sweep(args: argparse.Namespace, out_stream=sys.stdout) -> int:
             if workers == 1:
                 info = engine.run_in_process(tasks, study.batch, on_rows)
             else:
-                info = engine.run_on_dask(tasks, study.batch, on_rows, workers=workers, scheduler=args.scheduler)
+                info = engine.run_on_dask(tasks, study.batch, on_rows, workers=workers, scheduler=args.scheduler,
+                                           connect_timeout=args.connect_timeout)
     except KeyboardInterrupt:
         interrupted = True
     except ConnectionError as exc:
@@ -167,6 +168,8 @@ def register(sub) -> None:
                    help="worker processes of the embedded cluster (default: one per core); 1 runs in-process")
     p.add_argument("--scheduler", metavar="ADDRESS",
                    help="use a running Dask cluster: tcp://HOST:PORT or a scheduler JSON file")
+    p.add_argument("--connect-timeout", type=float, default=30.0, metavar="S",
+                   help="how long to wait for --scheduler and its first worker (default 30 s)")
     p.add_argument("--resume", action="store_true",
                    help="continue a sweep in DIR: fly only the runs missing from its journal "
                         "(keyed by a hash of each run's inputs and the vfc version)")
