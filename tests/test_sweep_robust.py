@@ -1,0 +1,138 @@
+"""Nothing lost, nothing twice: a worker process SIGKILLed mid-study, a run that raises, a sweep interrupted
+and resumed. Both studies end with the same table as each other."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import psutil
+import pytest
+
+from vfc.sweep.spec import load_study
+from vfc.sweep.table import read_csv
+
+ROOT = Path(__file__).resolve().parent.parent
+BIN = Path(sys.executable).parent
+SETPOINT = ROOT / "missions" / "payload-setpoint.plan"
+
+STUDY = f"""
+[study]
+name = "robust"
+mission = "{SETPOINT}"
+vehicle = "slung"
+[fixed]
+load_alpha = 0.0
+[axes]
+load_mass = [0.3, 1.0]
+load_beta = [-0.5, -1.0, -1.571, -2.5, -3.14]
+[[cases]]
+name = "overcharged"
+load_mass = 0.5
+load_beta = -1.0
+battery_soc = 1.5
+"""
+
+
+@pytest.fixture(scope="module")
+def spec(tmp_path_factory) -> Path:
+    p = tmp_path_factory.mktemp("robust") / "robust.toml"
+    p.write_text(STUDY)
+    return p
+
+
+def journal_lines(out: Path) -> list[dict]:
+    path = out / "runs.jsonl"
+    if not path.exists():
+        return []
+    return [json.loads(line) for line in path.read_text().splitlines(keepends=True) if line.endswith("\n")]
+
+
+def wait_for(predicate, timeout: float, what: str, proc=None):
+    t_end = time.monotonic() + timeout
+    while time.monotonic() < t_end:
+        if predicate():
+            return
+        if proc is not None and proc.poll() is not None:
+            raise AssertionError(f"the sweep ended (exit {proc.returncode}) before {what}")
+        time.sleep(0.05)
+    raise AssertionError(f"timed out waiting for {what}")
+
+
+def stop(proc):
+    if proc.poll() is None:
+        proc.kill()
+    proc.wait(timeout=30)
+
+
+def check_complete(spec: Path, out: Path) -> list[dict]:
+    """Every run of the spec exactly once in the journal and the table, in run order."""
+    study = load_study(spec)
+    lines = journal_lines(out)
+    assert sorted(r["key"] for r in lines) == sorted(r.key for r in study.runs)  # none lost, none twice
+    rows = read_csv(out / "table.csv")
+    assert [int(r["index"]) for r in rows] == list(range(len(study.runs)))
+    bad = [r for r in rows if r["status"] != "ok"]
+    assert [(r["case"], r["error"]) for r in bad] == [("overcharged", "FlyError: --battery-soc: 1.5 is outside 0-1")]
+    return rows
+
+
+@pytest.fixture(scope="module")
+def killed_worker(spec, tmp_path_factory):
+    """The study on 2 workers, one worker process SIGKILLed while it flies."""
+    out = tmp_path_factory.mktemp("kill") / "out"
+    proc = subprocess.Popen([BIN / "vfc", "sweep", spec, "-o", out, "--workers", "2", "--quiet"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        wait_for(lambda: len(journal_lines(out)) >= 2, 120, "two finished runs", proc)
+        workers = [c for c in psutil.Process(proc.pid).children()
+                   if "spawn_main" in " ".join(c.cmdline())]
+        assert len(workers) == 2, [c.cmdline() for c in psutil.Process(proc.pid).children()]
+        done_before = len(journal_lines(out))
+        os.kill(workers[0].pid, signal.SIGKILL)
+        _, stderr = proc.communicate(timeout=240)
+    finally:
+        stop(proc)
+    return out, proc.returncode, stderr, done_before
+
+
+def test_killed_worker_loses_no_run_and_duplicates_none(spec, killed_worker):
+    out, code, stderr, done_before = killed_worker
+    assert done_before < len(load_study(spec).runs)  # it really died mid-study
+    assert code == 1, stderr  # 1: one run (the overcharged case) failed
+    check_complete(spec, out)
+
+
+def test_interrupted_sweep_resumes_flying_only_the_missing_runs(spec, killed_worker, tmp_path):
+    out = tmp_path / "out"
+    cmd = [BIN / "vfc", "sweep", spec, "-o", out, "--workers", "1", "--quiet"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        wait_for(lambda: len(journal_lines(out)) >= 3, 120, "three finished runs", proc)
+        proc.send_signal(signal.SIGINT)
+        _, stderr = proc.communicate(timeout=60)
+    finally:
+        stop(proc)
+    assert proc.returncode == 130 and "--resume" in stderr, stderr
+    done = journal_lines(out)
+    total = len(load_study(spec).runs)
+    assert 3 <= len(done) < total
+    assert len(read_csv(out / "table.csv")) == len(done)  # the table holds what finished
+    with open(out / "runs.jsonl", "a") as fh:  # a line cut short, as a kill during a write leaves it
+        fh.write('{"index": 9, "key": "')
+    again = subprocess.run(cmd, capture_output=True, text=True, timeout=60)
+    assert again.returncode == 2 and "--resume" in again.stderr  # never overwrites a sweep
+    resumed = subprocess.run(cmd + ["--resume"], capture_output=True, text=True, timeout=240)
+    assert resumed.returncode == 1, resumed.stderr
+    assert f"{total} runs, {len(done)} already in" in resumed.stderr
+    assert f"{total - len(done)} to fly" in resumed.stderr
+    lines = journal_lines(out)
+    assert lines[:len(done)] == done and len(lines) == total  # flew only the missing ones
+    rows = check_complete(spec, out)
+    # and the table is the one the uninterrupted, worker-killed study wrote
+    assert rows == read_csv(killed_worker[0] / "table.csv")
+    again = subprocess.run(cmd + ["--resume"], capture_output=True, text=True, timeout=60)
+    assert again.returncode == 1 and f"{total} already in" in again.stderr and len(journal_lines(out)) == total
