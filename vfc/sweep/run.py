@@ -90,7 +90,8 @@ def openloop_row(args: argparse.Namespace) -> dict:
     flight = openloop.fly(plant, ref, w_pos=w_pos, w_vel=w_vel)
     dev = flight.deviation()
     analytic = np.linalg.norm(w_pos[None, :] + w_vel[None, :] * flight.t[:, None], axis=1)
-    row: dict = {"sim_time_s": float(flight.t[-1])}
+    row: dict = {"sigma_pos": float(args.sigma_pos), "sigma_vel": float(args.sigma_vel),
+                 "sim_time_s": float(flight.t[-1])}
     for i in range(3):
         row[f"w_pos_{'ned'[i]}"] = float(w_pos[i])
     for i in range(3):

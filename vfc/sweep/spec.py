@@ -80,6 +80,7 @@ class Study:
     metrics: tuple[str, ...]
     batch: int
     spec_sha256: str
+    n_grid: int = 0  # runs 0 .. n_grid-1 are the axes' product (named cases that equal a cell among them)
 
     @property
     def grid_axes(self) -> tuple[Axis, ...]:
@@ -489,6 +490,7 @@ def _expand(path: Path, spec: dict, digest: str) -> Study:
                 raw_runs.append(("", inputs, ident))
     if not axes:
         raw_runs = raw_runs if not cases else []
+    n_grid_raw = len(raw_runs)
     for i, case in enumerate(cases):
         where = f"cases[{i}]"
         case = _table(case, where)
@@ -510,7 +512,10 @@ def _expand(path: Path, spec: dict, digest: str) -> Study:
     version = vfc_version()
     runs: list[Run] = []
     by_key: dict[str, int] = {}
-    for case, inputs, ident in raw_runs:
+    n_grid = 0
+    for i_raw, (case, inputs, ident) in enumerate(raw_runs):
+        if i_raw == n_grid_raw:
+            n_grid = len(runs)
         try:
             ns = build_args(kind, inputs, base)
         except SpecError as exc:
@@ -537,4 +542,5 @@ def _expand(path: Path, spec: dict, digest: str) -> Study:
         runs.append(Run(len(runs), case, cols, seed, key, ns))
     return Study(path=path, name=str(study.get("name", path.stem)), description=str(study.get("description", "")),
                  kind=kind, seed=ints["seed"], axes=tuple(axes), fixed=fixed, runs=tuple(runs),
-                 metrics=tuple(metrics), batch=ints["batch"], spec_sha256=digest)
+                 metrics=tuple(metrics), batch=ints["batch"], spec_sha256=digest,
+                 n_grid=n_grid if n_grid_raw < len(raw_runs) else len(runs))

@@ -64,8 +64,14 @@ def _mean(values) -> float:
     return float(np.mean(v)) if v else math.nan
 
 
+def grid_rows(study, rows: list[dict]) -> list[dict]:
+    """The rows of the axes' product (named cases outside the grid are reported on their own)."""
+    return [r for r in rows if r["index"] < study.n_grid]
+
+
 def per_axis(study, rows: list[dict], metrics: list[str]) -> dict[str, list[list]]:
     """For each axis: [value, runs, pass rate, mean of each metric] per value (10 bins for drawn axes)."""
+    rows = grid_rows(study, rows)
     out = {}
     for axis in study.axes:
         groups: dict = defaultdict(list)
@@ -99,6 +105,7 @@ def pivots(study, rows: list[dict], metric: str) -> list[tuple[str, list[str], l
         return []
     import itertools
 
+    rows = grid_rows(study, rows)
     out = []
     for combo in itertools.product(*(x.values for x in rest)):
         title = ", ".join(f"{x.name} = {v}" for x, v in zip(rest, combo))
@@ -127,9 +134,10 @@ def openloop_stats(rows: list[dict]) -> list[dict]:
             e = np.array([r[f"e_{t:g}s"] for r in rs])
             mean, se = float(e.mean()), float(e.std(ddof=1) / math.sqrt(len(e))) if len(e) > 1 else math.nan
             expected = 2.0 * math.sqrt(2.0 / math.pi) * math.sqrt(sp * sp + sv * sv * t * t)
+            analytic = float(np.mean([r[f"analytic_{t:g}s"] for r in rs]))
             out.append({"sigma_pos": sp, "sigma_vel": sv, "t": t, "n": len(e), "mean_e": mean, "se": se,
+                        "mean_analytic": analytic, "z_draws": (mean - analytic) / se if se > 0 else math.nan,
                         "expected": expected, "z": (mean - expected) / se if se > 0 else math.nan,
-                        "mean_analytic": float(np.mean([r[f"analytic_{t:g}s"] for r in rs])),
                         "residual_max": float(max(r["residual_max"] for r in rs))})
     return out
 
@@ -253,13 +261,16 @@ def write_summary(out: Path, study, rows: list[dict], stats: dict, figures: bool
     if study.kind == "openloop":
         st = openloop_stats(rows)
         lines += ["## Error growth against w_pos + w_vel t (seed 002 3(f))", "",
-                  "mean |e(t)| over the draws, its Monte Carlo standard error (SE), and E|w_pos + w_vel t| = "
-                  "2 sqrt(2/pi) sqrt(sigma_pos^2 + sigma_vel^2 t^2); z = (mean - expected) / SE; "
+                  "mean |e(t)| over the draws and its Monte Carlo standard error (SE); against the mean of "
+                  "|w_pos + w_vel t| over the same draws (z_draws = difference / SE), and against its expectation "
+                  "E|w_pos + w_vel t| = 2 sqrt(2/pi) sqrt(sigma_pos^2 + sigma_vel^2 t^2) for w ~ N(0, sigma^2 I) "
+                  "(z = difference / SE: |z| < 1 about 68 % of the time, < 3 99.7 %); "
                   "residual = worst per-draw | |e(t)| - |w_pos + w_vel t| | over the whole run.", ""]
         lines += _md_table(["sigma_pos, m", "sigma_vel, m/s", "t, s", "draws", "mean |e|, m", "SE, m",
-                            "expected, m", "z", "residual, m"],
-                           [[s["sigma_pos"], s["sigma_vel"], s["t"], s["n"], s["mean_e"], s["se"], s["expected"],
-                             f"{s['z']:+.2f}", f"{s['residual_max']:.1e}"] for s in st])
+                            "mean |w_pos + w_vel t|, m", "z_draws", "expected, m", "z", "residual, m"],
+                           [[s["sigma_pos"], s["sigma_vel"], s["t"], s["n"], s["mean_e"], s["se"],
+                             s["mean_analytic"], f"{s['z_draws']:+.1e}", s["expected"], f"{s['z']:+.2f}",
+                             f"{s['residual_max']:.1e}"] for s in st])
         lines.append("")
     bad = errors + [r for r in rows if r.get("status") == "ok" and not _passed(r)]
     if bad:
