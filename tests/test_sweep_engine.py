@@ -138,3 +138,22 @@ def test_unreachable_scheduler_is_one_line(spec, tmp_path, capsys):
                  "--connect-timeout", "2"])
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and err[-1].startswith("vfc sweep: --scheduler tcp://127.0.0.1:") and "Traceback" not in err[-1]
+
+
+def test_summary_reports_pass_rates_and_means_per_axis_and_draws_the_figures(in_process):
+    out, _ = in_process
+    rows = read_csv(out / "table.csv")
+    text = (out / "summary.md").read_text()
+    passed = sum(r["all_pass"] == "True" for r in rows)
+    assert f"{passed} of 6 runs passed every verdict" in text
+    section = text.split("## Against load_mass", 1)[1].split("##", 1)[0]
+    for m in ("0.3", "1.0"):
+        sel = [r for r in rows if r["load_mass"] == m]
+        mean = sum(float(r["swing_max_deg"]) for r in sel) / len(sel)
+        rate = 100 * sum(r["all_pass"] == "True" for r in sel) / len(sel)
+        line = next(line for line in section.splitlines() if line.startswith(f"| {float(m):.4g} |"))
+        assert f"| 3 | {rate:.0f} % |" in line and f"| {mean:.4g} |" in line
+    figures = sorted(p.name for p in (out / "figures").iterdir())
+    assert "axis_load_mass.png" in figures and "axis_load_beta.png" in figures
+    assert any(f.startswith("heatmap_swing_max_deg") for f in figures)  # two grid axes: a heat map
+    assert all((out / "figures" / f).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" for f in figures)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import shutil
 import sys
@@ -94,9 +95,11 @@ def sweep(args: argparse.Namespace, out_stream=sys.stdout) -> int:
     bar = ProgressBar(len(study.runs), len(results), args.progress or sys.stderr.isatty())
     last_table = [time.perf_counter()]
     flown = [0]
+    flown_keys: set[str] = set()
+
+    run_of = {r.key: r for r in study.runs}
 
     def on_rows(rows: list[dict]) -> None:
-        run_of = {r.key: r for r in study.runs}
         for row in rows:
             row["inputs"] = run_of[row["key"]].inputs
             row["vfc_version"] = vfc_version()
@@ -104,6 +107,7 @@ def sweep(args: argparse.Namespace, out_stream=sys.stdout) -> int:
         for row in rows:
             results[row["key"]] = row
         flown[0] += len(rows)
+        flown_keys.update(r["key"] for r in rows)
         bar.update(rows)
         if time.perf_counter() - last_table[0] > TABLE_EVERY_S:
             write_tables(out, study, results)
@@ -142,6 +146,10 @@ def sweep(args: argparse.Namespace, out_stream=sys.stdout) -> int:
              "engine": info.where if info else "none (every run was already done)",
              "workers": info.workers if info else 0, "start_s": info.start_s if info else 0.0,
              "total_s": time.perf_counter() - t_start}
+    now = [r for r in rows if r["key"] in flown_keys]
+    stats["run_wall_s"] = sum(r.get("wall_time_s") or 0.0 for r in now)
+    stats["run_sim_s"] = sum(r.get("sim_time_s") or 0.0 for r in now if r.get("status") == "ok")
+    (out / "sweep.json").write_text(json.dumps(stats, indent=1) + "\n")
     from .summary import write_summary
 
     text = write_summary(out, study, rows, stats, figures=not args.no_figures)
