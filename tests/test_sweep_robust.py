@@ -136,3 +136,63 @@ def test_interrupted_sweep_resumes_flying_only_the_missing_runs(spec, killed_wor
     assert rows == read_csv(killed_worker[0] / "table.csv")
     again = subprocess.run(cmd + ["--resume"], capture_output=True, text=True, timeout=60)
     assert again.returncode == 1 and f"{total} already in" in again.stderr and len(journal_lines(out)) == total
+
+
+def test_a_run_whose_worker_keeps_dying_is_retried_a_bounded_number_of_times_then_a_failed_row(tmp_path):
+    """A real cluster (scheduler allowed-failures = 1: two deaths; worker-saturation 1.0 as vfc's embedded
+    cluster); the test SIGKILLs whichever worker process is flying the victim run, as an out-of-memory
+    killer would; the other run is unharmed."""
+    from distributed import Client
+
+    spec = tmp_path / "two.toml"  # two hovers of about a second each: time to catch the first in flight
+    spec.write_text(f'[study]\nmission = "{ROOT / "missions" / "hover.plan"}"\n[fixed]\ndrag = 0.25\n'
+                    f'[axes]\ngust = [0.0, 0.5]\n')
+    study = load_study(spec)
+    victim = study.runs[0]
+    sched_file = tmp_path / "scheduler.json"
+    env = dict(os.environ, DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES="1",
+               DASK_DISTRIBUTED__SCHEDULER__WORKER_SATURATION="1.0")  # as vfc's embedded cluster
+    procs = []
+    try:
+        procs.append(subprocess.Popen([BIN / "dask", "scheduler", "--host", "127.0.0.1", "--port", "0",
+                                       "--no-dashboard", "--scheduler-file", sched_file], env=env,
+                                      stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True))
+        wait_for(lambda: sched_file.exists() and sched_file.stat().st_size > 0, 60, "the scheduler file")
+        procs.append(subprocess.Popen([BIN / "dask", "worker", "--scheduler-file", sched_file, "--nworkers", "1",
+                                       "--nthreads", "1", "--host", "127.0.0.1", "--no-dashboard"],
+                                      stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True))
+        address = json.loads(sched_file.read_text())["address"]
+        out = tmp_path / "out"
+        with Client(address, timeout=30) as c:
+            c.wait_for_workers(1, timeout=60)
+            sweep = subprocess.Popen([BIN / "vfc", "sweep", spec, "-o", out, "--scheduler", address, "--quiet"],
+                                     stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+            kills = 0
+            t_end = time.monotonic() + 180
+            while sweep.poll() is None and time.monotonic() < t_end:
+                busy = [w for w, keys in c.processing().items() if f"vfc-run-{victim.key}" in keys]
+                if busy:
+                    pid = c.run(os.getpid, workers=busy)[busy[0]]
+                    time.sleep(0.1)  # inside the flight
+                    os.kill(pid, signal.SIGKILL)
+                    kills += 1
+                    wait_for(lambda: busy[0] not in c.scheduler_info()["workers"], 30, "the worker to go")
+                time.sleep(0.05)
+            try:
+                _, stderr = sweep.communicate(timeout=60)
+            finally:
+                stop(sweep)
+        assert sweep.returncode == 1, stderr
+        assert kills == 2  # allowed-failures = 1: the second death ends the retries
+        rows = read_csv(out / "table.csv")
+        assert [r["status"] for r in rows] == ["error", "ok"]
+        assert rows[0]["error"].startswith("worker process died running this (KilledWorker")
+        assert len(journal_lines(out)) == 2
+    finally:
+        for p in reversed(procs):  # the scheduler and the worker, each in its own process group
+            try:
+                os.killpg(p.pid, signal.SIGTERM)
+                p.wait(timeout=20)
+            except (ProcessLookupError, subprocess.TimeoutExpired):
+                os.killpg(p.pid, signal.SIGKILL)
+                p.wait(timeout=10)

@@ -73,7 +73,11 @@ def run_on_dask(tasks: list[Task], batch: int, on_rows: Callable[[list[dict]], N
     plugin = WarmUp()
     t0 = time.perf_counter()
     cluster = None
+    # worker-saturation 1.0: a worker holds only the task it flies, so a worker that dies is held against
+    # that task alone, not against the next one queued on it (Dask counts a death against every task
+    # assigned to the worker; its default 1.1 queues a second one on each 1-thread worker)
     quiet = {"distributed.scheduler.allowed-failures": MAX_WORKER_DEATHS,
+             "distributed.scheduler.worker-saturation": 1.0,
              "distributed.admin.system-monitor.gil.enabled": False}
     with dask.config.set(quiet):
         if scheduler:
