@@ -2,6 +2,7 @@
 two `dask worker` processes on 127.0.0.1. The same spec gives the same table on all three (wall-time
 columns apart), and each row is what a direct `vfc fly` of the same run measures."""
 
+import contextlib
 import json
 import os
 import signal
@@ -84,40 +85,39 @@ def test_embedded_cluster_of_two_workers_gives_the_same_table(spec, in_process, 
     assert "embedded LocalCluster, 2 worker processes" in (out / "summary.md").read_text()
 
 
-def _wait_for(predicate, timeout: float, what: str):
+def wait_for(predicate, timeout: float, what: str, proc=None):
+    """Poll until predicate() holds; fail after `timeout` s, or at once if `proc` ended first."""
     t_end = time.monotonic() + timeout
     while time.monotonic() < t_end:
         if predicate():
             return
-        time.sleep(0.1)
+        if proc is not None and proc.poll() is not None:
+            raise AssertionError(f"the sweep ended (exit {proc.returncode}) before {what}")
+        time.sleep(0.05)
     raise AssertionError(f"timed out waiting for {what}")
 
 
-def test_external_dask_scheduler_and_workers_give_the_same_table(spec, in_process, tmp_path):
+@contextlib.contextmanager
+def dask_cluster(tmp_path: Path, nworkers: int, env: dict | None = None):
+    """A real `dask scheduler` and `dask worker --nworkers N` on 127.0.0.1 (free ports); yields the address.
+    Both are stopped, with their children, by process group at the end."""
+    from distributed import Client
+
     sched_file = tmp_path / "scheduler.json"
     procs = []
+    quiet = dict(stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True, env=env)
     try:
-        procs.append(subprocess.Popen(
-            [BIN / "dask", "scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
-             "--scheduler-file", sched_file], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-            start_new_session=True))
-        _wait_for(lambda: sched_file.exists() and sched_file.stat().st_size > 0, 60, "the scheduler file")
+        procs.append(subprocess.Popen([BIN / "dask", "scheduler", "--host", "127.0.0.1", "--port", "0",
+                                       "--no-dashboard", "--scheduler-file", sched_file], **quiet))
+        wait_for(lambda: sched_file.exists() and sched_file.stat().st_size > 0, 60, "the scheduler file")
         address = json.loads(sched_file.read_text())["address"]
         assert address.startswith("tcp://127.0.0.1:")
-        procs.append(subprocess.Popen(
-            [BIN / "dask", "worker", "--scheduler-file", sched_file, "--nworkers", "2", "--nthreads", "1",
-             "--host", "127.0.0.1", "--no-dashboard"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-            start_new_session=True))
-        from distributed import Client
-
+        procs.append(subprocess.Popen([BIN / "dask", "worker", "--scheduler-file", sched_file, "--nworkers",
+                                       str(nworkers), "--nthreads", "1", "--host", "127.0.0.1", "--no-dashboard"],
+                                      **quiet))
         with Client(address, timeout=30) as c:
-            c.wait_for_workers(2, timeout=60)
-        out = tmp_path / "out"
-        r = subprocess.run([BIN / "vfc", "sweep", spec, "-o", out, "--scheduler", address, "--quiet"],
-                           capture_output=True, text=True, timeout=300)
-        assert r.returncode == 0, r.stderr
-        assert read_csv(out / "table.csv") == read_csv(in_process[0] / "table.csv")
-        assert f"cluster at {address}" in (out / "summary.md").read_text()
+            c.wait_for_workers(nworkers, timeout=60)
+        yield address
     finally:
         for p in reversed(procs):
             try:
@@ -126,6 +126,16 @@ def test_external_dask_scheduler_and_workers_give_the_same_table(spec, in_proces
             except (ProcessLookupError, subprocess.TimeoutExpired):
                 os.killpg(p.pid, signal.SIGKILL)
                 p.wait(timeout=10)
+
+
+def test_external_dask_scheduler_and_workers_give_the_same_table(spec, in_process, tmp_path):
+    with dask_cluster(tmp_path, 2) as address:
+        out = tmp_path / "out"
+        r = subprocess.run([BIN / "vfc", "sweep", spec, "-o", out, "--scheduler", address, "--quiet"],
+                           capture_output=True, text=True, timeout=300)
+        assert r.returncode == 0, r.stderr
+        assert read_csv(out / "table.csv") == read_csv(in_process[0] / "table.csv")
+        assert f"cluster at {address}" in (out / "summary.md").read_text()
 
 
 def test_unreachable_scheduler_is_one_line(spec, tmp_path, capsys):

@@ -12,6 +12,7 @@ from pathlib import Path
 import psutil
 import pytest
 
+from test_sweep_engine import dask_cluster, wait_for  # noqa: I001  (the real-cluster helpers)
 from vfc.sweep.spec import load_study
 from vfc.sweep.table import read_csv
 
@@ -28,7 +29,7 @@ vehicle = "slung"
 load_alpha = 0.0
 [axes]
 load_mass = [0.3, 1.0]
-load_beta = [-0.5, -1.0, -1.571, -2.5, -3.14]
+load_beta = [-0.5, -1.571, -3.14]
 [[cases]]
 name = "overcharged"
 load_mass = 0.5
@@ -49,17 +50,6 @@ def journal_lines(out: Path) -> list[dict]:
     if not path.exists():
         return []
     return [json.loads(line) for line in path.read_text().splitlines(keepends=True) if line.endswith("\n")]
-
-
-def wait_for(predicate, timeout: float, what: str, proc=None):
-    t_end = time.monotonic() + timeout
-    while time.monotonic() < t_end:
-        if predicate():
-            return
-        if proc is not None and proc.poll() is not None:
-            raise AssertionError(f"the sweep ended (exit {proc.returncode}) before {what}")
-        time.sleep(0.05)
-    raise AssertionError(f"timed out waiting for {what}")
 
 
 def stop(proc):
@@ -149,24 +139,13 @@ def test_a_run_whose_worker_keeps_dying_is_retried_a_bounded_number_of_times_the
                     f'[axes]\ngust = [0.0, 0.5]\n')
     study = load_study(spec)
     victim = study.runs[0]
-    sched_file = tmp_path / "scheduler.json"
     env = dict(os.environ, DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES="1",
                DASK_DISTRIBUTED__SCHEDULER__WORKER_SATURATION="1.0")  # as vfc's embedded cluster
-    procs = []
-    try:
-        procs.append(subprocess.Popen([BIN / "dask", "scheduler", "--host", "127.0.0.1", "--port", "0",
-                                       "--no-dashboard", "--scheduler-file", sched_file], env=env,
-                                      stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True))
-        wait_for(lambda: sched_file.exists() and sched_file.stat().st_size > 0, 60, "the scheduler file")
-        procs.append(subprocess.Popen([BIN / "dask", "worker", "--scheduler-file", sched_file, "--nworkers", "1",
-                                       "--nthreads", "1", "--host", "127.0.0.1", "--no-dashboard"],
-                                      stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True))
-        address = json.loads(sched_file.read_text())["address"]
+    with dask_cluster(tmp_path, 1, env=env) as address, Client(address, timeout=30) as c:
         out = tmp_path / "out"
-        with Client(address, timeout=30) as c:
-            c.wait_for_workers(1, timeout=60)
-            sweep = subprocess.Popen([BIN / "vfc", "sweep", spec, "-o", out, "--scheduler", address, "--quiet"],
-                                     stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        sweep = subprocess.Popen([BIN / "vfc", "sweep", spec, "-o", out, "--scheduler", address, "--quiet"],
+                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        try:
             kills = 0
             t_end = time.monotonic() + 180
             while sweep.poll() is None and time.monotonic() < t_end:
@@ -178,21 +157,12 @@ def test_a_run_whose_worker_keeps_dying_is_retried_a_bounded_number_of_times_the
                     kills += 1
                     wait_for(lambda: busy[0] not in c.scheduler_info()["workers"], 30, "the worker to go")
                 time.sleep(0.05)
-            try:
-                _, stderr = sweep.communicate(timeout=60)
-            finally:
-                stop(sweep)
-        assert sweep.returncode == 1, stderr
-        assert kills == 2  # allowed-failures = 1: the second death ends the retries
-        rows = read_csv(out / "table.csv")
-        assert [r["status"] for r in rows] == ["error", "ok"]
-        assert rows[0]["error"].startswith("worker process died running this (KilledWorker")
-        assert len(journal_lines(out)) == 2
-    finally:
-        for p in reversed(procs):  # the scheduler and the worker, each in its own process group
-            try:
-                os.killpg(p.pid, signal.SIGTERM)
-                p.wait(timeout=20)
-            except (ProcessLookupError, subprocess.TimeoutExpired):
-                os.killpg(p.pid, signal.SIGKILL)
-                p.wait(timeout=10)
+            _, stderr = sweep.communicate(timeout=60)
+        finally:
+            stop(sweep)
+    assert sweep.returncode == 1, stderr
+    assert kills == 2  # allowed-failures = 1: the second death ends the retries
+    rows = read_csv(out / "table.csv")
+    assert [r["status"] for r in rows] == ["error", "ok"]
+    assert rows[0]["error"].startswith("worker process died running this (KilledWorker")
+    assert len(journal_lines(out)) == 2

@@ -151,6 +151,12 @@ def _figures(out: Path, study, rows: list[dict], metrics: list[str], axis_tables
     figdir = out / "figures"
     figdir.mkdir(exist_ok=True)
     made = []
+
+    def save(fig, name: str) -> None:
+        fig.tight_layout()
+        fig.savefig(figdir / name, dpi=80)
+        plt.close(fig)
+        made.append(name)
     for axis in study.axes:
         table = axis_tables.get(axis.name)
         if not table:
@@ -173,11 +179,7 @@ def _figures(out: Path, study, rows: list[dict], metrics: list[str], axis_tables
             axs[-1][0].set_xticks(pos, [str(x) for x in xs], rotation=30, fontsize=7)
         axs[-1][0].set_xlabel(axis.name)
         fig.suptitle(f"{study.name}: against {axis.name}", fontsize=9)
-        fig.tight_layout()
-        name = f"axis_{slug(axis.name)}.png"
-        fig.savefig(figdir / name, dpi=80)
-        plt.close(fig)
-        made.append(name)
+        save(fig, f"axis_{slug(axis.name)}.png")
     for m in metrics:
         vals = [r.get(m) for r in rows if is_number(r.get(m))]
         if not vals:
@@ -186,11 +188,7 @@ def _figures(out: Path, study, rows: list[dict], metrics: list[str], axis_tables
         ax.hist(vals, bins=min(40, max(5, len(vals) // 5)))
         ax.set_xlabel(m)
         ax.set_ylabel("runs")
-        fig.tight_layout()
-        name = f"hist_{slug(m)}.png"
-        fig.savefig(figdir / name, dpi=80)
-        plt.close(fig)
-        made.append(name)
+        save(fig, f"hist_{slug(m)}.png")
     for m in metrics:
         for k, (title, head, table) in enumerate(pivots(study, rows, m)):
             data = np.array([[c if is_number(c) else np.nan for c in r[1:]] for r in table], float)
@@ -203,11 +201,7 @@ def _figures(out: Path, study, rows: list[dict], metrics: list[str], axis_tables
             ax.set_ylabel(a)
             ax.set_title(f"{m[:40]}\n{title}", fontsize=8)
             fig.colorbar(im, ax=ax)
-            fig.tight_layout()
-            name = f"heatmap_{slug(m)}_{k}.png"
-            fig.savefig(figdir / name, dpi=80)
-            plt.close(fig)
-            made.append(name)
+            save(fig, f"heatmap_{slug(m)}_{k}.png")
     return made
 
 
