@@ -71,7 +71,8 @@ def sweep(args: argparse.Namespace, out_stream=sys.stdout) -> int:
         print(f"vfc sweep: {exc}", file=sys.stderr)
         return 2
     if args.workers is not None and args.scheduler:
-        print("vfc sweep: --workers and --scheduler: choose one (a cluster has its own workers)", file=sys.stderr)
+        print("vfc sweep: --workers and --scheduler: choose one (a cluster has its own workers)",
+              file=sys.stderr)
         return 2
     if args.workers is not None and args.workers < 1:
         print(f"vfc sweep: --workers: {args.workers} must be at least 1", file=sys.stderr)
@@ -124,8 +125,8 @@ def sweep(args: argparse.Namespace, out_stream=sys.stdout) -> int:
             if workers == 1:
                 info = engine.run_in_process(tasks, study.batch, on_rows)
             else:
-                info = engine.run_on_dask(tasks, study.batch, on_rows, workers=workers, scheduler=args.scheduler,
-                                           connect_timeout=args.connect_timeout)
+                info = engine.run_on_dask(tasks, study.batch, on_rows, workers=workers,
+                                          scheduler=args.scheduler, connect_timeout=args.connect_timeout)
     except KeyboardInterrupt:
         interrupted = True
     except ConnectionError as exc:
@@ -162,16 +163,17 @@ def sweep(args: argparse.Namespace, out_stream=sys.stdout) -> int:
 
 def register(sub) -> None:
     p = sub.add_parser(
-        "sweep", help="fly a study (grid, list, random or Latin-hypercube axes) on every core or a Dask cluster",
-        description="Expand a TOML study spec into runs, each with its own derived seed, fly them headless in "
-                    "parallel (an embedded Dask LocalCluster by default, --workers 1 in this process, "
+        "sweep", help="fly a study (grid, list, random or Latin-hypercube axes) on every core or a cluster",
+        description="Expand a TOML study spec into runs, each with its own derived seed, fly them headless "
+                    "in parallel (an embedded Dask LocalCluster by default, --workers 1 in this process, "
                     "--scheduler for a running cluster), and write a row per run to DIR/table.csv and "
                     "DIR/table.parquet (journal DIR/runs.jsonl, written as runs finish), DIR/summary.md and "
                     "DIR/figures/. Exit 0 when every run ran, 1 when a run failed (its row holds the error), "
                     "2 for a bad spec or option (one line naming the key), 130 when interrupted "
                     "(--resume flies the rest). See docs/sweeps.md.")
     p.add_argument("spec", type=Path, help="study spec (TOML), e.g. studies/seed000-payload.toml")
-    p.add_argument("-o", "--output", type=Path, metavar="DIR", help="output folder (default sweep-<spec name>)")
+    p.add_argument("-o", "--output", type=Path, metavar="DIR",
+                   help="output folder (default sweep-<spec name>)")
     p.add_argument("--workers", type=int, metavar="N",
                    help="worker processes of the embedded cluster (default: one per core); 1 runs in-process")
     p.add_argument("--scheduler", metavar="ADDRESS",
@@ -181,7 +183,8 @@ def register(sub) -> None:
     p.add_argument("--resume", action="store_true",
                    help="continue a sweep in DIR: fly only the runs missing from its journal "
                         "(keyed by a hash of each run's inputs and the vfc version)")
-    p.add_argument("--progress", action="store_true", help="show the progress bar even when not on a terminal")
+    p.add_argument("--progress", action="store_true",
+                   help="show the progress bar even when not on a terminal")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.add_argument("--quiet", action="store_true", help="do not print the summary")
     p.set_defaults(func=sweep)

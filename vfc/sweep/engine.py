@@ -70,6 +70,7 @@ def run_on_dask(tasks: list[Task], batch: int, on_rows: Callable[[list[dict]], N
     (tcp://HOST:PORT, or a scheduler JSON file)."""
     import dask
     from distributed import Client, LocalCluster, as_completed
+
     plugin = WarmUp()
     t0 = time.perf_counter()
     cluster = None
@@ -85,7 +86,8 @@ def run_on_dask(tasks: list[Task], batch: int, on_rows: Callable[[list[dict]], N
             try:
                 client = Client(timeout=connect_timeout, **kw)
             except (OSError, TimeoutError) as exc:
-                raise ConnectionError(f"--scheduler {scheduler}: cannot reach the scheduler ({one_line(exc)})") from None
+                raise ConnectionError(f"--scheduler {scheduler}: cannot reach the scheduler "
+                                      f"({one_line(exc)})") from None
             where = f"cluster at {client.scheduler.address}"
         else:
             n = workers or os.cpu_count() or 1
@@ -94,10 +96,18 @@ def run_on_dask(tasks: list[Task], batch: int, on_rows: Callable[[list[dict]], N
             client = Client(cluster)
             where = f"embedded LocalCluster, {n} worker processes"
         try:
-            client.register_plugin(plugin)
             if scheduler:
-                client.wait_for_workers(1, timeout=connect_timeout)
-            n_workers = max(1, len(client.scheduler_info(n_workers=-1)["workers"]))
+                try:
+                    client.wait_for_workers(1, timeout=connect_timeout)
+                except TimeoutError:
+                    raise ConnectionError(f"--scheduler {scheduler}: no worker joined within "
+                                          f"{connect_timeout:g} s") from None
+            client.register_plugin(plugin)
+
+            def worker_count() -> int:
+                return max(1, len(client.scheduler_info(n_workers=-1)["workers"]))
+
+            n_workers = worker_count()
             info = EngineInfo(n_workers, time.perf_counter() - t0, where)
             todo = batches(tasks, batch)
             pending: dict = {}
@@ -112,9 +122,12 @@ def run_on_dask(tasks: list[Task], batch: int, on_rows: Callable[[list[dict]], N
                 ac.add(fut)
                 return True
 
-            for _ in range(WINDOW_PER_WORKER * n_workers):
-                if not submit():
-                    break
+            def top_up() -> None:  # a few tasks per worker in flight, more when a cluster grows
+                while len(pending) < WINDOW_PER_WORKER * n_workers and submit():
+                    pass
+
+            top_up()
+            counted = time.monotonic()
             for fut in ac:
                 b = pending.pop(fut.key)
                 try:
@@ -123,7 +136,9 @@ def run_on_dask(tasks: list[Task], batch: int, on_rows: Callable[[list[dict]], N
                     rows = failed_rows(b, f"worker process died running this ({one_line(exc)})")
                 fut.release()
                 on_rows(rows)
-                submit()
+                if scheduler and time.monotonic() - counted > 5.0:
+                    n_workers, counted = worker_count(), time.monotonic()
+                top_up()
         finally:
             client.close()
             if cluster is not None:

@@ -28,7 +28,7 @@ class Task:
 
 
 def slug(name: str) -> str:
-    """A verdict name as a column name: 'set-point: final position error' -> set_point_final_position_error."""
+    """A verdict as a column name ('set-point: final position error' -> set_point_final_position_error)."""
     return re.sub(r"[^0-9a-z]+", "_", name.lower()).strip("_")
 
 

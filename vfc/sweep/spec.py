@@ -530,7 +530,8 @@ def _expand(path: Path, spec: dict, digest: str) -> Study:
             old = runs[j]
             if not case:
                 raise SpecError(f"axes: two grid runs fly the same thing ({old.inputs})")
-            runs[j] = Run(old.index, ", ".join(filter(None, [old.case, case])), old.inputs, old.seed, old.key, old.args)
+            names = ", ".join(filter(None, [old.case, case]))
+            runs[j] = Run(old.index, names, old.inputs, old.seed, old.key, old.args)
             continue
         by_key[key] = len(runs)
         cols = {k: _jsonable(v) for k, v in inputs.items()}
@@ -540,7 +541,8 @@ def _expand(path: Path, spec: dict, digest: str) -> Study:
             cols["vehicle"] = ns.vehicle
         cols["seed"] = seed
         runs.append(Run(len(runs), case, cols, seed, key, ns))
-    return Study(path=path, name=str(study.get("name", path.stem)), description=str(study.get("description", "")),
-                 kind=kind, seed=ints["seed"], axes=tuple(axes), fixed=fixed, runs=tuple(runs),
+    return Study(path=path, name=str(study.get("name", path.stem)),
+                 description=str(study.get("description", "")), kind=kind, seed=ints["seed"],
+                 axes=tuple(axes), fixed=fixed, runs=tuple(runs),
                  metrics=tuple(metrics), batch=ints["batch"], spec_sha256=digest,
                  n_grid=n_grid if n_grid_raw < len(raw_runs) else len(runs))

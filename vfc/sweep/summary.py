@@ -16,8 +16,8 @@ from .table import is_number
 MAX_PIVOT = 400  # cells; larger grids get figures only
 WORST = 10
 SLOWEST = 5
-_GENERIC = {"energy_left_j", "energy_used_j", "sim_time_s", "all_pass", "crashed", "status", "error", "failed",
-            "vfc_version", "case"}
+_GENERIC = {"energy_left_j", "energy_used_j", "sim_time_s", "all_pass", "crashed", "status", "error",
+            "failed", "vfc_version", "case"}
 TRIVIAL = {"index", "seed", "sample", "replicate", "n_verdicts", "n_failed", "wall_time_s", "fly_wall_s"}
 
 
@@ -205,95 +205,97 @@ def _figures(out: Path, study, rows: list[dict], metrics: list[str], axis_tables
     return made
 
 
+def _section(title: str, head: list[str], body: list[list], note: str = "") -> list[str]:
+    return [title, ""] + ([note, ""] if note else []) + _md_table(head, body) + [""]
+
+
+def _header(study, rows: list[dict], stats: dict) -> list[str]:
+    errors = sum(r.get("status") != "ok" for r in rows)
+    sim = sum(r["sim_time_s"] for r in rows if is_number(r.get("sim_time_s")))
+    speed = (f" ({stats['flown_now'] / stats['wall_s']:.2f} flights/s)"
+             if stats["flown_now"] and stats["wall_s"] > 0 else "")
+    lines = [f"# Study {study.name}", ""] + ([study.description, ""] if study.description else [])
+    return lines + [
+        f"- spec `{study.path}` (sha256 {study.spec_sha256[:12]}), kind `{study.kind}`, "
+        f"study seed {study.seed}",
+        f"- {len(rows)} of {stats['runs']} runs in the table; {stats['flown_now']} flown now on "
+        f"{stats['engine']} in {stats['wall_s']:.1f} s{speed}",
+        f"- {sum(map(_passed, rows))} of {len(rows)} runs passed every verdict; {errors} raised or lost "
+        f"their worker; {sim:.0f} s simulated in all", ""]
+
+
+def _verdicts(rows: list[dict]) -> list[str]:
+    cols = [k for k in dict.fromkeys(k for r in rows for k in r) if k.endswith("_pass") and k != "all_pass"]
+    body = []
+    for c in cols:
+        judged = [r for r in rows if c in r]
+        ok = sum(bool(r[c]) for r in judged)
+        body.append([c[:-5], ok, len(judged), f"{100 * ok / max(1, len(judged)):.1f} %"])
+    return _section("## Pass rate per verdict", ["verdict", "passed", "runs", "rate"], body) if cols else []
+
+
+def _openloop(rows: list[dict]) -> list[str]:
+    note = ("mean |e(t)| over the draws and its Monte Carlo standard error (SE); against the mean of "
+            "|w_pos + w_vel t| over the same draws (z_draws = difference / SE), and against its expectation "
+            "E|w_pos + w_vel t| = 2 sqrt(2/pi) sqrt(sigma_pos^2 + sigma_vel^2 t^2) for w ~ N(0, sigma^2 I) "
+            "(z = difference / SE: |z| < 1 about 68 % of the time, < 3 99.7 %); "
+            "residual = worst per-draw | |e(t)| - |w_pos + w_vel t| | over the whole run.")
+    head = ["sigma_pos, m", "sigma_vel, m/s", "t, s", "draws", "mean |e|, m", "SE, m",
+            "mean |w_pos + w_vel t|, m", "z_draws", "expected, m", "z", "residual, m"]
+    body = [[s["sigma_pos"], s["sigma_vel"], s["t"], s["n"], s["mean_e"], s["se"], s["mean_analytic"],
+             f"{s['z_draws']:+.1e}", s["expected"], f"{s['z']:+.2f}", f"{s['residual_max']:.1e}"]
+            for s in openloop_stats(rows)]
+    return _section("## Error growth against w_pos + w_vel t (seed 002 3(f))", head, body, note)
+
+
+def _worst(study, rows: list[dict], metrics: list[str]) -> list[str]:
+    bad = [r for r in rows if not _passed(r)]
+    bad.sort(key=lambda r: (r.get("status") == "ok", -(r.get("n_failed") or 0), r["index"]))
+    cols = [c for c in study.input_columns if c != "vehicle"]
+    lines = _section("## Worst cases", ["index"] + cols + ["failed verdicts / error"],
+                     [[r["index"]] + [r.get(c) for c in cols] + [r.get("error") or r.get("failed")]
+                      for r in bad[:WORST]],
+                     f"runs that raised first, then those with the most failed verdicts "
+                     f"(first {min(WORST, len(bad))} of {len(bad)})") if bad else []
+    shown = [c for c in study.input_columns if c not in ("vehicle", "seed", "mission")]
+    for m in metrics if study.metrics else []:
+        vals = [r for r in rows if is_number(r.get(m))]
+        if vals:
+            w = max(vals, key=lambda r: r[m])
+            where = ", ".join(f"{c} = {_fmt(w.get(c))}" for c in shown)
+            lines.append(f"- largest {m}: {_fmt(w[m])} (run {w['index']}{': ' + where if where else ''})")
+    return lines + ([""] if study.metrics else [])
+
+
+def _slowest(study, rows: list[dict]) -> list[str]:
+    timed = sorted((r for r in rows if is_number(r.get("wall_time_s"))), key=lambda r: -r["wall_time_s"])
+    cols = [c for c in study.input_columns if c != "vehicle"]
+    return _section("## Slowest runs", ["index", "wall time, s", "sim time, s"] + cols,
+                    [[r["index"], r["wall_time_s"], r.get("sim_time_s")] + [r.get(c) for c in cols]
+                     for r in timed[:SLOWEST]]) if timed else []
+
+
 def write_summary(out: Path, study, rows: list[dict], stats: dict, figures: bool = True) -> str:
     """Write summary.md (and the figures) and return its text."""
     out = Path(out)
     metrics = metric_columns(study, rows)
-    n = len(rows)
-    errors = [r for r in rows if r.get("status") != "ok"]
-    passed = sum(map(_passed, rows))
-    rate = stats["runs"] / stats["wall_s"] if stats["wall_s"] > 0 and stats["flown_now"] else 0.0
-    sim = sum(r.get("sim_time_s") or 0.0 for r in rows if is_number(r.get("sim_time_s")))
-    lines = [f"# Study {study.name}", ""]
-    if study.description:
-        lines += [study.description, ""]
-    lines += [f"- spec `{study.path}` (sha256 {study.spec_sha256[:12]}), kind `{study.kind}`, study seed {study.seed}",
-              f"- {n} of {stats['runs']} runs in the table; {stats['flown_now']} flown now on {stats['engine']}"
-              f" in {stats['wall_s']:.1f} s" + (f" ({stats['flown_now'] / stats['wall_s']:.2f} flights/s)"
-                                                if stats["flown_now"] and stats["wall_s"] > 0 else ""),
-              f"- {passed} of {n} runs passed every verdict; {len(errors)} raised or lost their worker; "
-              f"{sim:.0f} s simulated in all", ""]
-    del rate
-    verdict_cols = [k for k in dict.fromkeys(k for r in rows for k in r) if k.endswith("_pass") and k != "all_pass"]
-    if verdict_cols:
-        lines += ["## Pass rate per verdict", ""]
-        lines += _md_table(["verdict", "passed", "runs", "rate"],
-                           [[c[:-5], sum(bool(r.get(c)) for r in rows if c in r),
-                             sum(c in r for r in rows),
-                             f"{100 * sum(bool(r.get(c)) for r in rows if c in r) / max(1, sum(c in r for r in rows)):.1f} %"]
-                            for c in verdict_cols])
-        lines.append("")
+    lines = _header(study, rows, stats) + _verdicts(rows)
     axis_tables = per_axis(study, rows, metrics)
     for name, table in axis_tables.items():
-        lines += [f"## Against {name}", ""]
-        lines += _md_table([name, "runs", "pass rate"] + [f"mean {m}" for m in metrics],
-                           [[r[0], r[1], f"{100 * r[2]:.0f} %"] + r[3:] for r in table])
-        lines.append("")
+        lines += _section(f"## Against {name}", [name, "runs", "pass rate"] + [f"mean {m}" for m in metrics],
+                          [[r[0], r[1], f"{100 * r[2]:.0f} %"] + r[3:] for r in table])
     for m in metrics:
         for title, head, table in pivots(study, rows, m):
-            lines += [f"### {m}" + (f" ({title})" if title else ""), ""]
-            lines += _md_table(head, table)
-            lines.append("")
+            lines += _section(f"### {m}" + (f" ({title})" if title else ""), head, table)
     named = [r for r in rows if r.get("case")]
     if named:
-        lines += ["## Named cases", ""]
         cols = [c for c in study.input_columns if c not in ("vehicle", "seed")]
-        lines += _md_table(["case"] + cols + ["pass"] + metrics,
-                           [[r["case"]] + [r.get(c) for c in cols] + [_passed(r)] + [r.get(m) for m in metrics]
-                            for r in named])
-        lines.append("")
+        lines += _section("## Named cases", ["case"] + cols + ["pass"] + metrics,
+                          [[r["case"]] + [r.get(c) for c in cols] + [_passed(r)] + [r.get(m) for m in metrics]
+                           for r in named])
     if study.kind == "openloop":
-        st = openloop_stats(rows)
-        lines += ["## Error growth against w_pos + w_vel t (seed 002 3(f))", "",
-                  "mean |e(t)| over the draws and its Monte Carlo standard error (SE); against the mean of "
-                  "|w_pos + w_vel t| over the same draws (z_draws = difference / SE), and against its expectation "
-                  "E|w_pos + w_vel t| = 2 sqrt(2/pi) sqrt(sigma_pos^2 + sigma_vel^2 t^2) for w ~ N(0, sigma^2 I) "
-                  "(z = difference / SE: |z| < 1 about 68 % of the time, < 3 99.7 %); "
-                  "residual = worst per-draw | |e(t)| - |w_pos + w_vel t| | over the whole run.", ""]
-        lines += _md_table(["sigma_pos, m", "sigma_vel, m/s", "t, s", "draws", "mean |e|, m", "SE, m",
-                            "mean |w_pos + w_vel t|, m", "z_draws", "expected, m", "z", "residual, m"],
-                           [[s["sigma_pos"], s["sigma_vel"], s["t"], s["n"], s["mean_e"], s["se"],
-                             s["mean_analytic"], f"{s['z_draws']:+.1e}", s["expected"], f"{s['z']:+.2f}",
-                             f"{s['residual_max']:.1e}"] for s in st])
-        lines.append("")
-    bad = errors + [r for r in rows if r.get("status") == "ok" and not _passed(r)]
-    if bad:
-        lines += ["## Worst cases", "", f"runs that raised first, then those with the most failed verdicts "
-                  f"(first {WORST} of {len(bad)})", ""]
-        bad.sort(key=lambda r: (r.get("status") == "ok", -(r.get("n_failed") or 0), r["index"]))
-        cols = [c for c in study.input_columns if c not in ("vehicle",)]
-        lines += _md_table(["index"] + cols + ["failed verdicts / error"],
-                           [[r["index"]] + [r.get(c) for c in cols] + [r.get("error") or r.get("failed")]
-                            for r in bad[:WORST]])
-        lines.append("")
-    for m in metrics if study.metrics else []:
-        vals = [r for r in rows if is_number(r.get(m))]
-        if vals:
-            worst = max(vals, key=lambda r: r[m])
-            lines.append(f"- largest {m}: {_fmt(worst[m])} (run {worst['index']}: "
-                         + ", ".join(f"{c} = {_fmt(worst.get(c))}" for c in study.input_columns
-                                     if c not in ("vehicle", "seed", "mission") or len(study.axes) == 0) + ")")
-    if study.metrics:
-        lines.append("")
-    timed = [r for r in rows if is_number(r.get("wall_time_s"))]
-    if timed:
-        lines += ["## Slowest runs", ""]
-        timed.sort(key=lambda r: -r["wall_time_s"])
-        lines += _md_table(["index", "wall time, s", "sim time, s"] + [c for c in study.input_columns
-                                                                         if c != "vehicle"],
-                           [[r["index"], r["wall_time_s"], r.get("sim_time_s")]
-                            + [r.get(c) for c in study.input_columns if c != "vehicle"] for r in timed[:SLOWEST]])
-        lines.append("")
+        lines += _openloop(rows)
+    lines += _worst(study, rows, metrics) + _slowest(study, rows)
     if figures and rows:
         made = _figures(out, study, rows, metrics, axis_tables)
         if made:
