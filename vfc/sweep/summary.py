@@ -5,6 +5,7 @@ statistics of the error against w_pos + w_vel t."""
 from __future__ import annotations
 
 import math
+import textwrap
 from collections import defaultdict
 from pathlib import Path
 
@@ -152,6 +153,8 @@ def _figures(out: Path, study, rows: list[dict], metrics: list[str], axis_tables
     figdir.mkdir(exist_ok=True)
     made = []
 
+    grid = grid_rows(study, rows)
+
     def save(fig, name: str) -> None:
         fig.tight_layout()
         fig.savefig(figdir / name, dpi=80)
@@ -170,11 +173,11 @@ def _figures(out: Path, study, rows: list[dict], metrics: list[str], axis_tables
         axs[0][0].set_ylabel("pass rate, %")
         axs[0][0].set_ylim(-5, 105)
         for i, m in enumerate(metrics, 1):
-            pts = [(r.get(axis.name), r.get(m)) for r in rows if is_number(r.get(m))]
+            pts = [(r.get(axis.name), r.get(m)) for r in grid if is_number(r.get(m))]
             if numeric:
                 axs[i][0].plot([p[0] for p in pts], [p[1] for p in pts], ".", alpha=0.4)
             axs[i][0].plot(pos, [r[2 + i] for r in table], "o-")
-            axs[i][0].set_ylabel(m[:28], fontsize=7)
+            axs[i][0].set_ylabel("\n".join(textwrap.wrap(m, 24)), fontsize=6)
         if not numeric:
             axs[-1][0].set_xticks(pos, [str(x) for x in xs], rotation=30, fontsize=7)
         axs[-1][0].set_xlabel(axis.name)
@@ -199,7 +202,7 @@ def _figures(out: Path, study, rows: list[dict], metrics: list[str], axis_tables
             a, b = head[0].split(" \\ ")
             ax.set_xlabel(b)
             ax.set_ylabel(a)
-            ax.set_title(f"{m[:40]}\n{title}", fontsize=8)
+            ax.set_title("\n".join(textwrap.wrap(m, 48) + ([title] if title else [])), fontsize=8)
             fig.colorbar(im, ax=ax)
             save(fig, f"heatmap_{slug(m)}_{k}.png")
     return made
@@ -281,8 +284,10 @@ def write_summary(out: Path, study, rows: list[dict], stats: dict, figures: bool
     metrics = metric_columns(study, rows)
     lines = _header(study, rows, stats) + _verdicts(rows)
     axis_tables = per_axis(study, rows, metrics)
+    drawn = {a.name for a in study.axes if not a.is_grid}
     for name, table in axis_tables.items():
-        lines += _section(f"## Against {name}", [name, "runs", "pass rate"] + [f"mean {m}" for m in metrics],
+        label = f"{name} (bin centre)" if name in drawn else name
+        lines += _section(f"## Against {name}", [label, "runs", "pass rate"] + [f"mean {m}" for m in metrics],
                           [[r[0], r[1], f"{100 * r[2]:.0f} %"] + r[3:] for r in table])
     for m in metrics:
         for title, head, table in pivots(study, rows, m):
