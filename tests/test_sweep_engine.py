@@ -99,8 +99,8 @@ def wait_for(predicate, timeout: float, what: str, proc=None):
 
 @contextlib.contextmanager
 def dask_cluster(tmp_path: Path, nworkers: int, env: dict | None = None):
-    """A real `dask scheduler` and `dask worker --nworkers N` on 127.0.0.1 (free ports); yields the address.
-    Both are stopped, with their children, by process group at the end."""
+    """A real `dask scheduler` and N `dask worker` processes on 127.0.0.1 (free ports); yields the address.
+    Each is stopped, with its children, by process group at the end."""
     from distributed import Client
 
     sched_file = tmp_path / "scheduler.json"
@@ -112,9 +112,9 @@ def dask_cluster(tmp_path: Path, nworkers: int, env: dict | None = None):
         wait_for(lambda: sched_file.exists() and sched_file.stat().st_size > 0, 60, "the scheduler file")
         address = json.loads(sched_file.read_text())["address"]
         assert address.startswith("tcp://127.0.0.1:")
-        procs.append(subprocess.Popen([BIN / "dask", "worker", "--scheduler-file", sched_file, "--nworkers",
-                                       str(nworkers), "--nthreads", "1", "--host", "127.0.0.1", "--no-dashboard"],
-                                      **quiet))
+        for _ in range(nworkers):  # one `dask worker` command per worker process, as on separate nodes
+            procs.append(subprocess.Popen([BIN / "dask", "worker", "--scheduler-file", sched_file,
+                                           "--nthreads", "1", "--host", "127.0.0.1", "--no-dashboard"], **quiet))
         with Client(address, timeout=30) as c:
             c.wait_for_workers(nworkers, timeout=60)
         yield address
