@@ -331,7 +331,9 @@ def _file_digest(path: Path) -> str:
 def build_args(kind: str, inputs: dict, base: Path) -> argparse.Namespace:
     """The Namespace `vfc fly` / `vfc openloop` would parse for these inputs (defaults for the rest)."""
     parser = command_parser(kind)
-    ns = parser.parse_args(["_"] if kind == "fly" else [])
+    # the command's defaults, without parsing a command line (a positional's type may check its file)
+    ns = argparse.Namespace(**{a.dest: a.default for a in parser._actions if a.dest != "help"},
+                            **parser._defaults)
     params: dict[str, float] = {}
     vectors: dict[str, list] = {}
     pnames = _param_names() if kind == "fly" else set()
