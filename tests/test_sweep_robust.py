@@ -31,17 +31,22 @@ load_alpha = 0.0
 load_mass = [0.3, 1.0]
 load_beta = [-0.5, -1.571, -3.14]
 [[cases]]
-name = "overcharged"
+name = "unflyable"
+mission = "unsupported.waypoints"
 load_mass = 0.5
 load_beta = -1.0
-battery_soc = 1.5
 """
+# a mission file that parses but that the autopilot refuses when the run sets it up (vfc fly exits 2)
+UNSUPPORTED = ("QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t47.397742\t8.545594\t488.0\t1\n"
+               "1\t0\t3\t22\t0\t0\t0\t0\t47.397742\t8.545594\t1.0\t1\n"
+               "2\t0\t3\t31000\t0\t0\t0\t0\t0\t0\t0\t1\n")
 
 
 @pytest.fixture(scope="module")
 def spec(tmp_path_factory) -> Path:
     p = tmp_path_factory.mktemp("robust") / "robust.toml"
     p.write_text(STUDY)
+    (p.parent / "unsupported.waypoints").write_text(UNSUPPORTED)
     return p
 
 
@@ -66,7 +71,9 @@ def check_complete(spec: Path, out: Path) -> list[dict]:
     rows = read_csv(out / "table.csv")
     assert [int(r["index"]) for r in rows] == list(range(len(study.runs)))
     bad = [r for r in rows if r["status"] != "ok"]
-    assert [(r["case"], r["error"]) for r in bad] == [("overcharged", "FlyError: --battery-soc: 1.5 is outside 0-1")]
+    assert [r["case"] for r in bad] == ["unflyable"]
+    assert bad[0]["error"].startswith("FlyError: ")
+    assert bad[0]["error"].endswith("mission refused: item 1: command 31000 is not supported")
     return rows
 
 
@@ -92,7 +99,7 @@ def killed_worker(spec, tmp_path_factory):
 def test_killed_worker_loses_no_run_and_duplicates_none(spec, killed_worker):
     out, code, stderr, done_before = killed_worker
     assert done_before < len(load_study(spec).runs)  # it really died mid-study
-    assert code == 1, stderr  # 1: one run (the overcharged case) failed
+    assert code == 1, stderr  # 1: one run (the unflyable case) failed
     check_complete(spec, out)
 
 
