@@ -32,12 +32,16 @@ def _station(args, on_frame=None) -> Station:
     return Station(args.url, sysid=args.gcs_sysid, on_frame=on_frame)
 
 
-def _load_plan(path: str) -> mf.Mission:
+def _load_plan(path: str, requirements: str | None = None) -> mf.Mission:
+    """The plan, checked offline; its resolved requirements in plan.judged_by (one line and exit 2 if bad)."""
     try:
         plan = mf.load(path)
         plancheck.check(plan, path)
+        plan.judged_by = plancheck.requirements(plan, path, requirements)
     except mf.MissionFileError as exc:
         raise UsageError(str(exc)) from None
+    except RecursionError:
+        raise UsageError(f"{path}: nested too deeply to be a mission file") from None
     if not plan.items:
         raise UsageError(f"{path}: the mission has no items")
     return plan
@@ -115,13 +119,23 @@ def cmd_watch(args) -> int:
 
 def cmd_mission(args) -> int:
     if args.action == "check":
-        plan = _load_plan(args.file)
+        plan = _load_plan(args.file, getattr(args, "requirements", None))
+        try:
+            warnings = plancheck.vehicle_check(plan, args.file)
+        except mf.MissionFileError as exc:
+            raise UsageError(str(exc)) from None
         for it in plan.items:
             n, e, d = mf.local_target(it, plan.home or (0.0, 0.0, 0.0))
             where = "" if math.isnan(n) else f"  {n:8.2f} N {e:8.2f} E {-d:7.2f} m up"
             print(f"{it.seq:3d}  {_cmd_name(it.command):24s} frame {it.frame}  "
                   f"p1..p4 {it.param1:g} {it.param2:g} {it.param3:g} {it.param4:g}{where}")
-        print(f"{args.file}: {len(plan.items)} items, {len(plan.fence)} fence, {len(plan.rally)} rally: ok")
+        req = plan.judged_by
+        print(f"requirements: {req['name'] or '-'} ({req['from']})"
+              + ("".join(f"\n  {k} {v:g}" for k, v in req["limits"].items())))
+        for w in warnings:
+            print(w, file=sys.stderr)
+        print(f"{args.file}: {len(plan.items)} items, {len(plan.fence)} fence, {len(plan.rally)} rally: ok"
+              + " (the vfc vehicle's validation accepts it)")
         return 0
     with _station(args) as st:
         st.wait_vehicle(args.timeout, args.sysid)
@@ -228,7 +242,7 @@ def cmd_param(args) -> int:
 
 
 def cmd_fly(args) -> int:
-    plan = _load_plan(args.file)
+    plan = _load_plan(args.file, args.requirements)
     recorder = _recorder(args.log, args.url, args.file)
     try:
         with _station(args, recorder.frame if recorder else None) as st:
@@ -287,7 +301,7 @@ def fly_mission(st: Station, plan: mf.Mission, args) -> dict:
     unsubscribe()
     name = f"sysid {v.sysid}"
     record = follower.record(name, st.home(v.sysid), v.armed)
-    return evaluate(record, args.file, plan.items, time.monotonic() - t_wall)
+    return evaluate(record, args.file, plan.items, time.monotonic() - t_wall, getattr(plan, "judged_by", None))
 
 
 def cmd_log(args) -> int:
@@ -330,6 +344,7 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("mission", parents=[common], help="upload, download, clear, start or check a mission")
     s.add_argument("action", choices=["upload", "download", "clear", "start", "check"])
     s.add_argument("file", nargs="?", help=".plan or WPL 110 file (upload, download, check)")
+    s.add_argument("--requirements", metavar="NAME", help="check: show this requirement set instead of the plan's")
     s.set_defaults(func=cmd_mission)
     for name, text in (("arm", "arm the motors"), ("disarm", "disarm the motors"), ("land", "land here"),
                        ("rtl", "return to launch"), ("hold", "hold position")):
@@ -354,7 +369,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("value", nargs="?", type=float, help="value (set)")
     s.set_defaults(func=cmd_param)
     s = sub.add_parser("fly", parents=[common], help="upload, arm, start, follow to landing; print the report")
-    s.add_argument("file")
+    s.add_argument("file", help="mission file (.plan or QGC WPL 110)")
+    s.add_argument("--requirements", metavar="NAME",
+                   help="judge the flight by this requirement set (default: the plan's vfc block)")
     s.add_argument("--log", metavar="FILE.mcap", help="record every frame to this MCAP file")
     s.add_argument("--json", action="store_true", help="print the report as one JSON object")
     s.add_argument("--max-time", type=float, default=900.0, help="give up after this many wall seconds")

@@ -185,6 +185,8 @@ class Mission:
     cruise_speed: float | None = None
     hover_speed: float | None = None
     source: str | None = None
+    # the plan's declared requirements (its "vfc" block): {"requirements": NAME, "limits": {KEY: number}}
+    requirements: dict | None = None
 
     def equivalent(self, other: Mission) -> bool:
         """Same plan, NaN == NaN, ignoring where it was read from."""
@@ -422,6 +424,8 @@ def loads_plan(text: str, name: str = "<plan>") -> Mission:
         raise MissionFileError(name, f"invalid JSON: {exc.msg}", where) from exc
     except ValueError as exc:
         raise MissionFileError(name, f"invalid JSON: {exc}") from exc
+    except RecursionError:
+        raise MissionFileError(name, "invalid JSON: nested too deeply to be a plan") from None
     _object(doc, name, None)
     if doc.get("fileType") != "Plan":
         raise MissionFileError(name, f'expected "Plan", got {_show(doc.get("fileType"))}', None, '"fileType"')
@@ -440,7 +444,29 @@ def loads_plan(text: str, name: str = "<plan>") -> Mission:
         cruise_speed=_get(mission_json, "cruiseSpeed", float, name, "mission", required=False),
         hover_speed=_get(mission_json, "hoverSpeed", float, name, "mission", required=False),
         source=name,
+        requirements=_plan_requirements(doc, name),
     )
+
+
+def _plan_requirements(doc: dict, name: str) -> dict | None:
+    """The plan's "vfc" block: which requirement set judges a flight of it, and limits that differ from the
+    set's defaults. QGC ignores keys it does not know, so the block travels with the plan. Only its shape is
+    checked here; ground.plancheck checks the names against the requirement sets."""
+    block = _get(doc, "vfc", dict, name, None, required=False)
+    if block is None:
+        return None
+    unknown = sorted(set(block) - {"requirements", "limits"})
+    if unknown:
+        raise MissionFileError(name, "unknown key (expected \"requirements\", \"limits\")", "vfc", f'"{unknown[0]}"')
+    req = _get(block, "requirements", str, name, "vfc")
+    limits = _get(block, "limits", dict, name, "vfc", required=False) or {}
+    checked = {}
+    for key, value in limits.items():
+        number = _number(value, name, "vfc.limits", f'"{key}"', null_ok=False)
+        if not math.isfinite(number):
+            raise MissionFileError(name, f"expected a finite number, got {_show(value)}", "vfc.limits", f'"{key}"')
+        checked[key] = number
+    return {"requirements": req, "limits": checked}
 
 
 def _plan_mission_items(mission_json: dict, name: str) -> list[MissionItem]:
@@ -599,6 +625,10 @@ def dumps_plan(mission: Mission, name: str | None = None) -> str:
         "geoFence": _fence_json(mission.fence, name),
         "rallyPoints": _rally_json(mission.rally, name),
     }
+    if mission.requirements:
+        doc["vfc"] = {"requirements": mission.requirements["requirements"],
+                      **({"limits": dict(mission.requirements["limits"])}
+                         if mission.requirements.get("limits") else {})}
     return json.dumps(doc, indent=4, sort_keys=True, allow_nan=False) + "\n"
 
 

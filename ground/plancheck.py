@@ -36,3 +36,39 @@ def check(plan: Mission, name: str) -> None:
                 raise MissionFileError(name, f"{value} is outside +-{limit:g} deg", where, label)
         if not math.isfinite(it.z):
             raise MissionFileError(name, f"{it.z} is not a number", where, "altitude (z)")
+
+
+def requirements(plan: Mission, name: str, override: str | None = None) -> dict:
+    """The requirements a flight of this plan is judged by (ground.verdicts.resolve), or MissionFileError."""
+    from .verdicts import RequirementsError, resolve
+
+    try:
+        return resolve(plan.requirements, override, name)
+    except RequirementsError as exc:
+        raise MissionFileError(name, str(exc).removeprefix(f"{name}: ")) from None
+
+
+FAR_FIRST_WAYPOINT_M = 10_000.0  # a first waypoint this far from home is almost certainly a typo
+
+
+def vehicle_check(plan: Mission, name: str) -> list[str]:
+    """The vfc vehicle's own mission validation (vfc.mission.validate with default parameters), offline;
+    raises MissionFileError for what it would refuse; returns warnings (a first waypoint kilometres away)."""
+    from vfc.mission import MissionError, target_of, validate
+    from vfc.params import ParamRegistry
+
+    home = plan.home or (47.397742, 8.545594, 488.0)
+    try:
+        validate(plan.items, home, ParamRegistry())
+    except MissionError as exc:
+        raise MissionFileError(name, f"the vehicle would refuse it ({exc.result}): {exc}") from None
+    warnings = []
+    for it in plan.items:
+        t = target_of(it, home)
+        if it.command < CMD_NAV_LAST and it.command != 20 and math.isfinite(t.north):
+            dist = math.hypot(t.north, t.east)
+            if dist > FAR_FIRST_WAYPOINT_M:
+                warnings.append(f"{name}: item {it.seq}: warning: first waypoint {dist / 1000:.0f} km from home "
+                                f"(is the home position or a coordinate wrong?)")
+            break
+    return warnings

@@ -54,10 +54,12 @@ def change_speed(ground_speed: float) -> MissionItem:
     return MissionItem(0, FRAME_MISSION, CMD_DO_CHANGE_SPEED, 0, 1, SPEED_GROUND, ground_speed, -1.0, 0.0)
 
 
-def mission(*items: MissionItem) -> Mission:
-    """A mission from home with the items numbered from 0; QGC's default planning speeds."""
+def mission(*items: MissionItem, requirements: str) -> Mission:
+    """A mission from home with the items numbered from 0; QGC's default planning speeds; the requirement set
+    (ground.verdicts.REQUIREMENTS) that judges it, declared in the plan's "vfc" block."""
     numbered = [replace(item, seq=seq) for seq, item in enumerate(items)]
-    return Mission(items=numbered, home=HOME, cruise_speed=15.0, hover_speed=5.0)
+    return Mission(items=numbered, home=HOME, cruise_speed=15.0, hover_speed=5.0,
+                   requirements={"requirements": requirements, "limits": {}})
 
 
 def hover() -> Mission:
@@ -66,6 +68,7 @@ def hover() -> Mission:
         nav(CMD_NAV_TAKEOFF, 0.0, 0.0, 1.0),
         nav(CMD_NAV_LOITER_TIME, 0.0, 0.0, 1.0, p1=120.0, p3=0.0, p4=0.0),
         nav(CMD_NAV_LAND, 0.0, 0.0, 0.0),
+        requirements="hover",
     )
 
 
@@ -80,6 +83,7 @@ def circle() -> Mission:
         change_speed(0.5),
         nav(CMD_NAV_LOITER_TURNS, 0.0, 0.0, 1.0, p1=2.5, p3=2.0, p4=0.0),
         nav(CMD_NAV_LAND, 0.0, 0.0, 0.0),
+        requirements="circle",
     )
 
 
@@ -123,6 +127,7 @@ def l_flight() -> Mission:
         nav(CMD_NAV_WAYPOINT, 5.0, -5.0, 1.0, p1=2.0, p4=270.0),
         MissionItem(0, FRAME_MISSION, CMD_DO_CHANGE_SPEED, 0, 1, 3.0, L_DESCENT_M_S, -1.0, 0.0),
         nav(CMD_NAV_LAND, 5.0, -5.0, 0.0),
+        requirements="l-flight",
     )
 
 
@@ -133,6 +138,7 @@ def payload_setpoint() -> Mission:
         nav(CMD_NAV_WAYPOINT, 1.0, 1.0, 2.0),
         nav(CMD_NAV_LOITER_TIME, 1.0, 1.0, 2.0, p1=30.0, p4=0.0),
         nav(CMD_NAV_LAND, 1.0, 1.0, 0.0),
+        requirements="payload-setpoint",
     )
 
 
@@ -154,6 +160,7 @@ def payload_ellipse() -> Mission:
         change_speed(ELLIPSE_SPEED_M_S),
         *laps,
         nav(CMD_NAV_LAND, 0.0, 0.0, 0.0),
+        requirements="payload-ellipse",
     )
 
 

@@ -9,12 +9,18 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import signal
 import sys
+import threading
 import time
 from dataclasses import replace
 from pathlib import Path
 
+from cliutil import EXIT_INTERRUPTED, EXIT_USAGE, EXIT_VERDICT
+from cliutil.paths import OutputError, check_output, commit, discard, temp_name
+from ground import plancheck
 from ground.missionfile import MissionFileError, load
+from ground.verdicts import all_passed
 
 from sim import Environment, VehicleError, load_vehicle
 from sim.layout import S_ENERGY
@@ -32,10 +38,14 @@ class FlyError(Exception):
 
 
 def parse_speed(text: str) -> float:
+    """A speed factor: a positive number, or 'max' for as fast as the machine allows."""
     if text.lower() in ("max", "inf", "lockstep"):
         return math.inf
-    value = float(text)
-    if not value > 0:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive number or 'max', got {text!r}") from None
+    if not (value > 0 and math.isfinite(value)):
         raise argparse.ArgumentTypeError(f"speed must be positive or 'max', got {text!r}")
     return value
 
@@ -62,10 +72,43 @@ def parse_param(text: str) -> tuple[str, float]:
         raise argparse.ArgumentTypeError(f"{name}: {value!r} is not a number") from None
 
 
+def _number_in(value, name: str, low: float, high: float = math.inf, low_ok: bool = False) -> None:
+    """One line for a number outside (low, high] (or [low, high] with low_ok), NaN and inf included."""
+    if value is None:
+        return
+    ok = math.isfinite(value) and (value >= low if low_ok else value > low) and value <= high
+    if not ok:
+        bound = f">= {low:g}" if low_ok else f"> {low:g}"
+        raise FlyError(f"{name}: {value:g} must be {bound}" + (f" and <= {high:g}" if math.isfinite(high) else ""))
+
+
+def check_args(args: argparse.Namespace) -> None:
+    """Every option checked before anything is built or flown (FlyError: one line naming the option)."""
+    _number_in(args.load_mass, "--load-mass", 0.0)
+    _number_in(getattr(args, "gust", 0.0), "--gust", 0.0, low_ok=True)
+    _number_in(getattr(args, "timeout", 1.0), "--timeout", 0.0)
+    _number_in(args.drag, "--drag", 0.0, low_ok=True)
+    if getattr(args, "seed", 0) is not None and not 0 <= args.seed < 2**32:
+        raise FlyError(f"--seed: {args.seed} must be 0 .. 2^32-1")
+    if args.battery_soc is not None and not (math.isfinite(args.battery_soc) and 0.0 <= args.battery_soc <= 1.0):
+        raise FlyError(f"--battery-soc: {args.battery_soc:g} is outside 0-1")
+    force = getattr(args, "force", False)
+    outputs = []
+    for opt, path in (("--trace", getattr(args, "trace", None)), ("--log", getattr(args, "log", None))):
+        if path is not None:
+            try:
+                check_output(path, opt, force=force, inputs=[args.mission, *outputs])
+            except OutputError as exc:
+                raise FlyError(str(exc)) from None
+            outputs.append(path)
+
+
 def prepare(args: argparse.Namespace) -> tuple[Flight, object]:
     """Build the flight for the arguments; raises FlyError with a one-line reason."""
+    check_args(args)
     try:
         plan = load(args.mission)
+        plan.judged_by = plancheck.requirements(plan, str(args.mission), getattr(args, "requirements", None))
     except MissionFileError as exc:
         raise FlyError(str(exc)) from None
     if not plan.items:
@@ -76,8 +119,6 @@ def prepare(args: argparse.Namespace) -> tuple[Flight, object]:
         if args.load_mass is not None:
             vehicle = vehicle.with_load(args.load_mass)
         if args.drag is not None:
-            if not (math.isfinite(args.drag) and args.drag >= 0):
-                raise FlyError(f"--drag: {args.drag} must be a non-negative number")
             vehicle = replace(vehicle, linear_drag=args.drag)
     except VehicleError as exc:
         raise FlyError(str(exc)) from None
@@ -93,15 +134,14 @@ def prepare(args: argparse.Namespace) -> tuple[Flight, object]:
     airborne = args.load_angles is not None
     if airborne:
         if vehicle.load is None:
-            raise FlyError("--load-angles needs a vehicle with a load (give --load-mass or a vehicle with [load])")
+            raise FlyError(f"--load-angles: vehicle {vehicle.name} has no load (give --load-mass KG or a vehicle "
+                           f"with [load])")
         first = plan.items[0]
         alt = -mi.target_of(first, home).down if first.command == mi.NAV_TAKEOFF else 1.0
         flight.start_airborne(alt, tuple(math.radians(a) if args.degrees else a for a in args.load_angles))
     if args.battery_soc is not None:
         if vehicle.battery is None:
             raise FlyError("--battery-soc: the vehicle has no battery")
-        if not 0.0 <= args.battery_soc <= 1.0:
-            raise FlyError(f"--battery-soc: {args.battery_soc} is outside 0-1")
         x = flight.x.copy()
         x[S_ENERGY] = args.battery_soc * flight.e_cap
         flight.set_state(x)
@@ -143,14 +183,41 @@ class Progress:
             sys.stderr.write("\n")
 
 
+class _Interrupt:
+    """SIGINT turned into a flag the flight loop checks at the navigator rate, so Ctrl-C stops the flight at
+    a tick boundary and everything recorded so far is still written (main thread only)."""
+
+    def __init__(self):
+        self.at: float | None = None
+        self._old = None
+
+    def __enter__(self) -> "_Interrupt":
+        if threading.current_thread() is threading.main_thread():
+            self._old = signal.signal(signal.SIGINT, self._handle)
+        return self
+
+    def _handle(self, _signum, _frame) -> None:
+        self.at = math.nan if self.at is None else self.at
+
+    def __exit__(self, *exc) -> None:
+        if self._old is not None:
+            signal.signal(signal.SIGINT, self._old)
+
+
 def fly(args: argparse.Namespace) -> tuple[dict, Flight]:
+    """Fly the mission the arguments name; (report, flight). A SIGINT stops the flight where it is: the
+    report, the trace and the log hold what was flown, and report["interrupted_at_s"] says when."""
     flight, plan = prepare(args)
-    progress = Progress(len(plan.items), args.progress or sys.stderr.isatty())
+    progress = Progress(len(plan.items), getattr(args, "progress", False) or sys.stderr.isatty())
     pacer = None if math.isinf(args.speed) else Pacer(args.speed)
     ended_with_land = plan.items[-1].command in (mi.NAV_LAND, mi.NAV_RETURN_TO_LAUNCH)
+    stop = _Interrupt()
 
     def finished(f: Flight) -> bool:
         progress(f)
+        if stop.at is not None:
+            stop.at = f.t
+            return True
         if f.crashed and f.ap.commander.landed:
             return True
         if ended_with_land or f.ap.commander.failsafe:
@@ -158,23 +225,44 @@ def fly(args: argparse.Namespace) -> tuple[dict, Flight]:
         return f.ap.nav.mission_finished
 
     log = None
-    if args.log:
+    if getattr(args, "log", None):
         from .flightlog import FlightLog
 
-        log = FlightLog(args.log, flight, mission_file=args.mission)
+        try:
+            log = FlightLog(args.log, flight, mission_file=args.mission)
+        except OSError as exc:
+            raise FlyError(f"--log {args.log}: {exc.strerror or exc}") from None
     t0 = time.perf_counter()
-    flight.run(until=finished, t_max=args.timeout, pacer=pacer)
+    with stop:
+        try:
+            flight.run(until=finished, t_max=args.timeout, pacer=pacer)
+        except KeyboardInterrupt:  # a second Ctrl-C, or one outside the main thread's handler
+            stop.at = flight.t
     wall = time.perf_counter() - t0
     progress.close()
-    report = evaluate(flight, args.mission, plan.items, wall)
-    if log is not None:
-        log.close(report)
-        report["log"] = str(args.log)
+    report = evaluate(flight, args.mission, plan.items, wall, plan.judged_by)
+    if stop.at is not None:
+        report["interrupted_at_s"] = round(float(stop.at), 3)
     if pacer is not None:
         report["loop_timing"] = pacer.stats()
-    if args.trace:
-        flight.trace.write_csv(args.trace)
-        report["trace"] = str(args.trace)
+    errors = []
+    if log is not None:
+        try:
+            log.close(report)
+            report["log"] = str(args.log)
+        except OSError as exc:
+            errors.append(f"--log {args.log}: {exc.strerror or exc}")
+    if getattr(args, "trace", None):
+        tmp = temp_name(args.trace)
+        try:
+            flight.trace.write_csv(tmp)
+            commit(tmp, args.trace)
+            report["trace"] = str(args.trace)
+        except OSError as exc:
+            discard(tmp)
+            errors.append(f"--trace {args.trace}: {exc.strerror or exc}")
+    if errors:
+        report["output_errors"] = errors
     return report, flight
 
 
@@ -183,16 +271,23 @@ def _cmd(args: argparse.Namespace) -> int:
         report, _ = fly(args)
     except FlyError as exc:
         print(f"vfc fly: {exc}", file=sys.stderr)
-        return 2
+        return EXIT_USAGE
     if args.json:
         print(json.dumps(report))
     else:
         print(format_report(report))
-        if args.trace:
+        if report.get("trace"):
             print(f"trace written to {args.trace}")
-        if args.log:
+        if report.get("log"):
             print(f"log written to {args.log}")
-    return 0 if all(v["pass"] for v in report["verdicts"]) else 1
+    for line in report.get("output_errors", []):
+        print(f"vfc fly: {line}", file=sys.stderr)
+    if "interrupted_at_s" in report:
+        print(f"vfc fly: interrupted at t = {report['interrupted_at_s']:.1f} s", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    if report.get("output_errors"):
+        return EXIT_USAGE
+    return 0 if all_passed(report) else EXIT_VERDICT
 
 
 def register(sub) -> None:
@@ -200,8 +295,10 @@ def register(sub) -> None:
         "fly", help="fly a mission headless and print its report",
         description="Fly a QGC .plan or WPL 110 mission with the autopilot and the plant (no network) and "
                     "print a mission report: a verdict per requirement with the measured figure, energy used "
-                    "and left. Exit status 0 when every verdict passes, 1 when one fails, 2 when the run "
-                    "cannot start (bad file, refused mission, bad option).")
+                    "and left, the autopilot's messages. The requirements are the plan's own (its vfc block) "
+                    "or --requirements NAME. Exit status 0 when every verdict passes, 1 when one fails, 2 "
+                    "when the run cannot start (bad file, refused mission, bad option or output path), 130 "
+                    "when interrupted (the report, trace and log hold what was flown).")
     p.add_argument("mission", type=Path, help="mission file (.plan or QGC WPL 110)")
     p.add_argument("--vehicle", default="f450", help="shipped vehicle name or TOML file (default f450)")
     p.add_argument("--load-mass", type=float, metavar="KG", help="hang a slung load of this mass")
@@ -224,4 +321,8 @@ def register(sub) -> None:
     p.add_argument("--log", type=Path, metavar="FILE.mcap",
                    help="write an MCAP flight log (true state, set-points, motors, power, load; Foxglove-readable)")
     p.add_argument("--progress", action="store_true", help="show the progress bar even when not on a terminal")
+    p.add_argument("--requirements", metavar="NAME",
+                   help="judge the flight by this requirement set (default: the plan's vfc block; sets: "
+                        "hover, circle, l-flight, payload-setpoint, payload-ellipse)")
+    p.add_argument("--force", action="store_true", help="overwrite an existing --trace or --log file")
     p.set_defaults(func=_cmd)

@@ -19,6 +19,6 @@ def record_of(flight) -> FlightRecord:
         has_battery=flight.vehicle.battery is not None, energy_left_j=flight.energy_left)
 
 
-def evaluate(flight, mission_path: str, items, wall_time_s: float) -> dict:
-    """The mission report of a flown Flight, as a JSON-ready dict."""
-    return _evaluate(record_of(flight), mission_path, items, wall_time_s)
+def evaluate(flight, mission_path: str, items, wall_time_s: float, requirements: dict | None = None) -> dict:
+    """The mission report of a flown Flight, as a JSON-ready dict (requirements: ground.verdicts.resolve's)."""
+    return _evaluate(record_of(flight), mission_path, items, wall_time_s, requirements)
