@@ -1,8 +1,8 @@
 """`ground`: the ground station's command line.
 
-Exit codes: 0 done, 1 a mission report with a failed verdict, 2 usage error or a
-broken file, 3 the vehicle refused (its MAV_RESULT / MAV_MISSION_* code is
-printed), 4 no answer in time.
+Exit codes (cliutil, docs/cli.md): 0 done, 1 a mission report with a failed verdict, 2 usage error, a
+broken file or a bad output path, 3 the vehicle refused (its MAV_RESULT / MAV_MISSION_* code is printed),
+4 no answer in time, 5 the connection could not be opened, 130 interrupted.
 """
 
 from __future__ import annotations
@@ -10,14 +10,20 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
+import re
+import struct
 import sys
 import time
 from pathlib import Path
 
+from cliutil import EXIT_INTERRUPTED, EXIT_LINK, EXIT_USAGE, EXIT_VERDICT
+from cliutil.paths import OutputError, atomic_write, check_output
+
 from . import missionfile as mf, plancheck
 from .follow import Follower
-from .station import GroundError, LinkTimeout, Station, mav
-from .verdicts import evaluate, format_report
+from .station import GroundError, LinkTimeout, Station, VehicleRefused, mav
+from .verdicts import all_passed, evaluate, format_report
 
 DEFAULT_URL = "udpin:0.0.0.0:14550"
 # what `ground fly` needs to judge a mission (vehicle time): positions and attitude at 50 Hz
@@ -25,11 +31,63 @@ FLY_RATES_HZ = {"LOCAL_POSITION_NED": 50.0, "ATTITUDE": 50.0, "BATTERY_STATUS": 
 
 
 class UsageError(GroundError):
-    exit_code = 2
+    exit_code = EXIT_USAGE
+
+
+class LinkError(GroundError):
+    exit_code = EXIT_LINK
+
+
+_URL = re.compile(r"^(udpin|udpout|udp|udpbcast|tcp|tcpin):([^:]*):(\d+)$")
+FLOAT32_MAX = 3.4028234663852886e38
+
+
+def check_url(url: str) -> None:
+    """A pymavlink URL this station can open, checked before any socket: pymavlink takes anything else for
+    a serial device (and then needs pyserial)."""
+    m = _URL.match(url)
+    if m:
+        if not 0 <= int(m.group(3)) <= 65535:
+            raise UsageError(f"--url {url}: port {m.group(3)} is outside 0-65535")
+        if not m.group(2):
+            raise UsageError(f"--url {url}: no host (e.g. udpin:0.0.0.0:14550)")
+        return
+    if url.startswith("/dev/") or url.upper().startswith("COM"):
+        try:
+            import serial  # noqa: F401
+        except ImportError:
+            raise UsageError(f"--url {url}: serial ports need pyserial (pip install pyserial)") from None
+        return
+    raise UsageError(f"--url {url}: expected udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT or a serial device")
+
+
+def _signing_key(args) -> bytes | None:
+    if not getattr(args, "signing_key", None):
+        return None
+    from vfc.link.connection import load_signing_key
+
+    try:
+        return load_signing_key(args.signing_key)
+    except (OSError, ValueError) as exc:
+        raise UsageError(f"--signing-key {args.signing_key}: {getattr(exc, 'strerror', None) or exc}") from None
 
 
 def _station(args, on_frame=None) -> Station:
-    return Station(args.url, sysid=args.gcs_sysid, on_frame=on_frame)
+    check_url(args.url)
+    key = _signing_key(args)
+    try:
+        return Station(args.url, sysid=args.gcs_sysid, on_frame=on_frame, signing_key=key)
+    except GroundError as exc:
+        raise LinkError(str(exc)) from None
+    except (OSError, OverflowError, ValueError, ImportError) as exc:
+        raise LinkError(f"{args.url}: cannot open the connection: {exc}") from None
+
+
+def _output(path, what: str, force: bool, inputs=()) -> None:
+    try:
+        check_output(path, what, force=force, inputs=inputs)
+    except OutputError as exc:
+        raise UsageError(str(exc)) from None
 
 
 def _load_plan(path: str, requirements: str | None = None) -> mf.Mission:
@@ -137,10 +195,12 @@ def cmd_mission(args) -> int:
         print(f"{args.file}: {len(plan.items)} items, {len(plan.fence)} fence, {len(plan.rally)} rally: ok"
               + " (the vfc vehicle's validation accepts it)")
         return 0
+    plan = _load_plan(args.file) if args.action == "upload" else None
+    if args.action == "download":
+        _output(args.file, "mission download", args.force)
     with _station(args) as st:
         st.wait_vehicle(args.timeout, args.sysid)
         if args.action == "upload":
-            plan = _load_plan(args.file)
             st.mission_upload(plan.items, 0, args.sysid)
             if plan.fence:
                 st.mission_upload(plan.fence, 1, args.sysid)
@@ -153,10 +213,12 @@ def cmd_mission(args) -> int:
             rally = st.mission_download(2, args.sysid)
             home = st.home(args.sysid)
             plan = mf.Mission(items=items, home=home, fence=fence, rally=rally)
-            if args.file.endswith(".plan"):
-                mf.save_plan(plan, args.file)
-            else:
-                mf.save_wpl(plan, args.file)
+            try:
+                text = mf.dumps_plan(plan, args.file) if args.file.endswith(".plan") else mf.dumps_wpl(plan, args.file)
+                with atomic_write(args.file, encoding="utf-8") as fh:
+                    fh.write(text)
+            except (mf.MissionFileError, OSError) as exc:
+                raise UsageError(f"{args.file}: cannot write: {getattr(exc, 'strerror', None) or exc}") from None
             print(f"downloaded {len(items)} items to {args.file}")
         elif args.action == "clear":
             for t in (0, 1, 2):
@@ -175,15 +237,25 @@ def _cmd_name(cmd: int) -> str:
 
 
 def cmd_action(args) -> int:
+    action = args.command
+    if action == "takeoff" and args.altitude is not None and math.isinf(args.altitude):
+        raise UsageError(f"takeoff: altitude {args.altitude} m is not a number of metres")
+    if action == "goto":
+        if not (math.isfinite(args.lat) and abs(args.lat) <= 90):
+            raise UsageError(f"goto: latitude {args.lat:g} is outside -90..90 deg")
+        if not (math.isfinite(args.lon) and abs(args.lon) <= 180):
+            raise UsageError(f"goto: longitude {args.lon:g} is outside -180..180 deg")
+        if not math.isfinite(args.alt):
+            raise UsageError(f"goto: altitude {args.alt:g} m is not a finite number")
     with _station(args) as st:
         st.wait_vehicle(args.timeout, args.sysid)
-        action = args.command
         if action == "arm":
             st.arm(args.force, args.sysid)
         elif action == "disarm":
             st.disarm(args.force, args.sysid)
         elif action == "takeoff":
-            st.takeoff(args.altitude, args.sysid)
+            alt = None if args.altitude is None or math.isnan(args.altitude) else args.altitude
+            st.takeoff(alt, args.sysid)
         elif action == "land":
             st.land(args.sysid)
         elif action == "rtl":
@@ -201,7 +273,62 @@ def cmd_action(args) -> int:
     return 0
 
 
+def _param_value(name: str, value: float) -> None:
+    if not math.isfinite(value):
+        return  # the vehicle answers NaN and inf itself (and names the parameter)
+    if abs(value) > FLOAT32_MAX:
+        raise UsageError(f"{name}: {value:g} does not fit a MAVLink parameter (float32, at most 3.4e38)")
+
+
+def _set(st: Station, name: str, value: float, sysid) -> float:
+    try:
+        return st.param_set(name, value, sysid)
+    except (OverflowError, struct.error):
+        raise UsageError(f"{name}: {value:g} is out of range for the parameter's type") from None
+    except GroundError as exc:
+        if type(exc) is GroundError:  # "not an integer": a bad value, not a vehicle's refusal
+            raise UsageError(str(exc)) from None
+        raise
+
+
+def _read_params_file(path: str) -> list[tuple[int, str, float]]:
+    """(line number, name, value) of every parameter line, all checked before anything is sent."""
+    p = Path(path)
+    if p.is_dir():
+        raise UsageError(f"{path}: is a directory")
+    try:
+        text = p.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise UsageError(f"{path}: no such file") from None
+    except OSError as exc:
+        raise UsageError(f"{path}: cannot read: {exc.strerror or exc}") from None
+    except UnicodeDecodeError as exc:
+        raise UsageError(f"{path}: not a text parameter file ({exc.reason} at byte {exc.start})") from None
+    out = []
+    for lineno, line in enumerate(text.splitlines(), 1):
+        if not line.strip() or line.lstrip().startswith("#"):
+            continue
+        cols = line.split()
+        if len(cols) < 4:
+            raise UsageError(f"{path}:{lineno}: expected 'sysid compid name value type'")
+        try:
+            value = float(cols[3])
+        except ValueError:
+            raise UsageError(f"{path}:{lineno}: {cols[2]}: {cols[3]!r} is not a number") from None
+        try:
+            _param_value(cols[2], value)
+        except UsageError as exc:
+            raise UsageError(f"{path}:{lineno}: {exc}") from None
+        out.append((lineno, cols[2], value))
+    return out
+
+
 def cmd_param(args) -> int:
+    if args.action == "set":
+        _param_value(args.name, args.value)
+    if args.action == "save":
+        _output(args.file, "param save", args.force)
+    lines = _read_params_file(args.file) if args.action == "load" else []
     with _station(args) as st:
         st.wait_vehicle(args.timeout, args.sysid)
         if args.action == "list":
@@ -213,58 +340,88 @@ def cmd_param(args) -> int:
             value, _ = st.param_get(args.name, args.sysid)
             print(f"{args.name} {value:g}")
         elif args.action == "set":
-            print(f"{args.name} {st.param_set(args.name, args.value, args.sysid):g}")
+            print(f"{args.name} {_set(st, args.name, args.value, args.sysid):g}")
         elif args.action == "save":
             params = st.param_list(args.sysid)
             v = st.vehicle(args.sysid)
-            with open(args.file, "w") as fh:
-                fh.write("# Onboard parameters for Vehicle %d\n#\n# Vehicle-Id Component-Id Name Value Type\n" % v.sysid)
-                for name in sorted(params):
-                    value, ptype = params[name]
-                    fh.write(f"{v.sysid}\t{v.compid}\t{name}\t{value:.18g}\t{ptype}\n")
+            try:
+                with atomic_write(args.file) as fh:
+                    fh.write("# Onboard parameters for Vehicle %d\n#\n# Vehicle-Id Component-Id Name Value Type\n"
+                             % v.sysid)
+                    for name in sorted(params):
+                        value, ptype = params[name]
+                        fh.write(f"{v.sysid}\t{v.compid}\t{name}\t{value:.18g}\t{ptype}\n")
+            except OSError as exc:
+                raise UsageError(f"{args.file}: cannot write: {exc.strerror or exc}") from None
             print(f"saved {len(params)} parameters to {args.file}")
         elif args.action == "load":
-            n = 0
-            for lineno, line in enumerate(Path(args.file).read_text().splitlines(), 1):
-                if not line.strip() or line.startswith("#"):
-                    continue
-                cols = line.split()
-                if len(cols) < 4:
-                    raise UsageError(f"{args.file}:{lineno}: expected 'sysid compid name value type'")
+            failed = []
+            worst = None
+            for lineno, name, value in lines:
                 try:
-                    value = float(cols[3])
-                except ValueError:
-                    raise UsageError(f"{args.file}:{lineno}: {cols[3]!r} is not a number") from None
-                st.param_set(cols[2], value, args.sysid)
-                n += 1
-            print(f"loaded {n} parameters from {args.file}")
+                    _set(st, name, value, args.sysid)
+                except GroundError as exc:
+                    failed.append(f"line {lineno} {exc}")
+                    worst = exc if worst is None or exc.exit_code > worst.exit_code else worst
+            if failed:
+                raise type(worst)(f"{args.file}: set {len(lines) - len(failed)} of {len(lines)} parameters; "
+                                  f"failed: {'; '.join(failed)}")
+            print(f"loaded {len(lines)} parameters from {args.file}")
     return 0
 
 
 def cmd_fly(args) -> int:
     plan = _load_plan(args.file, args.requirements)
+    if args.max_time is not None and not (math.isfinite(args.max_time) and args.max_time > 0):
+        raise UsageError(f"--max-time: {args.max_time:g} must be > 0")
+    if args.log:
+        _output(args.log, "--log", args.force, inputs=[args.file])
+    st = _station(args)  # before the log file exists: a bad URL leaves nothing behind
     recorder = _recorder(args.log, args.url, args.file)
+    if recorder:
+        st.on_frame = recorder.frame
     try:
-        with _station(args, recorder.frame if recorder else None) as st:
+        with st:
             if recorder:
                 st.wait_vehicle(args.timeout, args.sysid)
                 recorder.recorder.write_parameters(st.param_list(args.sysid))  # the log's parameter snapshot
             report = fly_mission(st, plan, args)
             if recorder:
                 recorder.recorder.write_report(report)
+    except KeyboardInterrupt:
+        report = None
     finally:
         if recorder:
             recorder.close()
-    print(json.dumps(report) if args.json else format_report(report))
-    if args.log:
-        print(f"log written to {args.log}")
-    return 0 if all(v["pass"] for v in report["verdicts"]) else 1
+    if report is not None:
+        print(json.dumps(report) if args.json else format_report(report))
+        if args.log:
+            print(f"log written to {args.log}")
+    if report is None or "interrupted_at_s" in report:
+        print(f"ground fly: {_interrupted_line(report)}", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    return 0 if all_passed(report) else EXIT_VERDICT
+
+
+def _interrupted_line(report: dict | None) -> str:
+    if report is None:
+        return "interrupted before the flight started"
+    s = report.get("vehicle_at_interrupt", {})
+    t = f"interrupted at t = {report['interrupted_at_s']:.1f} s"
+    if not s.get("armed"):
+        return f"{t}; vehicle {s.get('sysid', '?')} is disarmed in {s.get('mode', '?')}"
+    return (f"{t}; vehicle {s['sysid']} is still armed in {s['mode']} at {s['alt_m']:.1f} m "
+            f"(`ground rtl` brings it home, `ground land` lands it here)")
 
 
 def fly_mission(st: Station, plan: mf.Mission, args) -> dict:
-    """Upload, arm, start, follow to the landing and the disarm; the mission report."""
+    """Upload, arm, start, follow to the landing and the disarm; the mission report. Ctrl-C during the
+    flight returns the report of what was flown, with "interrupted_at_s" and what the vehicle is doing."""
     v = st.wait_vehicle(args.timeout, args.sysid)
     st.listen(0.5)
+    if v.armed and v.landed_state not in (0, 1) and not getattr(args, "force", False):
+        raise UsageError(f"vehicle {v.sysid} is armed and airborne in {v.mode}; land it first "
+                         f"(`ground land`) or give --force to take it over")
     cells = st.param_get("BAT1_N_CELLS", v.sysid)[0]
     capacity = st.param_get("BAT1_CAPACITY", v.sysid)[0]
     energy0 = 3.7 * cells * capacity / 1000.0 * 3600.0  # seed 001's E = V_nominal Q 3600
@@ -272,46 +429,80 @@ def fly_mission(st: Station, plan: mf.Mission, args) -> dict:
     follower = Follower(v, energy0)
     unsubscribe = st.subscribe(follower)
     t_wall = time.monotonic()
-    st.mission_upload(plan.items, 0, v.sysid)
-    st.set_mode("Mission", v.sysid)
-    st.arm(False, v.sysid)
-    st.mission_start(v.sysid)
-    total = len(plan.items)
-    deadline = time.monotonic() + args.max_time
-    shown = 0.0
-    armed_seen = False
-    while True:
-        st.pump(0.1)
-        armed_seen = armed_seen or v.armed
-        now = time.monotonic()
-        if args.progress or sys.stderr.isatty():
-            if now - shown > 0.2:
+    interrupted = False
+    bar = args.progress or sys.stderr.isatty()
+    try:
+        st.mission_upload(plan.items, 0, v.sysid)
+        st.set_mode("Mission", v.sysid)
+        st.arm(False, v.sysid)
+        st.mission_start(v.sysid)
+        total = len(plan.items)
+        deadline = time.monotonic() + args.max_time
+        shown = 0.0
+        armed_seen = False
+        while True:
+            st.pump(0.1)
+            armed_seen = armed_seen or v.armed
+            now = time.monotonic()
+            if bar and now - shown > 0.2:
                 shown = now
                 done = max(v.current_seq, 0)
                 fill = int(24 * done / total)
-                sys.stderr.write(f"\r[{'#' * fill}{'-' * (24 - fill)}] item {done}/{total}  "
+                pos = v.last("GLOBAL_POSITION_INT")
+                alt = f"alt {pos.relative_alt / 1000.0:6.2f} m  " if pos else ""
+                sys.stderr.write(f"\r[{'#' * fill}{'-' * (24 - fill)}] item {done}/{total}  {alt}"
                                  f"t = {follower.t:7.1f} s  {v.mode:<8s}")
-        if armed_seen and not v.armed and follower.landed:
-            break
-        if now > deadline:
-            raise LinkTimeout(f"mission not finished within {args.max_time:g} s")
-    if args.progress or sys.stderr.isatty():
-        sys.stderr.write("\n")
-    st.listen(0.3)
-    unsubscribe()
+            if armed_seen and not v.armed and follower.landed:
+                break
+            if now > deadline:
+                raise LinkTimeout(f"mission not finished within {args.max_time:g} s")
+        st.listen(0.3)
+    except KeyboardInterrupt:
+        interrupted = True
+        _default_rates(st, v.sysid)
+    finally:
+        if bar:
+            sys.stderr.write("\n")
+        unsubscribe()
     name = f"sysid {v.sysid}"
-    record = follower.record(name, st.home(v.sysid), v.armed)
-    return evaluate(record, args.file, plan.items, time.monotonic() - t_wall, getattr(plan, "judged_by", None))
+    home = v.home or (math.nan, math.nan, math.nan)
+    if not interrupted:
+        home = st.home(v.sysid)
+    record = follower.record(name, home, v.armed)
+    report = evaluate(record, args.file, plan.items, time.monotonic() - t_wall, getattr(plan, "judged_by", None))
+    if interrupted:
+        pos = v.last("GLOBAL_POSITION_INT")
+        report["interrupted_at_s"] = round(follower.t, 3)
+        report["vehicle_at_interrupt"] = {"sysid": v.sysid, "armed": v.armed, "mode": v.mode,
+                                          "alt_m": pos.relative_alt / 1000.0 if pos else math.nan}
+    return report
+
+
+def _default_rates(st: Station, sysid: int) -> None:
+    """Give the telemetry streams `ground fly` raised back their default rates (interval 0), without waiting
+    for the acknowledgements: an interrupted user should not wait for a link."""
+    for name in FLY_RATES_HZ:
+        msg_id = getattr(mav, f"MAVLINK_MSG_ID_{name}")
+        try:
+            st.send(st.conn.mav.command_long_encode(sysid, 1, mav.MAV_CMD_SET_MESSAGE_INTERVAL, 0, msg_id, 0,
+                                                    0, 0, 0, 0, 0))
+        except OSError:
+            return
 
 
 def cmd_log(args) -> int:
     """Record every frame to MCAP until Ctrl-C or --duration."""
     if not args.record_to:
         raise UsageError("log needs -o FILE.mcap to record, or a subcommand: info, plot, export, import")
+    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
+        raise UsageError(f"--duration: {args.duration:g} must be > 0 seconds")
+    _output(args.record_to, "-o", args.force)
+    st = _station(args)
     recorder = _recorder(args.record_to, args.url)
+    st.on_frame = recorder.frame
     n = 0
     try:
-        with _station(args, recorder.frame) as st:
+        with st:
             end = time.monotonic() + args.duration if args.duration else math.inf
             try:
                 while time.monotonic() < end:
@@ -321,61 +512,175 @@ def cmd_log(args) -> int:
     finally:
         recorder.close()
     print(f"recorded {n} messages to {args.record_to}")
+    if n == 0:
+        print(f"ground log: no MAVLink message arrived on {args.url} (is the vehicle sending to it?)",
+              file=sys.stderr)
+        return LinkTimeout.exit_code
     return 0
 
 
 # ---- the parser ----------------------------------------------------------------------------------
+# argparse takes "-inf", "-nan" and "-1e5" for options; these are numbers here (goto, param set, takeoff)
+NEGATIVE_NUMBER = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$|^-(inf|infinity|nan)$", re.IGNORECASE)
+
+
+class _Parser(argparse.ArgumentParser):
+    """An ArgumentParser whose sub-parsers are _Parsers too, that knows negative numbers, and whose errors are
+    one line (prog: error) and exit 2."""
+
+    def __init__(self, *a, **kw):
+        super().__init__(*a, **kw)
+        self._negative_number_matcher = NEGATIVE_NUMBER
+
+    def error(self, message: str):
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {message}\n")
+
+
+def _number(kind: str):
+    """A float option that names itself in the error (argparse would say 'invalid float value')."""
+    def parse(text: str) -> float:
+        try:
+            return float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{kind}: expected a number, got {text!r}") from None
+    parse.__name__ = kind
+    return parse
+
+
+def _positive(kind: str):
+    def parse(text: str) -> float:
+        value = _number(kind)(text)
+        if not (math.isfinite(value) and value > 0):
+            raise argparse.ArgumentTypeError(f"{kind}: {text} must be a positive number")
+        return value
+    return parse
+
+
+def _sysid(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a system id 1-255, got {text!r}") from None
+    if not 1 <= value <= 255:
+        raise argparse.ArgumentTypeError(f"system id {value} is outside 1-255")
+    return value
+
+
+def common_options() -> argparse.ArgumentParser:
+    common = _Parser(add_help=False)
+    g = common.add_argument_group("connection")
+    g.add_argument("--url", default=DEFAULT_URL,
+                   help=f"pymavlink connection URL (default {DEFAULT_URL}, where a vehicle sends to QGC)")
+    g.add_argument("--sysid", type=_sysid, default=None, help="the vehicle's system id (default: the first seen)")
+    g.add_argument("--gcs-sysid", type=_sysid, default=255, help="this station's system id (default 255)")
+    g.add_argument("--timeout", type=_positive("--timeout"), default=10.0,
+                   help="seconds to wait for the vehicle (default 10)")
+    g.add_argument("--signing-key", metavar="FILE",
+                   help="MAVLink 2 signing key (32 bytes, 64 hex digits or a passphrase, as `vfc run "
+                        "--signing-key`): sign everything sent; a signing vehicle ignores unsigned commands")
+    return common
+
+
 def build_parser() -> argparse.ArgumentParser:
-    common = argparse.ArgumentParser(add_help=False)
-    common.add_argument("--url", default=DEFAULT_URL,
-                        help=f"pymavlink connection URL (default {DEFAULT_URL}, where a vehicle sends to QGC)")
-    common.add_argument("--sysid", type=int, default=None, help="the vehicle's system id (default: the first seen)")
-    common.add_argument("--gcs-sysid", type=int, default=255, help="this station's system id (default 255)")
-    common.add_argument("--timeout", type=float, default=10.0, help="seconds to wait for the vehicle (default 10)")
-    p = argparse.ArgumentParser(prog="ground", description="The vfc ground station: missions, commands, "
-                                "parameters, telemetry and flight logs over MAVLink 2 (works with PX4 too).")
-    sub = p.add_subparsers(dest="cmd", metavar="COMMAND")
-    s = sub.add_parser("status", parents=[common], help="one line of the vehicle's state")
-    s.add_argument("--json", action="store_true")
+    common = common_options()
+    p = _Parser(prog="ground", description="The vfc ground station: missions, commands, "
+                "parameters, telemetry and flight logs over MAVLink 2 (works with PX4 too). Exit codes: 0 done, "
+                "1 a verdict failed, 2 usage or bad file/path, 3 refused, 4 no answer, 5 cannot open the "
+                "connection, 130 interrupted (docs/cli.md).")
+    sub = p.add_subparsers(dest="cmd", metavar="COMMAND", parser_class=_Parser)
+
+    def add(name, help_text, description=None, **kw):
+        return sub.add_parser(name, parents=[common], help=help_text, description=description or help_text, **kw)
+
+    s = add("status", "one line of the vehicle's state",
+            "Wait for the vehicle's heartbeat and print one line: mode, armed, position, altitude, speed, "
+            "battery, mission item and messages per second.")
+    s.add_argument("--json", action="store_true", help="print the state as one JSON object")
     s.set_defaults(func=cmd_status)
-    s = sub.add_parser("watch", parents=[common], help="a live table: mode, armed, position, battery, msgs/s")
-    s.add_argument("--duration", type=float, default=0.0, help="stop after this many seconds")
+    s = add("watch", "a live table: mode, armed, position, battery, msgs/s",
+            "Print every vehicle's status line once a second until Ctrl-C or --duration.")
+    s.add_argument("--duration", type=_positive("--duration"), default=0.0, help="stop after this many seconds")
     s.set_defaults(func=cmd_watch)
-    s = sub.add_parser("mission", parents=[common], help="upload, download, clear, start or check a mission")
-    s.add_argument("action", choices=["upload", "download", "clear", "start", "check"])
-    s.add_argument("file", nargs="?", help=".plan or WPL 110 file (upload, download, check)")
-    s.add_argument("--requirements", metavar="NAME", help="check: show this requirement set instead of the plan's")
-    s.set_defaults(func=cmd_mission)
+
+    m = sub.add_parser("mission", help="upload, download, clear, start or check a mission",
+                       description="The MAVLink mission protocol for mission, fence and rally; `check` validates "
+                                   "a file offline.")
+    msub = m.add_subparsers(dest="action", metavar="ACTION", required=True, parser_class=_Parser)
+    for action, text in (("upload", "send a .plan or WPL 110 file's mission, fence and rally to the vehicle"),
+                         ("download", "read the vehicle's mission, fence and rally into a file"),
+                         ("clear", "clear the vehicle's mission, fence and rally"),
+                         ("start", "switch to Mission mode and start the mission"),
+                         ("check", "validate a file offline as the vfc vehicle would, and show its items and "
+                                   "requirements")):
+        s = msub.add_parser(action, parents=[common], help=text, description=text)
+        if action in ("upload", "download", "check"):
+            s.add_argument("file", help=".plan or WPL 110 file" + (" (written atomically; .plan by extension, "
+                                                                   "else WPL)" if action == "download" else ""))
+        if action == "download":
+            s.add_argument("--force", action="store_true", help="replace an existing file")
+        if action == "check":
+            s.add_argument("--requirements", metavar="NAME", help="show this requirement set instead of the plan's")
+        s.set_defaults(func=cmd_mission, cmd="mission", action=action)
+
     for name, text in (("arm", "arm the motors"), ("disarm", "disarm the motors"), ("land", "land here"),
-                       ("rtl", "return to launch"), ("hold", "hold position")):
-        s = sub.add_parser(name, parents=[common], help=text)
+                       ("rtl", "return to launch and land"), ("hold", "hold position (Hold mode)")):
+        s = add(name, text)
         if name in ("arm", "disarm"):
             s.add_argument("--force", action="store_true", help="skip the pre-arm checks / disarm in flight")
         s.set_defaults(func=cmd_action, command=name)
-    s = sub.add_parser("takeoff", parents=[common], help="take off to ALT m above home (default MIS_TAKEOFF_ALT)")
-    s.add_argument("altitude", nargs="?", type=float)
+    s = add("takeoff", "take off to ALT m above home (default MIS_TAKEOFF_ALT)",
+            "Arm if needed and take off to ALT metres above home (MAV_CMD_NAV_TAKEOFF); the vehicle refuses "
+            "altitudes outside its limits.")
+    s.add_argument("altitude", nargs="?", type=_number("altitude"), metavar="ALT",
+                   help="metres above home (default: the vehicle's MIS_TAKEOFF_ALT)")
     s.set_defaults(func=cmd_action, command="takeoff")
-    s = sub.add_parser("mode", parents=[common], help="change flight mode (Hold, Mission, Return, Land, ...)")
-    s.add_argument("name")
+    s = add("mode", "change flight mode (Hold, Mission, Return, Land, ...)",
+            "Change the flight mode by its PX4 name: Hold, Position, Altitude, Mission, Takeoff, Land, Return, "
+            "Offboard, Orbit.")
+    s.add_argument("name", help="PX4 mode name")
     s.set_defaults(func=cmd_action, command="mode")
-    s = sub.add_parser("goto", parents=[common], help="fly to LAT LON (deg) at ALT m above home and hold")
-    s.add_argument("lat", type=float)
-    s.add_argument("lon", type=float)
-    s.add_argument("alt", type=float)
+    s = add("goto", "fly to LAT LON (deg, WGS-84) at ALT m above home and hold",
+            "Fly to a point and hold there (MAV_CMD_DO_REPOSITION): latitude and longitude in degrees (WGS-84), "
+            "altitude in metres above home.")
+    s.add_argument("lat", type=_number("lat"), help="latitude, degrees")
+    s.add_argument("lon", type=_number("lon"), help="longitude, degrees")
+    s.add_argument("alt", type=_number("alt"), help="altitude, metres above home")
     s.set_defaults(func=cmd_action, command="goto")
-    s = sub.add_parser("param", parents=[common], help="list, get, set, save or load parameters")
-    s.add_argument("action", choices=["list", "get", "set", "save", "load"])
-    s.add_argument("name", nargs="?", help="parameter name (get, set) or file (save, load)")
-    s.add_argument("value", nargs="?", type=float, help="value (set)")
-    s.set_defaults(func=cmd_param)
-    s = sub.add_parser("fly", parents=[common], help="upload, arm, start, follow to landing; print the report")
+
+    m = sub.add_parser("param", help="list, get, set, save or load parameters",
+                       description="The MAVLink parameter protocol (PX4's byte-wise INT32 encoding).")
+    psub = m.add_subparsers(dest="action", metavar="ACTION", required=True, parser_class=_Parser)
+    for action, text in (("list", "print every parameter"), ("get", "print one parameter"),
+                         ("set", "set one parameter and confirm the vehicle's echo"),
+                         ("save", "write every parameter to a QGC parameter file (atomically)"),
+                         ("load", "check a QGC parameter file whole, then set each parameter; reports any that "
+                                  "failed")):
+        s = psub.add_parser(action, parents=[common], help=text, description=text)
+        if action in ("get", "set"):
+            s.add_argument("name", help="parameter name, e.g. MPC_XY_P")
+        if action == "set":
+            s.add_argument("value", type=_number("value"), help="the new value")
+        if action in ("save", "load"):
+            s.add_argument("file", help="QGC parameter file")
+        if action == "save":
+            s.add_argument("--force", action="store_true", help="replace an existing file")
+        s.set_defaults(func=cmd_param, cmd="param", action=action)
+
+    s = add("fly", "upload, arm, start, follow to landing; print the report",
+            "Upload the mission, arm, start it, follow it with a progress bar to the landing and the disarm, and "
+            "print the mission report judged on the telemetry (the plan's declared requirements, or "
+            "--requirements). Refuses a vehicle that is already armed and airborne unless --force. Ctrl-C says "
+            "what the vehicle is doing and how to bring it home.")
     s.add_argument("file", help="mission file (.plan or QGC WPL 110)")
     s.add_argument("--requirements", metavar="NAME",
                    help="judge the flight by this requirement set (default: the plan's vfc block)")
     s.add_argument("--log", metavar="FILE.mcap", help="record every frame to this MCAP file")
     s.add_argument("--json", action="store_true", help="print the report as one JSON object")
-    s.add_argument("--max-time", type=float, default=900.0, help="give up after this many wall seconds")
+    s.add_argument("--max-time", type=_positive("--max-time"), default=900.0,
+                   help="give up after this many wall seconds")
     s.add_argument("--progress", action="store_true", help="show the progress bar even when not on a terminal")
+    s.add_argument("--force", action="store_true",
+                   help="replace an existing --log file; take over a vehicle that is already flying")
     s.set_defaults(func=cmd_fly)
     from logs.cli import register as register_logs
 
@@ -388,23 +693,15 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
         parser.print_help()
-        return 2
-    if args.cmd == "mission" and args.action in ("upload", "download", "check") and not args.file:
-        parser.error(f"mission {args.action} needs a FILE")
-    if args.cmd == "param":
-        if args.action in ("get", "set", "save", "load") and not args.name:
-            parser.error(f"param {args.action} needs a NAME or FILE")
-        if args.action == "set" and args.value is None:
-            parser.error("param set needs a VALUE")
-        if args.action in ("save", "load"):
-            args.file = args.name
+        return EXIT_USAGE
     try:
         return args.func(args)
     except GroundError as exc:
         print(f"ground {args.cmd}: {exc}", file=sys.stderr)
         return exc.exit_code
     except KeyboardInterrupt:
-        return 130
+        print(f"ground {args.cmd}: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
 
 
 if __name__ == "__main__":

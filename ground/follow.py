@@ -29,7 +29,12 @@ class Follower:
         self.t = 0.0
         self.yaw = 0.0
         self.power = 0.0
-        self.energy = battery_energy_j
+        # energy left, known from the first BATTERY_STATUS of this flight (energy_consumed counts since the
+        # vehicle started, so a second flight on one `vfc run` must not start from the full capacity)
+        self.energy: float | None = None
+        last = v.last("BATTERY_STATUS")
+        if last is not None and last.energy_consumed >= 0:
+            self.energy = battery_energy_j - last.energy_consumed * 100.0
         self.landed = 1.0
         self.seq = -1
         self.done = False
@@ -84,7 +89,9 @@ class Follower:
 
     def record(self, vehicle_name: str, home, armed: bool) -> FlightRecord:
         cols = ("t", "x", "y", "z", "vx", "vy", "vz", "yaw", "power_w", "energy_j", "landed")
-        data = np.array(self.rows, dtype=float).reshape(-1, len(cols))
+        first = next((r[9] for r in self.rows if r[9] is not None), self.energy0)
+        rows = [r if r[9] is not None else (*r[:9], first, r[10]) for r in self.rows]
+        data = np.array(rows, dtype=float).reshape(-1, len(cols))
         trace = {c: data[:, i] for i, c in enumerate(cols)}
         touchdown = math.nan
         landings = [e.t for e in self.events if e.kind == "landed"]
@@ -95,4 +102,5 @@ class Follower:
         return FlightRecord(vehicle=vehicle_name, home=home, trace=trace, events=self.events,
                             sim_time_s=float(trace["t"][-1] - trace["t"][0]) if len(trace["t"]) else 0.0,
                             touchdown_speed=touchdown, crashed=self.crashed, crash_reason=self.crash_reason,
-                            armed_at_end=armed, has_battery=self.energy0 > 0, energy_left_j=self.energy)
+                            armed_at_end=armed, has_battery=self.energy0 > 0,
+                            energy_left_j=self.energy if self.energy is not None else first)

@@ -11,9 +11,42 @@ import json
 import sys
 from pathlib import Path
 
+from cliutil import EXIT_USAGE
+from cliutil.paths import OutputError, check_output, check_output_dir, commit, discard, temp_name
+
 from .reader import LogError
 
-EXIT_BAD_INPUT = 2
+EXIT_BAD_INPUT = EXIT_USAGE
+
+
+def _check_input(path: str) -> None:
+    """The input exists and is a readable file, before any output is created."""
+    p = Path(path)
+    if not p.exists():
+        raise LogError(f"{path}: no such file")
+    if p.is_dir():
+        raise LogError(f"{path}: is a directory")
+    try:
+        with open(p, "rb"):
+            pass
+    except OSError as e:
+        raise LogError(f"{path}: cannot open: {e.strerror or e}") from None
+
+
+def _convert(convert, src: str, out: str, force: bool, what: str) -> int:
+    """Run convert(src, tmp) into a temporary sibling of out and rename it into place only when complete and
+    non-empty: the input is never written, and a failed conversion leaves any existing out byte-identical."""
+    _check_input(src)
+    check_output(out, "-o", force=force, inputs=[src])
+    tmp = temp_name(out)
+    try:
+        n = convert(src, tmp)
+        if n == 0:
+            raise LogError(f"{src}: no MAVLink frames to {what}; nothing written")
+        commit(tmp, out)
+    finally:
+        discard(tmp)
+    return n
 
 
 def _info(args: argparse.Namespace) -> int:
@@ -25,15 +58,24 @@ def _info(args: argparse.Namespace) -> int:
 
 def _plot(args: argparse.Namespace) -> int:
     from .plots import write_plots
-    for p in write_plots(args.file, args.o):
+    _check_input(args.file)
+    check_output_dir(args.o, "-o")
+    files = write_plots(args.file, args.o)
+    if not files:
+        raise LogError(f"{args.file}: nothing to plot (no position, attitude or power data in the readable part)")
+    for p in files:
         print(p)
     return 0
 
 
 def _export(args: argparse.Namespace) -> int:
     from .tlog import export_tlog
-    out = args.o or str(Path(args.tlog).with_suffix(".tlog"))
-    n = export_tlog(args.tlog, out, ("rx",) if args.rx_only else ("rx", "tx"))
+    src = args.file or args.tlog
+    if not src:
+        raise LogError("export needs the .mcap log: ground log export FILE.mcap [-o OUT.tlog]")
+    out = args.o or str(Path(src).with_suffix(".tlog"))
+    directions = ("rx",) if args.rx_only else ("rx", "tx")
+    n = _convert(lambda a, b: export_tlog(a, b, directions), src, out, args.force, "export")
     print(f"{out}: {n} frames")
     return 0
 
@@ -41,7 +83,7 @@ def _export(args: argparse.Namespace) -> int:
 def _import(args: argparse.Namespace) -> int:
     from .tlog import import_tlog
     out = args.o or str(Path(args.file).with_suffix(".mcap"))
-    n = import_tlog(args.file, out)
+    n = _convert(import_tlog, args.file, out, args.force, "import")
     print(f"{out}: {n} frames")
     return 0
 
@@ -67,8 +109,10 @@ def _guard(func):
     def run(args: argparse.Namespace) -> int:
         try:
             return func(args)
-        except (LogError, ValueError, OSError) as e:
-            print(f"error: {e}".splitlines()[0], file=sys.stderr)
+        except (LogError, OutputError, ValueError, OSError) as e:
+            text = str(e) if not isinstance(e, OSError) or not e.filename else \
+                f"{e.filename}: {e.strerror or e}"
+            print(f"ground {getattr(args, 'cmd', None) or 'log'}: {text}".splitlines()[0], file=sys.stderr)
             return EXIT_BAD_INPUT
     return run
 
@@ -82,6 +126,7 @@ def register(subparsers: argparse._SubParsersAction, record=None, parents=()) ->
     if record is not None:
         log.add_argument("-o", dest="record_to", metavar="FILE.mcap", help="record to this file until Ctrl-C")
         log.add_argument("--duration", type=float, metavar="S", help="stop recording after S seconds")
+        log.add_argument("--force", action="store_true", help="replace an existing recording")
         log.set_defaults(func=record)
     sub = log.add_subparsers(dest="log_command", metavar="{info,plot,export,import}", required=record is None)
     p = sub.add_parser("info", help="duration, vehicle, message counts and rates, verdicts",
@@ -97,15 +142,21 @@ def register(subparsers: argparse._SubParsersAction, record=None, parents=()) ->
     p.add_argument("-o", metavar="DIR", default="plots", help="output directory (default: plots)")
     p.set_defaults(func=_guard(_plot))
     p = sub.add_parser("export", help="convert to .tlog (QGC, MAVProxy, mavlogdump)",
-                       description="Write the log's raw frames as a .tlog.")
-    p.add_argument("--tlog", metavar="FILE", required=True, help="the .mcap log to export")
+                       description="Write the log's raw frames as a .tlog. The input is never modified; an "
+                                   "existing output is kept unless --force (and never replaced by a failed "
+                                   "conversion).")
+    p.add_argument("file", nargs="?", help="the .mcap log to export")
+    p.add_argument("--tlog", metavar="FILE", help="the .mcap log to export (older spelling of FILE)")
     p.add_argument("-o", metavar="OUT", help="output .tlog (default: FILE with .tlog)")
     p.add_argument("--rx-only", action="store_true", help="only the received frames (default: both directions)")
+    p.add_argument("--force", action="store_true", help="replace an existing output file")
     p.set_defaults(func=_guard(_export))
     p = sub.add_parser("import", help="convert a .tlog to MCAP",
-                       description="Write a .tlog as an MCAP log with the same layout as a live recording.")
+                       description="Write a .tlog as an MCAP log with the same layout as a live recording. The "
+                                   "input is never modified; an existing output is kept unless --force.")
     p.add_argument("file", help="the .tlog")
     p.add_argument("-o", metavar="OUT", help="output .mcap (default: FILE with .mcap)")
+    p.add_argument("--force", action="store_true", help="replace an existing output file")
     p.set_defaults(func=_guard(_import))
 
     p = subparsers.add_parser("replay", help="send a log's vehicle frames over UDP on the original schedule",
