@@ -111,16 +111,22 @@ class _Recording:
     def __init__(self, path: str, url: str, plan_file: str | None = None):
         from logs.writer import Recorder
 
+        self.path = path
+        self.frames = 0
         self.recorder = Recorder(path, side="gcs", link=url, recording={"url": url, **(
             {"mission": plan_file} if plan_file else {})})
         if plan_file:
             self.recorder.attach_mission(Path(plan_file).read_text(), Path(plan_file).name)
 
     def frame(self, direction: str, data: bytes, t: float) -> None:
+        self.frames += direction == "rx"
         self.recorder.record_datagram(data, direction, int(t * 1e9))
 
-    def close(self) -> None:
+    def close(self, keep_empty: bool = True) -> None:
+        """Close the file; one that never received a frame is removed unless keep_empty (nothing to keep)."""
         self.recorder.close()
+        if not keep_empty and self.frames == 0:
+            Path(self.path).unlink(missing_ok=True)
 
 
 def _recorder(path: str | None, url: str, plan_file: str | None = None) -> _Recording | None:
@@ -392,7 +398,7 @@ def cmd_fly(args) -> int:
         report = None
     finally:
         if recorder:
-            recorder.close()
+            recorder.close(keep_empty=False)
     if report is not None:
         print(json.dumps(report) if args.json else format_report(report))
         if args.log:

@@ -265,6 +265,25 @@ def _cmd_openloop(args: argparse.Namespace) -> int:
     (3(f-i): the error stays at its initial size) and in velocity (3(f-ii): the error grows as
     w t), and the deviation from the circle is reported at 1, 2, 5, 10 s and its maximum.
     """
+    from cliutil.paths import OutputError, check_output
+
+    problems = [(args.sigma_pos, "--sigma-pos", 0.0, True), (args.sigma_vel, "--sigma-vel", 0.0, True),
+                (args.t_end, "--t-end", 1.0, False), (args.dt, "--dt", 0.0, False)]
+    for value, name, low, low_ok in problems:
+        if not (math.isfinite(value) and (value >= low if low_ok else value > low)):
+            print(f"vfc openloop: {name}: {value:g} must be {'>=' if low_ok else '>'} {low:g}", file=sys.stderr)
+            return 2
+    if args.dt > args.t_end / 10 or args.seeds < 0 or args.seed < 0:
+        bad = (f"--dt: {args.dt:g} s must be at most a tenth of --t-end" if args.dt > args.t_end / 10 else
+               f"--seeds: {args.seeds} must be >= 0" if args.seeds < 0 else f"--seed: {args.seed} must be >= 0")
+        print(f"vfc openloop: {bad}", file=sys.stderr)
+        return 2
+    if args.csv:
+        try:
+            check_output(args.csv, "--csv", force=getattr(args, "force", False))
+        except OutputError as exc:
+            print(f"vfc openloop: {exc}", file=sys.stderr)
+            return 2
     seeds = range(args.seed, args.seed + args.seeds)
     try:
         circle = load_circle(args.trajectory)
@@ -314,6 +333,7 @@ def register(subparsers) -> None:
                    help="the circle to fly ([circle] radius, omega, centre, altitude, phase); "
                         "default missions/openloop-circle.toml, the seed's")
     p.add_argument("--json", action="store_true", help="print the report as one JSON object")
+    p.add_argument("--force", action="store_true", help="replace an existing --csv file")
     p.add_argument("--csv", metavar="FILE", help="write the nominal run's time series (t, reference and "
                    "flown p1..p3, T, tau1..3, phi_ref, theta_ref) to FILE")
     p.set_defaults(func=_cmd_openloop)

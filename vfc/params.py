@@ -203,7 +203,19 @@ class ParamRegistry:
     # files (QGroundControl .params format)
 
     def save(self, path: str | os.PathLike[str], sysid: int = 1, compid: int = 1) -> None:
-        """Write every parameter in QGC's format, atomically: the file is either the old or the new one."""
+        """Write every parameter in QGC's format, atomically: the file is either the old or the new one.
+
+        An existing file is the user's: its comments, blank lines, unknown names and unreadable lines are
+        kept as they are, each known parameter's value is updated on its own line, and parameters the file
+        did not have are appended when they differ from their default."""
+        existing = None
+        try:
+            existing = Path(path).read_text(encoding="utf-8")
+        except (OSError, UnicodeDecodeError):
+            existing = None
+        if existing is not None and existing.strip():
+            _write_atomic(Path(path), self._merged(existing, sysid, compid))
+            return
         lines = [
             f"# Onboard parameters for Vehicle {sysid}",
             "#",
@@ -218,6 +230,38 @@ class ParamRegistry:
             value = _fmt(self._values[self._index[d.name]], d.type)
             lines.append(f"{sysid}\t{compid}\t{d.name}\t{value}\t{mav_param_type(d.type)}")
         _write_atomic(Path(path), "\n".join(lines) + "\n")
+
+    def _merged(self, text: str, sysid: int, compid: int) -> str:
+        """text with the value of every known parameter line replaced and the missing ones appended."""
+        out, seen = [], set()
+        for raw in text.splitlines():
+            body, hash_, comment = raw.partition("#")
+            fields = body.split()
+            name = None
+            if "=" in body:
+                name = body.partition("=")[0].strip()
+            elif len(fields) == 5 and fields[1] == str(compid):
+                name = fields[2]
+            elif len(fields) == 2:
+                name = fields[0]
+            if name is None or name not in self._index:
+                out.append(raw)
+                continue
+            d = self._defs[self._index[name]]
+            value = _fmt(self._values[self._index[name]], d.type)
+            tail = f" {hash_}{comment}" if hash_ else ""
+            if "=" in body:
+                out.append(f"{name} = {value}{tail}")
+            elif len(fields) == 5:
+                out.append(f"{fields[0]}\t{fields[1]}\t{name}\t{value}\t{fields[4]}{tail}")
+            else:
+                out.append(f"{name} {value}{tail}")
+            seen.add(name)
+        for d in sorted(self._defs, key=lambda d: d.name):
+            if d.name not in seen and not _same(d, self._values[self._index[d.name]], d.default):
+                value = _fmt(self._values[self._index[d.name]], d.type)
+                out.append(f"{sysid}\t{compid}\t{d.name}\t{value}\t{mav_param_type(d.type)}")
+        return "\n".join(out) + "\n"
 
     def load(self, path: str | os.PathLike[str], compid: int = 1) -> list[str]:
         """Apply every valid value in a parameter file; return one warning line per line skipped.

@@ -44,10 +44,35 @@ def _cmd(args: argparse.Namespace) -> int:
     except (VehicleError, ValueError, OSError) as exc:
         print(f"vfc run: {exc}", file=sys.stderr)
         return 2
+    from cliutil.paths import OutputError, check_output
+
     params = ParamRegistry()
-    if args.params and Path(args.params).exists():
-        for warning in params.load(args.params):
-            print(f"vfc run: {warning}", file=sys.stderr)
+    if args.params:
+        p = Path(args.params)
+        try:
+            if p.exists():
+                if not p.is_file():
+                    raise OutputError(f"--params {p}: is not a regular file")
+                for warning in params.load(p):
+                    print(f"vfc run: {warning}", file=sys.stderr)
+            else:
+                check_output(p, "--params", keep_existing=False)
+        except OutputError as exc:
+            print(f"vfc run: {exc}", file=sys.stderr)
+            return 2
+        except OSError as exc:
+            print(f"vfc run: --params {p}: cannot read: {exc.strerror or exc}", file=sys.stderr)
+            return 2
+        except UnicodeDecodeError as exc:
+            print(f"vfc run: --params {p}: not a text parameter file ({exc.reason} at byte {exc.start})",
+                  file=sys.stderr)
+            return 2
+    if args.log:
+        try:
+            check_output(args.log, "--log", force=args.force, inputs=[args.params])
+        except OutputError as exc:
+            print(f"vfc run: {exc}", file=sys.stderr)
+            return 2
     try:
         params.set("MAV_SYS_ID", sysid)
     except ParamError as exc:
@@ -79,7 +104,7 @@ def _cmd(args: argparse.Namespace) -> int:
         try:
             log = FlightLog(args.log, flight, link=f"udp:{GCS_BIND_BASE + n}")
         except OSError as exc:
-            print(f"vfc run: --log {args.log}: {exc}", file=sys.stderr)
+            print(f"vfc run: --log {args.log}: {exc.strerror or exc}", file=sys.stderr)
             endpoint.close()
             return 2
         for link in links:
@@ -200,8 +225,10 @@ def register(sub) -> None:
     p.add_argument(
         "--params",
         metavar="FILE",
-        help="parameter file (QGC format): loaded at start if it exists, saved on every PARAM_SET",
+        help="parameter file (QGC format): loaded at start if it exists, saved on every PARAM_SET "
+        "(values updated in place: comments and lines vfc does not know are kept)",
     )
+    p.add_argument("--force", action="store_true", help="replace an existing --log file")
     p.add_argument("--log", metavar="FILE.mcap",
                    help="MCAP flight log from the vehicle side: every datagram both ways, plus the true state, "
                         "set-points, motor speeds, power, energy and load angles at 50 Hz")
