@@ -22,3 +22,26 @@ EXIT_CODES = {
     EXIT_LINK: "the connection could not be opened (port in use, bad host, refused)",
     EXIT_INTERRUPTED: "interrupted by Ctrl-C, after writing what was recorded",
 }
+
+
+import argparse  # noqa: E402
+import re  # noqa: E402
+
+# argparse takes "-inf", "-nan" and "-1e5" for options; on these command lines they are numbers
+NEGATIVE_NUMBER = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$|^-(inf|infinity|nan)$", re.IGNORECASE)
+
+
+class Parser(argparse.ArgumentParser):
+    """An ArgumentParser that reads negative numbers as numbers and whose errors are one line
+    ("prog: error: ...", naming the option) with exit code 2; its sub-parsers are Parsers too."""
+
+    def __init__(self, *a, **kw):
+        super().__init__(*a, **kw)
+        self._negative_number_matcher = NEGATIVE_NUMBER
+
+    def add_subparsers(self, **kw):
+        kw.setdefault("parser_class", Parser)
+        return super().add_subparsers(**kw)
+
+    def error(self, message: str):
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {message}\n")

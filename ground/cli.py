@@ -17,7 +17,7 @@ import sys
 import time
 from pathlib import Path
 
-from cliutil import EXIT_INTERRUPTED, EXIT_LINK, EXIT_USAGE, EXIT_VERDICT
+from cliutil import EXIT_INTERRUPTED, EXIT_LINK, EXIT_USAGE, EXIT_VERDICT, Parser
 from cliutil.paths import OutputError, atomic_write, check_output
 
 from . import missionfile as mf, plancheck
@@ -245,14 +245,14 @@ def _cmd_name(cmd: int) -> str:
 def cmd_action(args) -> int:
     action = args.command
     if action == "takeoff" and args.altitude is not None and math.isinf(args.altitude):
-        raise UsageError(f"takeoff: altitude {args.altitude} m is not a number of metres")
+        raise UsageError(f"altitude {args.altitude} m is not a number of metres")
     if action == "goto":
         if not (math.isfinite(args.lat) and abs(args.lat) <= 90):
-            raise UsageError(f"goto: latitude {args.lat:g} is outside -90..90 deg")
+            raise UsageError(f"latitude {args.lat:g} is outside -90..90 deg")
         if not (math.isfinite(args.lon) and abs(args.lon) <= 180):
-            raise UsageError(f"goto: longitude {args.lon:g} is outside -180..180 deg")
+            raise UsageError(f"longitude {args.lon:g} is outside -180..180 deg")
         if not math.isfinite(args.alt):
-            raise UsageError(f"goto: altitude {args.alt:g} m is not a finite number")
+            raise UsageError(f"altitude {args.alt:g} m is not a finite number")
     with _station(args) as st:
         st.wait_vehicle(args.timeout, args.sysid)
         if action == "arm":
@@ -526,20 +526,7 @@ def cmd_log(args) -> int:
 
 
 # ---- the parser ----------------------------------------------------------------------------------
-# argparse takes "-inf", "-nan" and "-1e5" for options; these are numbers here (goto, param set, takeoff)
-NEGATIVE_NUMBER = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$|^-(inf|infinity|nan)$", re.IGNORECASE)
-
-
-class _Parser(argparse.ArgumentParser):
-    """An ArgumentParser whose sub-parsers are _Parsers too, that knows negative numbers, and whose errors are
-    one line (prog: error) and exit 2."""
-
-    def __init__(self, *a, **kw):
-        super().__init__(*a, **kw)
-        self._negative_number_matcher = NEGATIVE_NUMBER
-
-    def error(self, message: str):
-        self.exit(EXIT_USAGE, f"{self.prog}: error: {message}\n")
+_Parser = Parser
 
 
 def _number(kind: str):
@@ -548,7 +535,7 @@ def _number(kind: str):
         try:
             return float(text)
         except ValueError:
-            raise argparse.ArgumentTypeError(f"{kind}: expected a number, got {text!r}") from None
+            raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
     parse.__name__ = kind
     return parse
 
@@ -557,7 +544,7 @@ def _positive(kind: str):
     def parse(text: str) -> float:
         value = _number(kind)(text)
         if not (math.isfinite(value) and value > 0):
-            raise argparse.ArgumentTypeError(f"{kind}: {text} must be a positive number")
+            raise argparse.ArgumentTypeError(f"{text} must be a positive number")
         return value
     return parse
 

@@ -15,7 +15,7 @@ def _cmd_sim_check(args: argparse.Namespace) -> int:
     names = args.case or list(CASES)
     unknown = [n for n in names if n not in CASES]
     if unknown:
-        print(f"vfc sim-check: unknown case {unknown[0]!r} (cases: {', '.join(CASES)})", file=sys.stderr)
+        print(f"vfc sim-check: --case {unknown[0]!r} is not a case (cases: {', '.join(CASES)})", file=sys.stderr)
         return 2
     results = []
     failed = 0
@@ -42,7 +42,9 @@ def _cmd_sim_check(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    from cliutil import Parser
+
+    parser = Parser(
         prog="vfc",
         description="vfc: a virtual PX4-like quadcopter flight controller and its physics.",
     )
@@ -67,7 +69,11 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
-    return args.func(args)
+    try:
+        return args.func(args)
+    except KeyboardInterrupt:
+        print(f"vfc {args.command}: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":
