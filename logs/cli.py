@@ -33,6 +33,16 @@ def _check_input(path: str) -> None:
         raise LogError(f"{path}: cannot open: {e.strerror or e}") from None
 
 
+def _warn_damage(path: str) -> None:
+    """One line on stderr when the log is damaged: the tool goes on with the readable chunks."""
+    from .reader import LogReader
+
+    with LogReader(path) as r:
+        r.verify()
+        if r.damage_summary:
+            print(f"ground log: {path}: DAMAGED: {r.damage_summary}; using the readable rest", file=sys.stderr)
+
+
 def _convert(convert, src: str, out: str, force: bool, what: str) -> int:
     """Run convert(src, tmp) into a temporary sibling of out and rename it into place only when complete and
     non-empty: the input is never written, and a failed conversion leaves any existing out byte-identical."""
@@ -60,6 +70,7 @@ def _plot(args: argparse.Namespace) -> int:
     from .plots import write_plots
     _check_input(args.file)
     check_output_dir(args.o, "-o")
+    _warn_damage(args.file)
     files = write_plots(args.file, args.o)
     if not files:
         raise LogError(f"{args.file}: nothing to plot (no position, attitude or power data in the readable part)")
@@ -75,6 +86,8 @@ def _export(args: argparse.Namespace) -> int:
         raise LogError("export needs the .mcap log: ground log export FILE.mcap [-o OUT.tlog]")
     out = args.o or str(Path(src).with_suffix(".tlog"))
     directions = ("rx",) if args.rx_only else ("rx", "tx")
+    _check_input(src)
+    _warn_damage(src)
     n = _convert(lambda a, b: export_tlog(a, b, directions), src, out, args.force, "export")
     print(f"{out}: {n} frames")
     return 0
@@ -90,6 +103,8 @@ def _import(args: argparse.Namespace) -> int:
 
 def _replay(args: argparse.Namespace) -> int:
     from .replay import Replay
+    _check_input(args.file)
+    _warn_damage(args.file)
     rp = Replay(args.file, to=args.to, speed=args.speed, start_s=args.start, until_s=args.until,
                 answer=not args.no_answer)
     print(f"replaying {len(rp.frames)} frames to {rp.target[0]}:{rp.target[1]} at x{args.speed:g}"

@@ -1,4 +1,5 @@
-"""`log info`: what a log holds, read from its summary (so it is fast on long logs)."""
+"""`log info`: what a log holds, read from its summary, with every chunk's CRC checked (damage is reported,
+never hidden behind a summary that still counts the lost messages), and the autopilot's STATUSTEXTs."""
 
 from __future__ import annotations
 
@@ -15,6 +16,7 @@ from .reader import LogReader
 def log_info(path: str | Path) -> dict[str, Any]:
     """Duration, vehicle, message counts and rates, recovered flag, mission, parameters and verdicts."""
     with LogReader(path) as r:
+        r.verify()
         duration = r.duration_s
         counts = r.topics
         rate = (lambda n: n / duration if duration > 0 else 0.0)
@@ -23,6 +25,8 @@ def log_info(path: str | Path) -> dict[str, Any]:
         mission = r.metadata.get("mission", {})
         return {
             "file": str(path), "size_bytes": os.path.getsize(path), "recovered": r.recovered,
+            "torn": r.torn, "damage": r.damage_summary,
+            "statustext": _statustexts(r),
             "side": r.side,
             "start_utc": datetime.fromtimestamp(r.start_ns / 1e9, UTC).isoformat() if r.start_ns else None,
             "duration_s": duration,
@@ -38,12 +42,51 @@ def log_info(path: str | Path) -> dict[str, Any]:
         }
 
 
+def _statustexts(r: LogReader) -> list[dict[str, Any]]:
+    """The vehicle's STATUSTEXTs (t from the start of the log, severity, text), from the decoded channel."""
+    out = []
+    for topic in r.decoded_topics("STATUSTEXT"):
+        if topic.split("/")[2] == "255":
+            continue
+        for t, msg in r.json_messages(topic):
+            text = msg.get("text", "")
+            if text:
+                out.append({"t_s": round((t - r.start_ns) / 1e9, 3), "severity": msg.get("severity"),
+                            "text": text})
+    out.sort(key=lambda m: m["t_s"])
+    return out
+
+
+_SEVERITY = {0: "EMERGENCY", 1: "ALERT", 2: "CRITICAL", 3: "ERROR", 4: "WARNING", 5: "NOTICE", 6: "INFO",
+             7: "DEBUG"}
+
+
+def _verdict_line(x: dict[str, Any]) -> str:
+    from ground.verdicts import fmt_limit, fmt_value  # the report's own formatting (units, yes/no, J/kJ)
+
+    try:
+        value = fmt_value(float(x.get("value")), x.get("unit", ""))
+        limit = fmt_limit({"unit": x.get("unit", ""), "limit": float(x.get("limit")), "name": x.get("name", ""),
+                           "detail": x.get("detail", "")})
+    except (TypeError, ValueError):
+        value, limit = x.get("value"), x.get("limit")
+    detail = x.get("detail") or ""
+    shown = f"  ({detail})" if detail and detail != "at least" and not detail.startswith("+- ") else ""
+    return f"  {'PASS' if x.get('pass') else 'FAIL'}  {x.get('name')}: {value} (limit {limit}){shown}"
+
+
 def format_info(info: dict[str, Any]) -> str:
     """The info as a short text table."""
     v = info["vehicle"]
-    lines = [f"file        {info['file']} ({info['size_bytes'] / 1e6:.2f} MB)"
-             + ("  RECOVERED: the recorder did not finish this file; the torn end was dropped"
-                if info["recovered"] else ""),
+    if info.get("damage"):
+        state = f"  DAMAGED: {info['damage']} (skipped; the rest is read)"
+    elif info["recovered"] and info.get("torn", True):
+        state = "  RECOVERED: the recorder did not finish this file; the torn end was dropped"
+    elif info["recovered"]:
+        state = "  RECOVERED: the file has no summary; read front to back"
+    else:
+        state = ""
+    lines = [f"file        {info['file']} ({info['size_bytes'] / 1e6:.2f} MB)" + state,
              f"recorded    {info['start_utc'] or '-'} from the {info['side']} side, {info['duration_s']:.1f} s",
              "vehicle     " + (f"sysid {v.get('sysid')} compid {v.get('compid')} {v.get('type', '')} "
                               f"{v.get('autopilot', '')} firmware {v.get('firmware', '-')}" if v else "-"),
@@ -57,9 +100,11 @@ def format_info(info: dict[str, Any]) -> str:
     if info["channels"]:
         lines += ["", f"{'channel':<44} {'count':>8}"]
         lines += [f"{t:<44} {n:>8}" for t, n in info["channels"].items()]
+    if info.get("statustext"):
+        lines += ["", "vehicle messages (STATUSTEXT)"]
+        lines += [f"  {m['t_s']:8.2f} s  {_SEVERITY.get(m['severity'], m['severity'])!s:<9} {m['text']}"
+                  for m in info["statustext"]]
     if info["verdicts"]:
         lines += ["", "mission verdicts"]
-        for x in info["verdicts"]:
-            lines.append(f"  {'PASS' if x.get('pass') else 'FAIL'}  {x.get('name')}: {x.get('value')} "
-                         f"(limit {x.get('limit')}) {x.get('detail') or ''}".rstrip())
+        lines += [_verdict_line(x) for x in info["verdicts"]]
     return "\n".join(lines)

@@ -1,8 +1,11 @@
 """Reading a vfc MCAP log back: raw frames, decoded and derived channels, metadata, attachments.
 
 A finished file is read through its summary (chunk indexes, statistics). A file without one (the recorder
-was killed) is recovered: every complete chunk is read linearly, the torn end is dropped, and `recovered`
-says so. Messages come in log-time order (a stable sort, so frames of one datagram keep their order).
+was killed, or the summary is damaged) is recovered: every complete record is read linearly, the torn end is
+dropped, and `recovered` says so. Every chunk's CRC is checked when it is read: a corrupt chunk is skipped
+(never trusted) and listed in `damaged`, so the tools work on what is readable and say what is missing; a
+linear read that meets garbage resynchronises on the next chunk whose CRC holds. Messages come in log-time
+order (a stable sort, so frames of one datagram keep their order).
 """
 
 from __future__ import annotations
@@ -10,6 +13,7 @@ from __future__ import annotations
 import io
 import json
 import struct
+import zlib
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -34,6 +38,28 @@ class LogError(Exception):
     """A log that cannot be read; the message is one line naming the file."""
 
 
+class _BadChunk(Exception):
+    """A chunk that does not decompress, fails its CRC, or holds records that do not parse."""
+
+
+_OP_CHUNK, _OP_HEADER, _OP_FOOTER = 0x06, 0x01, 0x02
+_OP_METADATA, _OP_ATTACHMENT = 0x0C, 0x09
+_KNOWN_OPS = frozenset(range(0x01, 0x10))
+_COMPRESSIONS = ("", "zstd", "lz4")
+_READ_ERRORS = (McapError, struct.error, ValueError, EOFError, MemoryError, UnicodeDecodeError, OverflowError,
+                OSError)
+
+
+@dataclass(frozen=True)
+class Damage:
+    """A part of the log that could not be read: a corrupt chunk (its time range known from its header or
+    index) or bytes skipped while resynchronising (times between the readable neighbours)."""
+
+    start_ns: int
+    end_ns: int
+    what: str
+
+
 @dataclass(frozen=True)
 class Frame:
     log_time: int  # ns since the Unix epoch
@@ -45,8 +71,32 @@ class Frame:
 class _ChunkRef:
     start: int
     end: int
-    chunk: Chunk | None  # recovered files keep chunks in memory
+    chunk: Chunk | None  # unused (kept for the layout)
     offset: int  # summary files read them on demand
+    data: bytes | None = None  # recovered files keep the checked, decompressed chunks in memory
+
+
+def _decompressed(chunk: Chunk) -> bytes:
+    """The chunk's records, decompressed and CRC-checked (a zero CRC means the writer did not compute one)."""
+    try:
+        stream, n = get_chunk_data_stream(chunk)
+        data = stream.read(n)
+    except Exception as e:  # zstd/lz4 raise their own error types on corrupt input
+        raise _BadChunk(None) from e
+    if len(data) != chunk.uncompressed_size or (chunk.uncompressed_crc and
+                                                 zlib.crc32(data) != chunk.uncompressed_crc):
+        raise _BadChunk(None)
+    return data
+
+
+def _check_records(data: bytes) -> None:
+    """A chunk's records tile it exactly (a CRC of zero leaves only this check)."""
+    i, n = 0, len(data)
+    while i + 9 <= n:
+        _op, length = _RECORD.unpack_from(data, i)
+        i += 9 + length
+    if i != n:
+        raise _BadChunk(None)
 
 
 class LogReader:
@@ -69,10 +119,13 @@ class LogReader:
         self.counts: dict[int, int] = {}
         self.start_ns = self.end_ns = 0
         self.recovered = False
+        self.torn = False  # a linear read ended in an incomplete record (the recorder was killed)
+        self.damaged: list[Damage] = []
+        self._bad: set[int] = set()  # indexes into _chunks of chunks known to be corrupt
         try:
             summary = self._read_summary()
-        except (McapError, struct.error, ValueError, EOFError) as e:
-            raise LogError(f"{self.path}: broken MCAP file: {e}") from None
+        except _READ_ERRORS:
+            summary = None
         if summary is None:
             self._recover()
 
@@ -82,7 +135,7 @@ class LogReader:
         reader = make_reader(self._f)
         try:
             summary = reader.get_summary()
-        except (McapError, struct.error, ValueError, EOFError):
+        except _READ_ERRORS:
             return None
         if summary is None or summary.statistics is None:
             return None
@@ -99,24 +152,100 @@ class LogReader:
         return summary
 
     def _recover(self) -> None:
-        """Read every complete record of an unfinished file; stop quietly at the torn end."""
+        """Read every record of a file without a usable summary, front to back. A chunk is kept only if its
+        CRC holds; garbage is skipped by searching for the next chunk that parses and checks out."""
         self.recovered = True
+        self.schemas.clear()
+        self.channels.clear()
+        self.metadata.clear()
+        self._attachments.clear()
+        self._chunks = []
         self._f.seek(0)
-        records = StreamReader(self._f, emit_chunks=True, record_size_limit=1 << 30).records
-        try:
-            for r in records:
-                if isinstance(r, Chunk):
-                    self._chunks.append(_ChunkRef(r.message_start_time, r.message_end_time, r, 0))
-                elif isinstance(r, Schema):
-                    self.schemas[r.id] = r
-                elif isinstance(r, Channel):
-                    self.channels[r.id] = r
-                elif isinstance(r, Metadata):
-                    self.metadata[r.name] = dict(r.metadata)
-                elif isinstance(r, Attachment):
-                    self._attachments[r.name] = r
-        except (McapError, struct.error, ValueError, EOFError, MemoryError):
-            pass  # the torn last record
+        buf = self._f.read()
+        n = len(buf)
+        pos = len(MAGIC)
+        skipped_from: int | None = None
+        while pos + 9 <= n:
+            op, length = _RECORD.unpack_from(buf, pos)
+            end = pos + 9 + length
+            record = None
+            if op in _KNOWN_OPS and end <= n:
+                try:
+                    record = self._parse_record(op, buf[pos + 9:end])
+                except _BadChunk as e:
+                    ref = e.args[0]
+                    if ref is not None:  # a chunk whose header reads but whose content is corrupt
+                        self.damaged.append(Damage(ref.message_start_time, ref.message_end_time, "corrupt chunk"))
+                        pos = end
+                        continue
+                except _READ_ERRORS:
+                    pass
+                else:
+                    if skipped_from is not None:
+                        self._note_skipped()
+                        skipped_from = None
+                    pos = end
+                    if op == _OP_FOOTER:
+                        break
+                    continue
+            nxt = self._next_chunk(buf, pos + 1)
+            if nxt is None:
+                if op in _KNOWN_OPS and end > n and skipped_from is None:
+                    self.torn = True  # the recorder's last, incomplete write
+                else:
+                    self._note_skipped()
+                break
+            skipped_from = pos if skipped_from is None else skipped_from  # garbage: resync on the next chunk
+            pos = nxt
+        self._finish_counts()
+
+    def _next_chunk(self, buf: bytes, start: int) -> int | None:
+        """Offset of the next chunk record at or after start that parses and passes its CRC."""
+        i = buf.find(b"\x06", start)
+        n = len(buf)
+        while i != -1 and i + 9 <= n:
+            length = int.from_bytes(buf[i + 1:i + 9], "little")
+            if i + 9 + length <= n and length >= 40:
+                try:
+                    chunk = Chunk.read(ReadDataStream(io.BytesIO(buf[i + 9:i + 9 + length])))
+                    if chunk.compression in _COMPRESSIONS:
+                        _decompressed(chunk)
+                        return i
+                except (_BadChunk, *_READ_ERRORS):
+                    pass
+            i = buf.find(b"\x06", i + 1)
+        return None
+
+    def _parse_record(self, op: int, body: bytes):
+        stream = ReadDataStream(io.BytesIO(body))
+        if op == _OP_CHUNK:
+            chunk = Chunk.read(stream)
+            if chunk.compression not in _COMPRESSIONS:
+                raise ValueError("unknown compression")
+            try:
+                data = _decompressed(chunk)
+            except _BadChunk:
+                raise _BadChunk(chunk) from None
+            self._chunks.append(_ChunkRef(chunk.message_start_time, chunk.message_end_time, None, 0, data))
+        elif op == _OP_SCHEMA:
+            r = Schema.read(stream)
+            self.schemas[r.id] = r
+        elif op == _OP_CHANNEL:
+            r = Channel.read(stream)
+            self.channels[r.id] = r
+        elif op == _OP_METADATA:
+            r = Metadata.read(stream)
+            self.metadata[r.name] = dict(r.metadata)
+        elif op == _OP_ATTACHMENT:
+            r = Attachment.read(stream)
+            self._attachments[r.name] = r
+        return op
+
+    def _note_skipped(self) -> None:
+        """Bytes skipped between the last readable chunk and the next: their time span is the gap."""
+        self.damaged.append(Damage(-1, -1, "unreadable bytes"))
+
+    def _finish_counts(self) -> None:
         counts: dict[int, int] = {}
         first, last = None, None
         for cid, t, _ in self._scan(self._chunks, None, None, None):
@@ -126,21 +255,80 @@ class LogReader:
         self.counts = counts
         self.start_ns, self.end_ns = first or 0, last or 0
 
+    def verify(self) -> list[Damage]:
+        """Check every chunk's CRC (a summary file's are otherwise read only on demand); the damage found.
+        With damage, the message counts are recounted from the readable chunks (a summary's statistics
+        count messages that can no longer be read)."""
+        before = len(self._bad)
+        counts: dict[int, int] = {}
+        for cid, _t, _ in self._scan(self._chunks, None, None, None):
+            counts[cid] = counts.get(cid, 0) + 1
+        if len(self._bad) != before or self.damaged:
+            self.counts = counts
+        return self.damaged
+
+    @property
+    def missing_s(self) -> float:
+        """Seconds of the log inside corrupt chunks or skipped bytes: the union of the corrupt chunks' time
+        ranges and, when bytes were skipped, of the gaps between the readable chunks around them."""
+        spans = [(d.start_ns, d.end_ns) for d in self.damaged if 0 <= d.start_ns <= d.end_ns]
+        if any(d.start_ns < 0 for d in self.damaged):
+            good = sorted((c.start, c.end) for i, c in enumerate(self._chunks) if i not in self._bad)
+            spans += [(a1, b0) for (_a0, a1), (b0, _b1) in zip(good, good[1:]) if b0 - a1 > 0.5e9]
+        total, cur = 0, None
+        for a, b in sorted(spans):  # chunks of different channels overlap in time
+            if cur is None or a > cur[1]:
+                if cur is not None:
+                    total += cur[1] - cur[0]
+                cur = [a, b]
+            else:
+                cur[1] = max(cur[1], b)
+        if cur is not None:
+            total += cur[1] - cur[0]
+        return total / 1e9
+
+    @property
+    def damage_summary(self) -> str:
+        """'N chunks corrupt, X s missing' (empty when the log is intact)."""
+        if not self.damaged:
+            return ""
+        chunks = sum(d.what == "corrupt chunk" for d in self.damaged)
+        skipped = sum(d.what != "corrupt chunk" for d in self.damaged)
+        parts = [f"{chunks} chunk{'s' if chunks != 1 else ''} corrupt"] if chunks else []
+        if skipped:
+            parts.append(f"{skipped} unreadable stretch{'es' if skipped != 1 else ''} skipped")
+        return ", ".join(parts) + f", {self.missing_s:.1f} s missing"
+
     # ---- messages ---------------------------------------------------------------------
     def _chunk_data(self, ref: _ChunkRef) -> bytes:
-        chunk = ref.chunk
-        if chunk is None:
-            self._f.seek(ref.offset + 9)
-            chunk = Chunk.read(ReadDataStream(self._f))
-        stream, n = get_chunk_data_stream(chunk)
-        return stream.read(n)
+        if ref.data is not None:
+            return ref.data
+        try:
+            self._f.seek(ref.offset)
+            op, length = _RECORD.unpack(self._f.read(9))
+            if op != _OP_CHUNK:
+                raise _BadChunk(None)
+            chunk = Chunk.read(ReadDataStream(io.BytesIO(self._f.read(length))))
+        except _READ_ERRORS:
+            raise _BadChunk(None) from None
+        return _decompressed(chunk)
 
     def _scan(self, chunks: Iterable[_ChunkRef], wanted: set[int] | None, start: int | None,
               end: int | None) -> Iterator[tuple[int, int, bytes]]:
         """(channel id, log_time, data) of the messages in these chunks, in file order. Channel and schema
         records met inside chunks are registered (an unfinished file has them nowhere else)."""
+        index = {id(c): i for i, c in enumerate(self._chunks)}
         for ref in chunks:
-            data = self._chunk_data(ref)
+            k = index.get(id(ref), -1)
+            if k in self._bad:
+                continue
+            try:
+                data = self._chunk_data(ref)
+                _check_records(data)
+            except _BadChunk:
+                self._bad.add(k)
+                self.damaged.append(Damage(ref.start, ref.end, "corrupt chunk"))
+                continue
             view = memoryview(data)
             i, n = 0, len(data)
             while i + 9 <= n:
