@@ -425,7 +425,9 @@ def fly_mission(st: Station, plan: mf.Mission, args) -> dict:
     flight returns the report of what was flown, with "interrupted_at_s" and what the vehicle is doing."""
     v = st.wait_vehicle(args.timeout, args.sysid)
     st.listen(0.5)
-    if v.armed and v.landed_state not in (0, 1) and not getattr(args, "force", False):
+    pos = v.last("GLOBAL_POSITION_INT")
+    airborne = v.landed_state in (2, 3, 4) or (v.landed_state == 0 and pos is not None and pos.relative_alt > 500)
+    if v.armed and airborne and not getattr(args, "force", False):
         raise UsageError(f"vehicle {v.sysid} is armed and airborne in {v.mode}; land it first "
                          f"(`ground land`) or give --force to take it over")
     cells = st.param_get("BAT1_N_CELLS", v.sysid)[0]

@@ -23,7 +23,7 @@ from ground.missionfile import MissionFileError, load
 from ground.verdicts import all_passed
 
 from sim import Environment, VehicleError, load_vehicle
-from sim.layout import S_ENERGY
+from sim.layout import S_ENERGY, S_POS
 
 from . import mission as mi
 from .clock import Pacer
@@ -174,8 +174,9 @@ class Progress:
         done = min(flight.ap.nav.current + (1 if flight.ap.nav.mission_finished else 0), self.total)
         n = 24
         fill = int(n * done / max(self.total, 1))
+        alt = -float(flight.x[S_POS + 2])
         sys.stderr.write(f"\r[{'#' * fill}{'-' * (n - fill)}] item {done}/{self.total}  t = {flight.t:7.1f} s  "
-                         f"{flight.ap.mode.label:<8s}")
+                         f"alt {alt:6.2f} m  {flight.ap.mode.label:<8s}")
         sys.stderr.flush()
 
     def close(self) -> None:
