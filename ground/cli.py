@@ -383,12 +383,14 @@ def cmd_fly(args) -> int:
     if args.log:
         _output(args.log, "--log", args.force, inputs=[args.file])
     st = _station(args)  # before the log file exists: a bad URL leaves nothing behind
-    recorder = _recorder(args.log, args.url, args.file)
-    if recorder:
-        st.on_frame = recorder.frame
+    recorder = None
+    report = None
+    new_log = bool(args.log) and not Path(args.log).exists()
     try:
         with st:
+            recorder = _recorder(args.log, args.url, args.file)
             if recorder:
+                st.on_frame = recorder.frame
                 st.wait_vehicle(args.timeout, args.sysid)
                 recorder.recorder.write_parameters(st.param_list(args.sysid))  # the log's parameter snapshot
             report = fly_mission(st, plan, args)
@@ -399,6 +401,8 @@ def cmd_fly(args) -> int:
     finally:
         if recorder:
             recorder.close(keep_empty=False)
+        elif new_log:  # interrupted while the recorder was opening its file: nothing recorded
+            Path(args.log).unlink(missing_ok=True)
     if report is not None:
         print(json.dumps(report) if args.json else format_report(report))
         if args.log:
@@ -443,6 +447,7 @@ def fly_mission(st: Station, plan: mf.Mission, args) -> dict:
         st.mission_upload(plan.items, 0, v.sysid)
         st.set_mode("Mission", v.sysid)
         st.arm(False, v.sysid)
+        follower.begin()
         st.mission_start(v.sysid)
         total = len(plan.items)
         deadline = time.monotonic() + args.max_time
@@ -684,7 +689,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
+    try:
+        parser = build_parser()
+    except KeyboardInterrupt:
+        print("ground: interrupted while starting; nothing was done", file=sys.stderr)
+        return EXIT_INTERRUPTED
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
         parser.print_help()

@@ -41,6 +41,14 @@ class Follower:
         self.count: int | None = None
         self.crashed = False
         self.crash_reason = ""
+        self.battery: list[tuple[float, float]] = []  # (vehicle time s, battery power W) per BATTERY_STATUS
+
+    def begin(self) -> None:
+        """The mission starts now: forget the mission progress a previous flight left behind (a vehicle
+        reports its last MISSION_CURRENT, possibly "complete", until the new mission starts)."""
+        self.events = [e for e in self.events if e.kind not in ("mission_current", "item_reached", "mission_done")]
+        self.seq = -1
+        self.done = False
 
     def __call__(self, src: VehicleState, msg) -> None:
         if src is not self.v:
@@ -57,6 +65,7 @@ class Follower:
             volts = msg.voltages[0] / 1000.0 if msg.voltages[0] != 65535 else math.nan
             amps = msg.current_battery / 100.0 if msg.current_battery >= 0 else 0.0
             self.power = volts * amps if math.isfinite(volts) else 0.0
+            self.battery.append((self.t, self.power))
             if msg.energy_consumed >= 0:
                 self.energy = self.energy0 - msg.energy_consumed * 100.0  # hJ -> J
         elif name == "EXTENDED_SYS_STATE":
@@ -99,7 +108,11 @@ class Follower:
             w = (trace["t"] >= landings[-1] - 1.0) & (trace["t"] <= landings[-1])
             if w.any():
                 touchdown = float(np.max(trace["vz"][w]))
-        return FlightRecord(vehicle=vehicle_name, home=home, trace=trace, events=self.events,
+        used = None
+        if len(self.battery) >= 2:  # this flight's energy: the battery power integrated on the vehicle's clock
+            bt, bp = np.array(self.battery).T
+            used = float(np.trapezoid(bp, bt))
+        return FlightRecord(vehicle=vehicle_name, home=home, trace=trace, events=self.events, energy_used_j=used,
                             sim_time_s=float(trace["t"][-1] - trace["t"][0]) if len(trace["t"]) else 0.0,
                             touchdown_speed=touchdown, crashed=self.crashed, crash_reason=self.crash_reason,
                             armed_at_end=armed, has_battery=self.energy0 > 0,

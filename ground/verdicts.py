@@ -65,6 +65,7 @@ class FlightRecord:
     armed_at_end: bool = False
     has_battery: bool = True
     energy_left_j: float = 0.0
+    energy_used_j: float | None = None  # this flight's, when measured apart from the energy left (ground side)
 
 
 MOVING_M_S = 0.01  # a leg lasts while the vehicle moves at >= 1 cm/s
@@ -446,7 +447,8 @@ def evaluate(rec: FlightRecord, mission_path: str, items, wall_time_s: float,
         "sim_time_s": round(rec.sim_time_s, 6),
         "wall_time_s": wall_time_s,
         "realtime_factor": rec.sim_time_s / wall_time_s if wall_time_s > 0 else math.inf,
-        "energy_used_j": float(e0 - rec.energy_left_j) if rec.has_battery else 0.0,
+        "energy_used_j": (float(rec.energy_used_j) if rec.energy_used_j is not None
+                          else float(e0 - rec.energy_left_j)) if rec.has_battery else 0.0,
         "energy_left_j": float(rec.energy_left_j) if rec.has_battery else 0.0,
         "crashed": bool(rec.crashed),
         "verdicts": [{"name": v.name, "value": float(v.value), "limit": float(v.limit), "unit": v.unit,

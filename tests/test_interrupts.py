@@ -92,8 +92,8 @@ def _interrupted_t(line: str) -> float:
     return float(m.group(1))
 
 
-VFC = [sys.executable, "-m", "vfc.cli"]
-GROUND = [sys.executable, "-m", "ground.cli"]
+VFC = [sys.executable, "-m", "cliutil.entry", "vfc"]
+GROUND = [sys.executable, "-m", "cliutil.entry", "ground"]
 
 # l-flight.plan: two legs, then a 110 s landing at 0.9 cm/s (item 6); paced at 20x it lasts about 7 s
 FLY_POINTS = {"early": lambda s: s["item"] >= 0 and s["wall"] > 1.0,
@@ -160,7 +160,7 @@ def test_ground_fly_interrupted_says_what_the_vehicle_does(tmp_path, point, inst
         assert run.sent and run.rc == 130
         assert len(run.lines) == 1 and "Traceback" not in run.err, run.err
         line = run.lines[0]
-        assert line.startswith("ground fly: interrupted")
+        assert re.match(r"ground( fly)?: interrupted", line), line
         if point == "mid-flight":
             assert f"vehicle {1 + instance} is still armed in Mission" in line
             assert "`ground rtl` brings it home" in line
@@ -180,10 +180,11 @@ def test_two_flights_on_one_vfc_run_report_the_same_energy(tmp_path):
     with VehicleProcess(156, speed=10.0) as vehicle:
         used = []
         for n in range(2):
-            out = subprocess.run([*GROUND, "fly", str(MISSIONS / "payload-setpoint.plan"), "--url", vehicle.url,
+            out = subprocess.run([*GROUND, "fly", str(MISSIONS / "circle.plan"), "--url", vehicle.url,
                                   "--json"], capture_output=True, text=True, timeout=180)
             assert out.returncode == 0, out.stderr
             report = json.loads(out.stdout.strip().splitlines()[-1])
             used.append(report["energy_used_j"])
         assert used[0] > 1000.0
+        print(f"energy used per flight: {used[0]:.1f} J, {used[1]:.1f} J")
         assert abs(used[1] - used[0]) <= 0.01 * used[0], used

@@ -64,15 +64,17 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    if not getattr(args, "func", None):
-        parser.print_help()
-        return 2
+    args = None
     try:
+        parser = build_parser()  # imports numpy, numba, pymavlink: Ctrl-C may land here
+        args = parser.parse_args(argv)
+        if not getattr(args, "func", None):
+            parser.print_help()
+            return 2
         return args.func(args)
     except KeyboardInterrupt:
-        print(f"vfc {args.command}: interrupted", file=sys.stderr)
+        name = f" {args.command}" if args is not None and getattr(args, "command", None) else ""
+        print(f"vfc{name}: interrupted before anything was written", file=sys.stderr)
         return 130
 
 

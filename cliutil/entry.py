@@ -1,0 +1,32 @@
+"""The installed `vfc` and `ground` commands: Ctrl-C while the heavy modules (numpy, numba, pymavlink) are
+still importing is one line and exit 130 too, not a traceback."""
+
+from __future__ import annotations
+
+import sys
+
+from . import EXIT_INTERRUPTED
+
+
+def _run(prog: str, module: str) -> int:
+    try:
+        main = __import__(module, fromlist=["main"]).main
+    except KeyboardInterrupt:
+        print(f"{prog}: interrupted while starting; nothing was done", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    return main()
+
+
+def vfc() -> int:
+    return _run("vfc", "vfc.cli")
+
+
+def ground() -> int:
+    return _run("ground", "ground.cli")
+
+
+if __name__ == "__main__":
+    prog = sys.argv.pop(1) if len(sys.argv) > 1 else ""
+    if prog not in ("vfc", "ground"):
+        sys.exit("usage: python -m cliutil.entry vfc|ground ARGS...")
+    sys.exit(vfc() if prog == "vfc" else ground())
