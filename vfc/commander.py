@@ -178,6 +178,10 @@ class Commander:
         elif mode is Mode.OFFBOARD:
             pass  # the next set-point drives the navigator
 
+    def _ceiling_m(self) -> float:
+        """The highest altitude above home a command may ask for: the geofence's, else the mission limit."""
+        return self.params.get("GF_MAX_VER_DIST") or mi.MAX_ALTITUDE_M
+
     # ---- direct commands (MAVLink commands map onto these) ---------------------------
     def takeoff(self, altitude: float | None = None) -> Reply:
         est = self.est
@@ -186,6 +190,9 @@ class Commander:
         alt = self.params.get("MIS_TAKEOFF_ALT") if altitude is None or math.isnan(altitude) else altitude
         if alt <= 0:
             return Reply(False, f"Takeoff denied: altitude {alt:g} m must be positive")
+        ceiling = self._ceiling_m()
+        if not alt <= ceiling:
+            return Reply(False, f"Takeoff denied: altitude {alt:g} m is above the {ceiling:g} m limit")
         if not self.armed:
             reply = self.arm()
             if not reply.ok:
@@ -198,6 +205,14 @@ class Commander:
         est = self.est
         if est is None or not self.armed or self.landed:
             return Reply(False, "Reposition denied: not flying")
+        alt = -target[2]
+        ceiling = self._ceiling_m()
+        if not (math.isfinite(alt) and 0.0 <= alt <= ceiling):
+            return Reply(False, f"Reposition denied: altitude {alt:g} m is outside 0-{ceiling:g} m")
+        reach = self.params.get("GF_MAX_HOR_DIST") or math.inf
+        dist = math.hypot(target[0], target[1])
+        if not dist <= reach:
+            return Reply(False, f"Reposition denied: {dist:.0f} m from home, beyond GF_MAX_HOR_DIST {reach:g} m")
         self.mode = Mode.HOLD
         self.nav.goto(est, target, heading)
         return Reply(True)
