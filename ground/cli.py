@@ -622,9 +622,14 @@ def build_parser() -> argparse.ArgumentParser:
             s.add_argument("--requirements", metavar="NAME", help="show this requirement set instead of the plan's")
         s.set_defaults(func=cmd_mission, cmd="mission", action=action)
 
-    for name, text in (("arm", "arm the motors"), ("disarm", "disarm the motors"), ("land", "land here"),
-                       ("rtl", "return to launch and land"), ("hold", "hold position (Hold mode)")):
-        s = add(name, text)
+    for name, text, about in (
+            ("arm", "arm the motors", "Arm the motors (MAV_CMD_COMPONENT_ARM_DISARM); the vehicle's pre-arm checks "
+                                      "name what fails."),
+            ("disarm", "disarm the motors", "Disarm the motors; refused in flight unless --force."),
+            ("land", "land here", "Land where the vehicle is (MAV_CMD_NAV_LAND) and disarm after touchdown."),
+            ("rtl", "return to launch and land", "Return to the launch point and land (MAV_CMD_NAV_RETURN_TO_LAUNCH)."),
+            ("hold", "hold position (Hold mode)", "Stop and hold the current position (PX4's Hold mode).")):
+        s = add(name, text, about)
         if name in ("arm", "disarm"):
             s.add_argument("--force", action="store_true", help="skip the pre-arm checks / disarm in flight")
         s.set_defaults(func=cmd_action, command=name)

@@ -41,6 +41,41 @@ def _cmd_sim_check(args: argparse.Namespace) -> int:
     return 1 if failed else 0
 
 
+def _cmd_params(args: argparse.Namespace) -> int:
+    """List the autopilot's parameters offline (PX4 names): type, default, range, unit and meaning."""
+    from .params import ParamRegistry
+
+    defs = ParamRegistry().defs()
+    wanted = [p.upper() for p in args.prefix or []]
+    rows = [d for d in defs if not wanted or any(d.name.startswith(w) for w in wanted)]
+    if not rows:
+        print(f"vfc params: no parameter starts with {', '.join(wanted)}", file=sys.stderr)
+        return 2
+    if args.json:
+        print(json.dumps([{"name": d.name, "type": d.type, "default": d.default, "min": d.min, "max": d.max,
+                           "unit": d.unit, "description": d.description} for d in rows]))
+        return 0
+    for d in rows:
+        if args.names:
+            print(d.name)
+        else:
+            print(f"{d.name:16s} {d.type:6s} default {d.default:<10g} [{d.min:g} .. {d.max:g}] "
+                  f"{d.unit:8s} {d.description}")
+    return 0
+
+
+def _cmd_vehicles(args: argparse.Namespace) -> int:
+    """List the shipped vehicles (names for --vehicle), with mass, arm length and battery."""
+    from sim import load_vehicle
+    from sim.vehicle import shipped_vehicles
+
+    for name in shipped_vehicles():
+        v = load_vehicle(name)
+        load = f", load {v.load.mass:g} kg on {v.load.cable_length:g} m" if v.load else ""
+        print(f"{name:10s} {v.mass:g} kg{load}  {v.description}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from cliutil import Parser
 
@@ -54,6 +89,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--case", action="append", help="run only this case (repeatable)")
     p.add_argument("--json", action="store_true", help="print the verdicts as one JSON object")
     p.set_defaults(func=_cmd_sim_check)
+    p = sub.add_parser("params", help="list the autopilot's parameters offline (names for --param)",
+                       description=_cmd_params.__doc__)
+    p.add_argument("prefix", nargs="*", help="only names starting with these (e.g. MPC_ BAT)")
+    p.add_argument("--list", dest="names", action="store_true", help="names only, one per line")
+    p.add_argument("--json", action="store_true", help="one JSON array")
+    p.set_defaults(func=_cmd_params)
+    p = sub.add_parser("vehicles", help="list the shipped vehicles (names for --vehicle)",
+                       description=_cmd_vehicles.__doc__)
+    p.set_defaults(func=_cmd_vehicles)
     from . import demo, fly, openloop, run
 
     fly.register(sub)

@@ -301,7 +301,8 @@ def register(sub) -> None:
                     "when the run cannot start (bad file, refused mission, bad option or output path), 130 "
                     "when interrupted (the report, trace and log hold what was flown).")
     p.add_argument("mission", type=Path, help="mission file (.plan or QGC WPL 110)")
-    p.add_argument("--vehicle", default="f450", help="shipped vehicle name or TOML file (default f450)")
+    p.add_argument("--vehicle", default="f450",
+                   help="shipped vehicle name or TOML file (default f450; `vfc vehicles` lists them)")
     p.add_argument("--load-mass", type=float, metavar="KG", help="hang a slung load of this mass")
     p.add_argument("--load-angles", type=parse_floats(2), metavar="A,B",
                    help="start airborne with the load at seed 000's (alpha, beta), rad (see --degrees)")

@@ -1,0 +1,63 @@
+"""CLI shape: every subcommand has its own --help with a description, options go in any position, negative
+numbers are numbers, and vehicle and parameter names are listable offline."""
+
+import subprocess
+import sys
+
+import pytest
+
+from conftest import MISSIONS
+from ground.cli import build_parser as ground_parser
+from ground.cli import main as ground
+from vehicle_proc import free_udp_port
+from vfc.cli import build_parser as vfc_parser
+from vfc.cli import main as vfc
+
+
+def _subparsers(parser, path=()):
+    for action in parser._actions:
+        if action.__class__.__name__ == "_SubParsersAction":
+            for name, sub in action.choices.items():
+                yield (*path, name), sub
+                yield from _subparsers(sub, (*path, name))
+
+
+@pytest.mark.parametrize("build,prog", [(vfc_parser, "vfc"), (ground_parser, "ground")])
+def test_every_subcommand_has_a_description_and_its_own_help(build, prog, capsys):
+    subs = list(_subparsers(build()))
+    assert len(subs) >= (7 if prog == "vfc" else 25)
+    for path, sub in subs:
+        assert sub.description and len(sub.description) > 15, path
+        main = vfc if prog == "vfc" else ground
+        with pytest.raises(SystemExit) as exc:
+            main([*path, "--help"])
+        assert exc.value.code == 0
+        out = capsys.readouterr().out
+        assert out.startswith(f"usage: {prog} {' '.join(path)}"), (path, out[:80])
+
+
+def test_options_before_positionals_and_negative_numbers_reach_the_link(capsys):
+    url = f"udpin:127.0.0.1:{free_udp_port()}"
+    for argv in (["mission", "upload", "--url", url, "--timeout", "0.3", str(MISSIONS / "circle.plan")],
+                 ["param", "set", "--url", url, "--timeout", "0.3", "MPC_XY_P", "-inf"],
+                 ["param", "set", "MPC_XY_P", "-1e-3", "--url", url, "--timeout", "0.3"],
+                 ["goto", "--timeout", "0.3", "-33.5", "-70.6", "10", "--url", url]):
+        assert ground(argv) == 4, argv  # parsed and sent to the link: no vehicle answers
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "no answer within 0.3 s" in err[0]
+
+
+def test_parameter_and_vehicle_names_are_listable_offline(capsys):
+    from vfc.params import ParamRegistry
+
+    assert vfc(["params", "--list"]) == 0
+    names = capsys.readouterr().out.split()
+    assert names == [d.name for d in ParamRegistry().defs()] and len(names) >= 100 and "MPC_XY_P" in names
+    assert vfc(["params", "BAT_"]) == 0
+    rows = capsys.readouterr().out.strip().splitlines()
+    assert rows and all(r.startswith("BAT_") for r in rows) and "BAT_CRIT_THR" in rows[1] + rows[0] + "".join(rows)
+    assert vfc(["vehicles"]) == 0
+    out = capsys.readouterr().out
+    assert [line.split()[0] for line in out.strip().splitlines()] == ["enme408", "f450", "slung"]
+    out = subprocess.run([sys.executable, "-m", "vfc.cli", "fly", "--help"], capture_output=True, text=True).stdout
+    assert "`vfc vehicles` lists them" in " ".join(out.split())
