@@ -72,11 +72,25 @@ def _signing_key(args) -> bytes | None:
         raise UsageError(f"--signing-key {args.signing_key}: {getattr(exc, 'strerror', None) or exc}") from None
 
 
+_OPEN: list[Station] = []  # the stations this command opened, for the hint on a timeout
+
+
+def _signing_hint(args) -> str:
+    """A vehicle that signs ignores unsigned commands: say so when it went quiet on us."""
+    if getattr(args, "signing_key", None):
+        return ""
+    if any(v.signed for st in _OPEN for v in st.vehicles.values()):
+        return " (the vehicle signs its messages and ignores unsigned commands: give --signing-key FILE)"
+    return ""
+
+
 def _station(args, on_frame=None) -> Station:
     check_url(args.url)
     key = _signing_key(args)
     try:
-        return Station(args.url, sysid=args.gcs_sysid, on_frame=on_frame, signing_key=key)
+        st = Station(args.url, sysid=args.gcs_sysid, on_frame=on_frame, signing_key=key)
+        _OPEN.append(st)
+        return st
     except GroundError as exc:
         raise LinkError(str(exc)) from None
     except (OSError, OverflowError, ValueError, ImportError) as exc:
@@ -706,7 +720,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return args.func(args)
     except GroundError as exc:
-        print(f"ground {args.cmd}: {exc}", file=sys.stderr)
+        hint = _signing_hint(args) if isinstance(exc, LinkTimeout) else ""
+        print(f"ground {args.cmd}: {exc}{hint}", file=sys.stderr)
         return exc.exit_code
     except KeyboardInterrupt:
         print(f"ground {args.cmd}: interrupted", file=sys.stderr)

@@ -73,6 +73,7 @@ class VehicleState:
     counts: dict = field(default_factory=dict)  # message name -> count since connect
     window: deque = field(default_factory=lambda: deque(maxlen=5000))  # receive times, for msgs/s
     chunks: dict = field(default_factory=dict)  # STATUSTEXT id -> {chunk_seq: text}
+    signed: bool = False  # its frames carry a MAVLink 2 signature (it will ignore unsigned commands)
 
     @property
     def mode(self) -> str:
@@ -172,6 +173,9 @@ class Station:
             self.vehicles[src] = VehicleState(src, comp)
         v = self.vehicles[src]
         now = time.monotonic()
+        if not v.signed:
+            buf = msg.get_msgbuf()
+            v.signed = bool(buf) and buf[0] == 0xFD and bool(buf[2] & 0x01)
         v.messages[name] = msg
         v.counts[name] = v.counts.get(name, 0) + 1
         v.window.append(now)

@@ -61,3 +61,19 @@ def test_parameter_and_vehicle_names_are_listable_offline(capsys):
     assert [line.split()[0] for line in out.strip().splitlines()] == ["enme408", "f450", "slung"]
     out = subprocess.run([sys.executable, "-m", "vfc.cli", "fly", "--help"], capture_output=True, text=True).stdout
     assert "`vfc vehicles` lists them" in " ".join(out.split())
+
+
+def test_ground_talks_to_a_signing_vehicle_with_signing_key(tmp_path, capsys):
+    from vehicle_proc import VehicleProcess
+
+    key = tmp_path / "key.hex"
+    key.write_text("ab" * 32)
+    with VehicleProcess(157, speed=1.0, extra=["--signing-key", str(key)]) as vehicle:
+        url = ["--url", vehicle.url, "--timeout", "15"]
+        assert ground(["param", "get", "MPC_XY_P", *url, "--signing-key", str(key)]) == 0
+        assert capsys.readouterr().out.strip() == "MPC_XY_P 0.95"
+        # without the key the vehicle ignores the request; the timeout says why
+        assert ground(["param", "get", "MPC_XY_P", *url]) == 4
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "no PARAM_VALUE" in err[0] and "give --signing-key FILE" in err[0]
+        assert ground(["param", "set", "MIS_TAKEOFF_ALT", "3", *url, "--signing-key", str(key)]) == 0
