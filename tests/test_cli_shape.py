@@ -77,3 +77,18 @@ def test_ground_talks_to_a_signing_vehicle_with_signing_key(tmp_path, capsys):
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and "no PARAM_VALUE" in err[0] and "give --signing-key FILE" in err[0]
         assert ground(["param", "set", "MIS_TAKEOFF_ALT", "3", *url, "--signing-key", str(key)]) == 0
+
+
+def test_mission_check_warns_about_a_first_waypoint_thousands_of_km_away(tmp_path, capsys):
+    import json
+
+    doc = json.loads((MISSIONS / "l-flight.plan").read_text())
+    doc["mission"]["items"][2]["params"][4:6] = [89.9, 179.9]
+    (tmp_path / "far.plan").write_text(json.dumps(doc))
+    assert ground(["mission", "check", str(tmp_path / "far.plan")]) == 0
+    cap = capsys.readouterr()
+    warn = cap.err.strip().splitlines()
+    assert len(warn) == 1 and "item 2: warning: first waypoint" in warn[0] and "km from home" in warn[0]
+    km = float(warn[0].split("first waypoint ")[1].split(" km")[0])
+    assert 13_000 < km < 14_500  # 4,731 km north and 12,912 km east on the flat-earth projection
+    assert cap.out.strip().endswith("ok (the vfc vehicle's validation accepts it)")

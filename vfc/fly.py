@@ -128,6 +128,9 @@ def prepare(args: argparse.Namespace) -> tuple[Flight, object]:
             params.set(name, value)
     except ParamError as exc:
         raise FlyError(str(exc)) from None
+    if (args.wind or args.gust) and vehicle.linear_drag == 0:
+        print(f"vfc fly: warning: --wind and --gust act through drag, and {vehicle.name} has none "
+              f"(give --drag N_PER_M_S)", file=sys.stderr)
     env = Environment(wind=args.wind or (0.0, 0.0, 0.0), gust_std=args.gust, seed=args.seed)
     flight = Flight(vehicle, params, home, env)
     c = flight.ap.commander
