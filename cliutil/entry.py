@@ -1,8 +1,9 @@
 """The installed `vfc` and `ground` commands: Ctrl-C while the heavy modules (numpy, numba, pymavlink) are
-still importing is one line and exit 130 too, not a traceback."""
+still importing is one line and exit 130 too, not a traceback; a closed pipe (`| head`) ends quietly."""
 
 from __future__ import annotations
 
+import os
 import sys
 
 from . import EXIT_INTERRUPTED
@@ -14,7 +15,12 @@ def _run(prog: str, module: str) -> int:
     except KeyboardInterrupt:
         print(f"{prog}: interrupted while starting; nothing was done", file=sys.stderr)
         return EXIT_INTERRUPTED
-    return main()
+    try:
+        return main()
+    except BrokenPipeError:  # `vfc fly ... | head`: the reader left; not an error of ours
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())  # so the interpreter's final flush does not fail again
+        return 0
 
 
 def vfc() -> int:

@@ -31,6 +31,8 @@ class Verdict:
     passed: bool
     detail: str = ""
     why_not_applicable: str = ""  # set: this flight cannot be judged on it (reported, never a failure)
+    bound: str = "<="  # how value meets limit: "<=", ">=", ">", "==" (yes/no), "+-" (within tolerance)
+    tolerance: float = 0.0  # for "+-"
 
     @staticmethod
     def not_applicable(name: str, why: str) -> "Verdict":
@@ -39,6 +41,23 @@ class Verdict:
     @staticmethod
     def at_most(name: str, value: float, limit: float, unit: str = "", detail: str = "") -> "Verdict":
         return Verdict(name, float(value), limit, unit, bool(value <= limit), detail)
+
+    @staticmethod
+    def at_least(name: str, value: float, limit: float, unit: str = "", detail: str = "", strict: bool = False,
+                 slack: float = 0.0) -> "Verdict":
+        ok = value > limit if strict else value >= limit - slack
+        return Verdict(name, float(value), limit, unit, bool(ok), detail, bound=">" if strict else ">=")
+
+    @staticmethod
+    def within(name: str, value: float, target: float, tolerance: float, unit: str = "",
+               detail: str = "") -> "Verdict":
+        return Verdict(name, float(value), target, unit, bool(abs(value - target) <= tolerance), detail,
+                       bound="+-", tolerance=tolerance)
+
+    @staticmethod
+    def yes(name: str, ok: bool, detail: str = "") -> "Verdict":
+        """A yes/no requirement: value 1 (yes) or 0 (no), required yes."""
+        return Verdict(name, 1.0 if ok else 0.0, 1.0, "bool", bool(ok), detail, bound="==")
 
 
 @dataclass
@@ -104,15 +123,14 @@ class NotApplicable(Exception):
 
 
 def generic(rec: FlightRecord, tr: dict, items, events) -> list[Verdict]:
-    out = [Verdict("no crash", 0.0 if rec.crashed else 1.0, 1.0, "bool", not rec.crashed, rec.crash_reason)]
+    out = [Verdict.yes("no crash", not rec.crashed, rec.crash_reason)]
     done = _first(events, "mission_done") is not None
-    out.append(Verdict("mission completed", 1.0 if done else 0.0, 1.0, "bool", done))
+    out.append(Verdict.yes("mission completed", done))
     if items and items[-1].command == NAV_LAND:
         ok = (not rec.armed_at_end) and bool(tr["landed"][-1]) if len(tr["t"]) else False
-        out.append(Verdict("landed and disarmed itself", 1.0 if ok else 0.0, 1.0, "bool", ok))
+        out.append(Verdict.yes("landed and disarmed itself", ok))
     if rec.has_battery:
-        left = rec.energy_left_j
-        out.append(Verdict("energy left", left, 0.0, "J", left > 0.0))
+        out.append(Verdict.at_least("energy left", rec.energy_left_j, 0.0, "J", strict=True))
     return out
 
 
@@ -134,12 +152,12 @@ def hover(rec: FlightRecord, tr: dict, items, events, lim: dict) -> list[Verdict
     t0 = _first(events, "item_reached", seq)
     t1 = _first(events, "mission_current", seq + 1, after=t0 or 0.0)
     if t0 is None or t1 is None:
-        return [Verdict("hover window found", 0.0, 1.0, "bool", False)]
+        return [Verdict.yes("hover window found", False)]
     t = tr["t"]
     settle = lim["settle_s"]
     w = _window(t, t0 + settle, t1)
     if not w.any():
-        return [Verdict("hover window found", 0.0, 1.0, "bool", False, f"shorter than the {settle:g} s settling")]
+        return [Verdict.yes("hover window found", False, f"shorter than the {settle:g} s settling")]
     target = _target(items[seq], rec.home)
     alt_err = float(np.max(np.abs(-tr["z"][w] - (-target.down))))
     drift = float(np.max(np.hypot(tr["x"][w] - target.north, tr["y"][w] - target.east)))
@@ -148,7 +166,7 @@ def hover(rec: FlightRecord, tr: dict, items, events, lim: dict) -> list[Verdict
         Verdict.at_most("hover: altitude error after the climb settles", alt_err, lim["alt_err_m"], "m",
                         f"from {settle:g} s after reaching the hover point"),
         Verdict.at_most("hover: horizontal drift", drift, lim["drift_m"], "m"),
-        Verdict("hover: duration", t1 - t0, duration, "s", t1 - t0 >= duration - 1e-6, "at least"),
+        Verdict.at_least("hover: duration", t1 - t0, duration, "s", slack=1e-6),
     ]
     out += energy_checks(rec, tr, lim)
     return out
@@ -165,8 +183,7 @@ def energy_checks(rec: FlightRecord, tr: dict, lim: dict | None = None) -> list[
     used = float(e[0] - e[-1])
     rel = abs(float(e[-1]) - integrated) / max(used, 1e-9)
     return [
-        Verdict(f"energy left above {fmt_energy(floor)}", float(e[-1]), floor, "J", float(e[-1]) > floor,
-                "at least"),
+        Verdict.at_least(f"energy left above {fmt_energy(floor)}", float(e[-1]), floor, "J", strict=True),
         Verdict.at_most("energy left vs the integrated power model (relative to used)", rel,
                         lim.get("energy_model_rel", 2e-3), "",
                         f"{fmt_energy(float(e[-1]))} left, {fmt_energy(integrated)} by integrating P dt at 50 Hz"),
@@ -180,7 +197,7 @@ def circle(rec: FlightRecord, tr: dict, items, events, lim: dict) -> list[Verdic
     t0 = _first(events, "item_reached", seq)
     t1 = _first(events, "mission_current", seq + 1, after=t0 or 0.0)
     if t0 is None or t1 is None:
-        return [Verdict("circle window found", 0.0, 1.0, "bool", False)]
+        return [Verdict.yes("circle window found", False)]
     t = tr["t"]
     c = _target(it, rec.home)
     radius = abs(it.param3 if it.command == NAV_LOITER_TURNS else it.param1)
@@ -206,8 +223,7 @@ def circle(rec: FlightRecord, tr: dict, items, events, lim: dict) -> list[Verdic
         speed_err = float(np.max(np.abs(speed - speed_sp))) if speed.size else math.inf
         out.append(Verdict.at_most(f"circle: ground speed error vs {speed_sp:g} m/s after the first 5 s",
                                    speed_err, lim["speed_err_m_s"], "m/s"))
-    out.append(Verdict("circle: duration", t1 - t0, lim["duration_s"], "s", t1 - t0 >= lim["duration_s"],
-                       "at least"))
+    out.append(Verdict.at_least("circle: duration", t1 - t0, lim["duration_s"], "s"))
     return out + energy_checks(rec, tr, lim)[:1]
 
 
@@ -248,7 +264,7 @@ def l_flight(rec: FlightRecord, tr: dict, items, events, lim: dict) -> list[Verd
         t_cur = _first(events, "mission_current", seq)
         t_hit = _first(events, "item_reached", seq)
         if t_cur is None or t_hit is None:
-            out.append(Verdict(f"leg {n}: flown", 0.0, 1.0, "bool", False))
+            out.append(Verdict.yes(f"leg {n}: flown", False))
             continue
         t_end = t_hit + max(items[seq].param1, 0.0)
         i0 = int(np.searchsorted(t, t_cur))
@@ -260,15 +276,13 @@ def l_flight(rec: FlightRecord, tr: dict, items, events, lim: dict) -> list[Verd
             a, b = run
             path = float(np.sum(np.hypot(np.diff(x[a:b + 1]), np.diff(y[a:b + 1]))))
             avg = path / (t[b] - t[a])
-        out.append(Verdict(f"leg {n}: length between stops", length, leg, "m", abs(length - leg) <= leg_tol,
-                           f"+- {leg_tol:g}"))
-        out.append(Verdict(f"leg {n}: average speed while moving", avg, v_avg, "m/s",
-                           abs(avg - v_avg) <= v_tol, f"+- {v_tol:g}"))
+        out.append(Verdict.within(f"leg {n}: length between stops", length, leg, leg_tol, "m"))
+        out.append(Verdict.within(f"leg {n}: average speed while moving", avg, v_avg, v_tol, "m/s"))
         stops.append(i1)
     if len(stops) == 2:
         turn = math.degrees(_wrap(tr["yaw"][stops[1]] - tr["yaw"][stops[0]]))
-        out.append(Verdict("yaw change between the legs (left is negative)", turn, lim["yaw_deg"], "deg",
-                           abs(turn - lim["yaw_deg"]) <= lim["yaw_tol_deg"], f"+- {lim['yaw_tol_deg']:g}"))
+        out.append(Verdict.within("yaw change between the legs (left is negative)", turn, lim["yaw_deg"],
+                                  lim["yaw_tol_deg"], "deg"))
     land_seq = len(items) - 1
     t_land = _first(events, "mission_current", land_seq)
     t_down = _first(events, "landed", after=t_land or 0.0)
@@ -282,9 +296,9 @@ def l_flight(rec: FlightRecord, tr: dict, items, events, lim: dict) -> list[Verd
             miss = math.hypot(x[i_down] - x[stops[-1]], y[i_down] - y[stops[-1]])
             out.append(Verdict.at_most("landing point vs the last stop", miss, lim["landing_miss_m"], "m"))
     else:
-        out.append(Verdict("final descent flown", 0.0, 1.0, "bool", False))
+        out.append(Verdict.yes("final descent flown", False))
     disarmed = any(e.kind == "status" and e.text == "Disarmed after landing" for e in events)
-    out.append(Verdict("disarmed itself after landing", 1.0 if disarmed else 0.0, 1.0, "bool", disarmed))
+    out.append(Verdict.yes("disarmed itself after landing", disarmed))
     return out + energy_checks(rec, tr, lim)[:1]
 
 
@@ -325,7 +339,7 @@ def payload_setpoint(rec: FlightRecord, tr: dict, items, events, lim: dict) -> l
     big = np.where(sw[: i + 1] > lim["swing_deg"])[0]
     settle = float(t[big[-1]]) if big.size else 0.0
     return out + [
-        Verdict(names[0], 1.0 if below else 0.0, 1.0, "bool", below),
+        Verdict.yes(names[0], below),
         Verdict.at_most(names[1], settle, lim["settle_s"], "s"),
     ]
 
@@ -452,7 +466,8 @@ def evaluate(rec: FlightRecord, mission_path: str, items, wall_time_s: float,
         "energy_left_j": float(rec.energy_left_j) if rec.has_battery else 0.0,
         "crashed": bool(rec.crashed),
         "verdicts": [{"name": v.name, "value": float(v.value), "limit": float(v.limit), "unit": v.unit,
-                      "pass": bool(v.passed),
+                      "pass": bool(v.passed), "bound": v.bound,
+                      **({"tolerance": v.tolerance} if v.bound == "+-" else {}),
                       **({"detail": v.detail} if v.detail else {})} for v in judged],
         "not_applicable": [{"name": v.name, "why": v.why_not_applicable} for v in verdicts
                            if v.why_not_applicable],
@@ -487,18 +502,15 @@ def fmt_value(value: float, unit: str) -> str:
 
 
 def fmt_limit(v: dict) -> str:
-    """The limit once: '<= 0.01 m', '>= 60 s', '5 +- 0.05 m', 'yes'."""
-    unit, limit, detail = v["unit"], v["limit"], v.get("detail", "")
+    """The limit once, with its bound: '<= 0.01 m', '>= 60 s', '> 50.00 kJ', '5 +- 0.05 m', 'yes'."""
+    unit, limit, bound = v["unit"], v["limit"], v.get("bound", "<=")
     if unit == "bool":
         return "yes" if limit else "no"
-    shown = fmt_energy(limit) if unit == "J" else f"{limit:g}{' ' + unit if unit else ''}"
-    if detail.startswith("+- "):
-        tol = detail[3:]
-        return f"{limit:g} +- {tol}{' ' + unit if unit else ''}"
-    if detail == "at least" or v["name"] == "energy left":
-        return f"> {shown}" if v["name"] == "energy left" or v["name"].startswith("energy left above") \
-            else f">= {shown}"
-    return f"<= {shown}"
+    suffix = f" {unit}" if unit else ""
+    if bound == "+-":
+        return f"{limit:g} +- {v.get('tolerance', 0.0):g}{suffix}"
+    shown = fmt_energy(limit) if unit == "J" else f"{limit:g}{suffix}"
+    return f"{bound} {shown}" if bound in ("<=", ">=", ">") else shown
 
 
 def format_report(report: dict) -> str:
@@ -513,8 +525,7 @@ def format_report(report: dict) -> str:
         lines.append(f"energy used {fmt_energy(report['energy_used_j'])}, left {fmt_energy(report['energy_left_j'])}")
     for v in report["verdicts"]:
         mark = "PASS" if v["pass"] else "FAIL"
-        detail = v.get("detail", "")
-        extra = f"  ({detail})" if detail and detail != "at least" and not detail.startswith("+- ") else ""
+        extra = f"  ({v['detail']})" if v.get("detail") else ""
         lines.append(f"  {mark}  {v['name']}: {fmt_value(v['value'], v['unit'])} (limit {fmt_limit(v)}){extra}")
     for v in report.get("not_applicable", []):
         lines.append(f"  n/a   {v['name']}: not applicable: {v['why']}")

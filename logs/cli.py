@@ -124,6 +124,8 @@ def _guard(func):
     def run(args: argparse.Namespace) -> int:
         try:
             return func(args)
+        except BrokenPipeError:
+            raise  # the reader of stdout left (`| head`): the entry point ends quietly
         except (LogError, OutputError, ValueError, OSError) as e:
             text = str(e) if not isinstance(e, OSError) or not e.filename else \
                 f"{e.filename}: {e.strerror or e}"

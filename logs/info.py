@@ -66,12 +66,10 @@ def _verdict_line(x: dict[str, Any]) -> str:
 
     try:
         value = fmt_value(float(x.get("value")), x.get("unit", ""))
-        limit = fmt_limit({"unit": x.get("unit", ""), "limit": float(x.get("limit")), "name": x.get("name", ""),
-                           "detail": x.get("detail", "")})
+        limit = fmt_limit({**x, "unit": x.get("unit", ""), "limit": float(x.get("limit"))})
     except (TypeError, ValueError):
         value, limit = x.get("value"), x.get("limit")
-    detail = x.get("detail") or ""
-    shown = f"  ({detail})" if detail and detail != "at least" and not detail.startswith("+- ") else ""
+    shown = f"  ({x['detail']})" if x.get("detail") else ""
     return f"  {'PASS' if x.get('pass') else 'FAIL'}  {x.get('name')}: {value} (limit {limit}){shown}"
 
 
