@@ -357,7 +357,11 @@ def cmd_param(args) -> int:
                 value, _ = params[name]
                 print(f"{name:16s} {value:g}")
         elif args.action == "get":
-            value, _ = st.param_get(args.name, args.sysid)
+            try:
+                value, _ = st.param_get(args.name, args.sysid)
+            except LinkTimeout as exc:
+                raise LinkTimeout(f"{exc} (is {args.name} one of its parameters? `ground param list` shows "
+                                  f"them)") from None
             print(f"{args.name} {value:g}")
         elif args.action == "set":
             print(f"{args.name} {_set(st, args.name, args.value, args.sysid):g}")

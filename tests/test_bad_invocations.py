@@ -145,6 +145,7 @@ def cases(d: Path) -> list[tuple[str, list[str], int, str]]:
         ("vfc", ["run", "--instance", "160", "--vehicle", "nope"], U, "nope"),
         ("vfc", ["run", "--instance", "160", "--home", "100,0,0"], U, "--home"),
         ("vfc", ["run", "--instance", "160", "--gcs", "nonsense"], U, "nonsense"),
+        ("vfc", ["run", "--instance", "160", "--gcs", "999.0.0.1:5"], U, "999.0.0.1"),
         ("vfc", ["run", "--instance", "160", "--speed", "0"], U, "--speed"),
         ("vfc", ["run", "--instance", "160", "--signing-key", f"{nodir}/key"], U, nodir),
         ("vfc", ["run", "--instance", "160", "--signing-key", k["key.hex"]], U, "key.hex"),

@@ -13,6 +13,7 @@ import argparse
 import json
 import math
 import signal
+import socket
 import sys
 import time
 from pathlib import Path
@@ -40,6 +41,11 @@ def _cmd(args: argparse.Namespace) -> int:
     try:
         vehicle = load_vehicle(args.vehicle)
         gcs = [parse_address(a) for a in args.gcs] if args.gcs else [("127.0.0.1", GCS_PORT)]
+        for host, port in gcs:  # a host that cannot be resolved would fail every send, silently
+            try:
+                socket.getaddrinfo(host, port, type=socket.SOCK_DGRAM)
+            except (OSError, UnicodeError) as exc:
+                raise ValueError(f"--gcs {host}:{port}: {getattr(exc, 'strerror', None) or exc}") from None
         key = load_signing_key(args.signing_key) if args.signing_key else None
     except (VehicleError, ValueError, OSError) as exc:
         print(f"vfc run: {exc}", file=sys.stderr)
