@@ -92,3 +92,27 @@ def test_mission_check_warns_about_a_first_waypoint_thousands_of_km_away(tmp_pat
     km = float(warn[0].split("first waypoint ")[1].split(" km")[0])
     assert 13_000 < km < 14_500  # 4,731 km north and 12,912 km east on the flat-earth projection
     assert cap.out.strip().endswith("ok (the vfc vehicle's validation accepts it)")
+
+
+def test_values_the_vehicle_must_refuse_are_one_line_with_the_documented_code(tmp_path, capsys):
+    from vehicle_proc import VehicleProcess
+
+    mixed = tmp_path / "mixed.params"
+    mixed.write_text("# mine\n1\t1\tMPC_XY_P\t0.5\t9\n1\t1\tNOPE_PARAM\t1\t9\n1\t1\tMPC_Z_P\t1.1\t9\n"
+                     "1\t1\tMPC_XY_VEL_MAX\t999\t9\n")
+    before = mixed.read_bytes()
+    with VehicleProcess(158, speed=1.0) as vehicle:
+        url = ["--url", vehicle.url, "--timeout", "15"]
+        cases = [(["param", "set", "BAT1_N_CELLS", "1e10"], 2, "BAT1_N_CELLS"),
+                 (["param", "set", "BAT1_N_CELLS", "3.7"], 2, "not an integer"),
+                 (["takeoff", "1e9"], 3, "above the 500 m limit"),
+                 (["param", "load", str(mixed)], 4, "set 2 of 4 parameters")]  # the highest code of its failures
+        for argv, code, words in cases:
+            assert ground([*argv, *url]) == code, argv
+            err = capsys.readouterr().err.strip().splitlines()
+            assert len(err) == 1 and words in err[0], (argv, err)
+        # the file was applied as far as it could be, and each failure named
+        assert "line 3 NOPE_PARAM" in err[0] and "line 5 MPC_XY_VEL_MAX" in err[0]
+        assert ground(["param", "get", "MPC_Z_P", *url]) == 0
+        assert capsys.readouterr().out.strip() == "MPC_Z_P 1.1"
+    assert mixed.read_bytes() == before
