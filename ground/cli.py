@@ -75,11 +75,13 @@ def _signing_key(args) -> bytes | None:
 _OPEN: list[Station] = []  # the stations this command opened, for the hint on a timeout
 
 
-def _signing_hint(args) -> str:
-    """A vehicle that signs ignores unsigned commands: say so when it went quiet on us."""
-    if getattr(args, "signing_key", None):
-        return ""
-    if any(v.signed for st in _OPEN for v in st.vehicles.values()):
+def _timeout_hint(args) -> str:
+    """What the station did hear, when it timed out: a vehicle that signs (it ignores unsigned commands), or
+    vehicles with another system id than --sysid."""
+    heard = {sysid: v for st in _OPEN for sysid, v in st.vehicles.items()}
+    if args.sysid is not None and heard and args.sysid not in heard:
+        return f" (heard vehicle {', '.join(map(str, sorted(heard)))}, not --sysid {args.sysid})"
+    if not getattr(args, "signing_key", None) and any(v.signed for v in heard.values()):
         return " (the vehicle signs its messages and ignores unsigned commands: give --signing-key FILE)"
     return ""
 
@@ -481,8 +483,9 @@ def fly_mission(st: Station, plan: mf.Mission, args) -> dict:
                 fill = int(24 * done / total)
                 pos = v.last("GLOBAL_POSITION_INT")
                 alt = f"alt {pos.relative_alt / 1000.0:6.2f} m  " if pos else ""
+                phase = _cmd_name(plan.items[min(done, total - 1)].command)
                 sys.stderr.write(f"\r[{'#' * fill}{'-' * (24 - fill)}] item {done}/{total}  {alt}"
-                                 f"t = {follower.t:7.1f} s  {v.mode:<8s}")
+                                 f"t = {follower.t:7.1f} s  {v.mode:<8s} {phase:<18s}")
             if armed_seen and not v.armed and follower.landed:
                 break
             if now > deadline:
@@ -724,7 +727,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return args.func(args)
     except GroundError as exc:
-        hint = _signing_hint(args) if isinstance(exc, LinkTimeout) else ""
+        hint = _timeout_hint(args) if isinstance(exc, LinkTimeout) else ""
         print(f"ground {args.cmd}: {exc}{hint}", file=sys.stderr)
         return exc.exit_code
     except KeyboardInterrupt:

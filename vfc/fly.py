@@ -164,8 +164,9 @@ def prepare(args: argparse.Namespace) -> tuple[Flight, object]:
 class Progress:
     """A one-line progress bar on stderr (only on a terminal, or when forced)."""
 
-    def __init__(self, total_items: int, enabled: bool):
+    def __init__(self, total_items: int, enabled: bool, items=()):
         self.total = total_items
+        self.items = list(items)
         self.enabled = enabled
         self.last = 0.0
 
@@ -178,8 +179,10 @@ class Progress:
         n = 24
         fill = int(n * done / max(self.total, 1))
         alt = -float(flight.x[S_POS + 2])
+        cur = self.items[min(flight.ap.nav.current, len(self.items) - 1)] if self.items else None
+        phase = mi.COMMAND_NAMES.get(cur.command, str(cur.command)) if cur is not None else ""
         sys.stderr.write(f"\r[{'#' * fill}{'-' * (n - fill)}] item {done}/{self.total}  t = {flight.t:7.1f} s  "
-                         f"alt {alt:6.2f} m  {flight.ap.mode.label:<8s}")
+                         f"alt {alt:6.2f} m  {flight.ap.mode.label:<8s} {phase:<18s}")
         sys.stderr.flush()
 
     def close(self) -> None:
@@ -212,7 +215,7 @@ def fly(args: argparse.Namespace) -> tuple[dict, Flight]:
     """Fly the mission the arguments name; (report, flight). A SIGINT stops the flight where it is: the
     report, the trace and the log hold what was flown, and report["interrupted_at_s"] says when."""
     flight, plan = prepare(args)
-    progress = Progress(len(plan.items), getattr(args, "progress", False) or sys.stderr.isatty())
+    progress = Progress(len(plan.items), getattr(args, "progress", False) or sys.stderr.isatty(), plan.items)
     pacer = None if math.isinf(args.speed) else Pacer(args.speed)
     ended_with_land = plan.items[-1].command in (mi.NAV_LAND, mi.NAV_RETURN_TO_LAUNCH)
     stop = _Interrupt()
