@@ -537,12 +537,20 @@ def cmd_log(args) -> int:
     n = 0
     try:
         with st:
-            end = time.monotonic() + args.duration if args.duration else math.inf
+            t0 = time.monotonic()
+            end = t0 + args.duration if args.duration else math.inf
+            shown = t0
+            live = sys.stderr.isatty()
             try:
                 while time.monotonic() < end:
                     n += st.pump(0.1)
+                    if live and time.monotonic() - shown >= 1.0:
+                        shown = time.monotonic()
+                        sys.stderr.write(f"\rrecording {args.record_to}: {n} messages, {shown - t0:.0f} s")
             except KeyboardInterrupt:
                 pass
+            if live:
+                sys.stderr.write("\n")
     finally:
         recorder.close()
     print(f"recorded {n} messages to {args.record_to}")

@@ -86,8 +86,9 @@ def format_info(info: dict[str, Any]) -> str:
         state = ""
     lines = [f"file        {info['file']} ({info['size_bytes'] / 1e6:.2f} MB)" + state,
              f"recorded    {info['start_utc'] or '-'} from the {info['side']} side, {info['duration_s']:.1f} s",
-             "vehicle     " + (f"sysid {v.get('sysid')} compid {v.get('compid')} {v.get('type', '')} "
-                              f"{v.get('autopilot', '')} firmware {v.get('firmware', '-')}" if v else "-"),
+             "vehicle     " + (" ".join(f"{k} {v[k]}" for k in ("name", "sysid", "compid") if v.get(k) is not None)
+                              + f" {v.get('type', '')} {v.get('autopilot', '')}".rstrip()
+                              + (f" firmware {v['firmware']}" if v.get("firmware") else "") if v else "-"),
              f"frames      {info['frames']['rx']} received, {info['frames']['tx']} sent",
              f"mission     {info['mission']['name']} ({info['mission']['items']} items)" if info["mission"]
              else "mission     -",

@@ -93,14 +93,15 @@ def check_args(args: argparse.Namespace) -> None:
     if args.battery_soc is not None and not (math.isfinite(args.battery_soc) and 0.0 <= args.battery_soc <= 1.0):
         raise FlyError(f"--battery-soc: {args.battery_soc:g} is outside 0-1")
     force = getattr(args, "force", False)
-    outputs = []
-    for opt, path in (("--trace", getattr(args, "trace", None)), ("--log", getattr(args, "log", None))):
+    trace, log = getattr(args, "trace", None), getattr(args, "log", None)
+    if trace is not None and log is not None and Path(trace).absolute() == Path(log).absolute():
+        raise FlyError(f"--log {log}: is also the --trace file; give two names")
+    for opt, path in (("--trace", trace), ("--log", log)):
         if path is not None:
             try:
-                check_output(path, opt, force=force, inputs=[args.mission, *outputs])
+                check_output(path, opt, force=force, inputs=[args.mission])
             except OutputError as exc:
                 raise FlyError(str(exc)) from None
-            outputs.append(path)
 
 
 def prepare(args: argparse.Namespace) -> tuple[Flight, object]:
