@@ -16,6 +16,8 @@ from typing import Callable
 
 import numpy as np
 
+from cliutil.fmt import fmt_energy, fmt_limit, fmt_value  # noqa: F401  (re-exported)
+
 from . import missionfile as mf
 
 NAV_WAYPOINT, NAV_LOITER_TIME, NAV_LOITER_TURNS = mf.CMD_NAV_WAYPOINT, mf.CMD_NAV_LOITER_TIME, mf.CMD_NAV_LOITER_TURNS
@@ -481,36 +483,6 @@ def evaluate(rec: FlightRecord, mission_path: str, items, wall_time_s: float,
 def all_passed(report: dict) -> bool:
     """Every judged verdict passed (not-applicable ones are reported, not failures)."""
     return all(v["pass"] for v in report["verdicts"])
-
-
-def fmt_energy(joules: float) -> str:
-    """Energy as people read it: J below 10 kJ, kJ above."""
-    if not math.isfinite(joules):
-        return f"{joules} J"
-    return f"{joules / 1000:.2f} kJ" if abs(joules) >= 10e3 else f"{joules:.0f} J"
-
-
-def fmt_value(value: float, unit: str) -> str:
-    """A measured figure with its unit: yes/no for booleans, J/kJ for energy."""
-    if unit == "bool":
-        return "yes" if value else "no"
-    if unit == "J":
-        return fmt_energy(value)
-    if not math.isfinite(value):
-        return f"{value}{' ' + unit if unit else ''}"
-    return f"{value:.4g}{' ' + unit if unit else ''}"
-
-
-def fmt_limit(v: dict) -> str:
-    """The limit once, with its bound: '<= 0.01 m', '>= 60 s', '> 50.00 kJ', '5 +- 0.05 m', 'yes'."""
-    unit, limit, bound = v["unit"], v["limit"], v.get("bound", "<=")
-    if unit == "bool":
-        return "yes" if limit else "no"
-    suffix = f" {unit}" if unit else ""
-    if bound == "+-":
-        return f"{limit:g} +- {v.get('tolerance', 0.0):g}{suffix}"
-    shown = fmt_energy(limit) if unit == "J" else f"{limit:g}{suffix}"
-    return f"{bound} {shown}" if bound in ("<=", ">=", ">") else shown
 
 
 def format_report(report: dict) -> str:

@@ -62,7 +62,7 @@ _SEVERITY = {0: "EMERGENCY", 1: "ALERT", 2: "CRITICAL", 3: "ERROR", 4: "WARNING"
 
 
 def _verdict_line(x: dict[str, Any]) -> str:
-    from ground.verdicts import fmt_limit, fmt_value  # the report's own formatting (units, yes/no, J/kJ)
+    from cliutil.fmt import fmt_limit, fmt_value  # the report's own formatting (units, yes/no, J/kJ)
 
     try:
         value = fmt_value(float(x.get("value")), x.get("unit", ""))
