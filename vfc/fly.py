@@ -23,7 +23,7 @@ from ground.missionfile import MissionFileError, load
 from ground.verdicts import all_passed
 
 from sim import Environment, VehicleError, load_vehicle
-from sim.layout import S_ENERGY, S_POS
+from sim.layout import S_ENERGY, S_POS, S_VEL
 
 from . import mission as mi
 from .clock import Pacer
@@ -183,7 +183,7 @@ class Progress:
         cur = self.items[min(flight.ap.nav.current, len(self.items) - 1)] if self.items else None
         phase = mi.COMMAND_NAMES.get(cur.command, str(cur.command)) if cur is not None else ""
         sys.stderr.write(f"\r[{'#' * fill}{'-' * (n - fill)}] item {done}/{self.total}  t = {flight.t:7.1f} s  "
-                         f"alt {alt:6.2f} m  {flight.ap.mode.label:<8s} {phase:<18s}")
+                         f"alt {alt:6.2f} m  {flight.ap.mode.label:<8s} {phase:<18s}{_to_go(flight, cur):>14s}")
         sys.stderr.flush()
 
     def close(self) -> None:
@@ -210,6 +210,25 @@ class _Interrupt:
     def __exit__(self, *exc) -> None:
         if self._old is not None:
             signal.signal(signal.SIGINT, self._old)
+
+
+def _to_go(flight: Flight, item=None) -> str:
+    """Time left in the current phase: a timed hold (NAV_LOITER_TIME), the navigator's trajectory segment (a
+    leg, a circle), or a descent (altitude over sink rate)."""
+    nav = flight.ap.nav
+    if item is not None and item.command == mi.NAV_LOITER_TIME:
+        reached = [e.t for e in flight.ap.events if e.kind == "item_reached" and e.seq == nav.current]
+        if reached:
+            left = item.param1 - (flight.t - reached[-1])
+            return f"{left:6.1f} s to go" if left > 0 else ""
+    try:
+        left = nav.segment.duration - (flight.t - nav.seg_t0)
+        if not math.isfinite(left):  # a descent lasts until touchdown: altitude / sink rate
+            sink, alt = float(flight.x[S_VEL + 2]), -float(flight.x[S_POS + 2])
+            left = alt / sink if sink > 1e-3 else math.inf
+    except AttributeError:  # the navigator's internals are its own; the bar just shows less
+        return ""
+    return f"{left:6.1f} s to go" if math.isfinite(left) and left > 0 else ""
 
 
 def fly(args: argparse.Namespace) -> tuple[dict, Flight]:
