@@ -483,9 +483,11 @@ def fly_mission(st: Station, plan: mf.Mission, args) -> dict:
                 fill = int(24 * done / total)
                 pos = v.last("GLOBAL_POSITION_INT")
                 alt = f"alt {pos.relative_alt / 1000.0:6.2f} m  " if pos else ""
-                phase = _cmd_name(plan.items[min(done, total - 1)].command)
+                item = plan.items[min(done, total - 1)]
+                phase = _cmd_name(item.command)
                 sys.stderr.write(f"\r[{'#' * fill}{'-' * (24 - fill)}] item {done}/{total}  {alt}"
-                                 f"t = {follower.t:7.1f} s  {v.mode:<8s} {phase:<18s}")
+                                 f"t = {follower.t:7.1f} s  {v.mode:<8s} {phase:<18s}"
+                                 f"{_to_go(v, item, done, follower):>14s}")
             if armed_seen and not v.armed and follower.landed:
                 break
             if now > deadline:
@@ -510,6 +512,20 @@ def fly_mission(st: Station, plan: mf.Mission, args) -> dict:
         report["vehicle_at_interrupt"] = {"sysid": v.sysid, "armed": v.armed, "mode": v.mode,
                                           "alt_m": pos.relative_alt / 1000.0 if pos else math.nan}
     return report
+
+
+def _to_go(v, item: mf.MissionItem, seq: int, follower: Follower) -> str:
+    """Time left in the current phase, from telemetry: a timed hold, or a descent (altitude over sink rate)."""
+    left = math.nan
+    if item.command == mf.CMD_NAV_LOITER_TIME:
+        reached = [e.t for e in follower.events if e.kind == "item_reached" and e.seq == seq]
+        if reached:
+            left = item.param1 - (follower.t - reached[-1])
+    elif item.command == mf.CMD_NAV_LAND:
+        pos = v.last("LOCAL_POSITION_NED")
+        if pos is not None and pos.vz > 1e-3:
+            left = -pos.z / pos.vz
+    return f"{left:6.1f} s to go" if math.isfinite(left) and left > 0 else ""
 
 
 def _default_rates(st: Station, sysid: int) -> None:
