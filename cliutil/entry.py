@@ -4,15 +4,24 @@ still importing is one line and exit 130 too, not a traceback; a closed pipe (`|
 from __future__ import annotations
 
 import os
+import signal
 import sys
 
 from . import EXIT_INTERRUPTED
 
 
-def _run(prog: str, module: str) -> int:
+def _run(prog: str, module: str, heavy: tuple[str, ...] = ()) -> int:
+    # While the libraries import, Ctrl-C only sets a flag: some of them catch everything (bare `except:`),
+    # which would swallow a KeyboardInterrupt and go on as if nothing had been pressed.
+    pressed = []
+    old = signal.signal(signal.SIGINT, lambda *_: pressed.append(1))
     try:
         main = __import__(module, fromlist=["main"]).main
-    except KeyboardInterrupt:
+        for name in heavy:  # what main() would import first, imported here under the flag
+            __import__(name)
+    finally:
+        signal.signal(signal.SIGINT, old)
+    if pressed:
         print(f"{prog}: interrupted while starting; nothing was done", file=sys.stderr)
         return EXIT_INTERRUPTED
     try:
@@ -24,11 +33,11 @@ def _run(prog: str, module: str) -> int:
 
 
 def vfc() -> int:
-    return _run("vfc", "vfc.cli")
+    return _run("vfc", "vfc.cli", ("vfc.fly", "vfc.run", "vfc.demo", "vfc.openloop"))
 
 
 def ground() -> int:
-    return _run("ground", "ground.cli")
+    return _run("ground", "ground.cli", ("logs.cli",))
 
 
 if __name__ == "__main__":
