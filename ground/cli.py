@@ -748,6 +748,7 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return EXIT_USAGE
+    _OPEN.clear()  # one command's stations (main may run many times in one process)
     try:
         return args.func(args)
     except GroundError as exc:
