@@ -9,15 +9,21 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import signal
 import sys
+import threading
 import time
 from dataclasses import replace
 from pathlib import Path
 
+from cliutil import EXIT_INTERRUPTED, EXIT_USAGE, EXIT_VERDICT
+from cliutil.paths import OutputError, check_output, commit, discard, temp_name
+from ground import plancheck
 from ground.missionfile import MissionFileError, load
+from ground.verdicts import all_passed
 
 from sim import Environment, VehicleError, load_vehicle
-from sim.layout import S_ENERGY
+from sim.layout import S_ENERGY, S_POS, S_VEL
 
 from . import mission as mi
 from .clock import Pacer
@@ -32,10 +38,14 @@ class FlyError(Exception):
 
 
 def parse_speed(text: str) -> float:
+    """A speed factor: a positive number, or 'max' for as fast as the machine allows."""
     if text.lower() in ("max", "inf", "lockstep"):
         return math.inf
-    value = float(text)
-    if not value > 0:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive number or 'max', got {text!r}") from None
+    if not (value > 0 and math.isfinite(value)):
         raise argparse.ArgumentTypeError(f"speed must be positive or 'max', got {text!r}")
     return value
 
@@ -62,10 +72,44 @@ def parse_param(text: str) -> tuple[str, float]:
         raise argparse.ArgumentTypeError(f"{name}: {value!r} is not a number") from None
 
 
+def _number_in(value, name: str, low: float, high: float = math.inf, low_ok: bool = False) -> None:
+    """One line for a number outside (low, high] (or [low, high] with low_ok), NaN and inf included."""
+    if value is None:
+        return
+    ok = math.isfinite(value) and (value >= low if low_ok else value > low) and value <= high
+    if not ok:
+        bound = f">= {low:g}" if low_ok else f"> {low:g}"
+        raise FlyError(f"{name}: {value:g} must be {bound}" + (f" and <= {high:g}" if math.isfinite(high) else ""))
+
+
+def check_args(args: argparse.Namespace) -> None:
+    """Every option checked before anything is built or flown (FlyError: one line naming the option)."""
+    _number_in(args.load_mass, "--load-mass", 0.0)
+    _number_in(getattr(args, "gust", 0.0), "--gust", 0.0, low_ok=True)
+    _number_in(getattr(args, "timeout", 1.0), "--timeout", 0.0)
+    _number_in(args.drag, "--drag", 0.0, low_ok=True)
+    if getattr(args, "seed", 0) is not None and not 0 <= args.seed < 2**32:
+        raise FlyError(f"--seed: {args.seed} must be 0 .. 2^32-1")
+    if args.battery_soc is not None and not (math.isfinite(args.battery_soc) and 0.0 <= args.battery_soc <= 1.0):
+        raise FlyError(f"--battery-soc: {args.battery_soc:g} is outside 0-1")
+    force = getattr(args, "force", False)
+    trace, log = getattr(args, "trace", None), getattr(args, "log", None)
+    if trace is not None and log is not None and Path(trace).absolute() == Path(log).absolute():
+        raise FlyError(f"--log {log}: is also the --trace file; give two names")
+    for opt, path in (("--trace", trace), ("--log", log)):
+        if path is not None:
+            try:
+                check_output(path, opt, force=force, inputs=[args.mission])
+            except OutputError as exc:
+                raise FlyError(str(exc)) from None
+
+
 def prepare(args: argparse.Namespace) -> tuple[Flight, object]:
     """Build the flight for the arguments; raises FlyError with a one-line reason."""
+    check_args(args)
     try:
         plan = load(args.mission)
+        plan.judged_by = plancheck.requirements(plan, str(args.mission), getattr(args, "requirements", None))
     except MissionFileError as exc:
         raise FlyError(str(exc)) from None
     if not plan.items:
@@ -76,8 +120,6 @@ def prepare(args: argparse.Namespace) -> tuple[Flight, object]:
         if args.load_mass is not None:
             vehicle = vehicle.with_load(args.load_mass)
         if args.drag is not None:
-            if not (math.isfinite(args.drag) and args.drag >= 0):
-                raise FlyError(f"--drag: {args.drag} must be a non-negative number")
             vehicle = replace(vehicle, linear_drag=args.drag)
     except VehicleError as exc:
         raise FlyError(str(exc)) from None
@@ -87,21 +129,23 @@ def prepare(args: argparse.Namespace) -> tuple[Flight, object]:
             params.set(name, value)
     except ParamError as exc:
         raise FlyError(str(exc)) from None
+    if (args.wind or args.gust) and vehicle.linear_drag == 0:
+        print(f"vfc fly: warning: --wind and --gust act through drag, and {vehicle.name} has none "
+              f"(give --drag N_PER_M_S)", file=sys.stderr)
     env = Environment(wind=args.wind or (0.0, 0.0, 0.0), gust_std=args.gust, seed=args.seed)
     flight = Flight(vehicle, params, home, env)
     c = flight.ap.commander
     airborne = args.load_angles is not None
     if airborne:
         if vehicle.load is None:
-            raise FlyError("--load-angles needs a vehicle with a load (give --load-mass or a vehicle with [load])")
+            raise FlyError(f"--load-angles: vehicle {vehicle.name} has no load (give --load-mass KG or a vehicle "
+                           f"with [load])")
         first = plan.items[0]
         alt = -mi.target_of(first, home).down if first.command == mi.NAV_TAKEOFF else 1.0
         flight.start_airborne(alt, tuple(math.radians(a) if args.degrees else a for a in args.load_angles))
     if args.battery_soc is not None:
         if vehicle.battery is None:
             raise FlyError("--battery-soc: the vehicle has no battery")
-        if not 0.0 <= args.battery_soc <= 1.0:
-            raise FlyError(f"--battery-soc: {args.battery_soc} is outside 0-1")
         x = flight.x.copy()
         x[S_ENERGY] = args.battery_soc * flight.e_cap
         flight.set_state(x)
@@ -121,8 +165,9 @@ def prepare(args: argparse.Namespace) -> tuple[Flight, object]:
 class Progress:
     """A one-line progress bar on stderr (only on a terminal, or when forced)."""
 
-    def __init__(self, total_items: int, enabled: bool):
+    def __init__(self, total_items: int, enabled: bool, items=()):
         self.total = total_items
+        self.items = list(items)
         self.enabled = enabled
         self.last = 0.0
 
@@ -134,8 +179,11 @@ class Progress:
         done = min(flight.ap.nav.current + (1 if flight.ap.nav.mission_finished else 0), self.total)
         n = 24
         fill = int(n * done / max(self.total, 1))
+        alt = -float(flight.x[S_POS + 2])
+        cur = self.items[min(flight.ap.nav.current, len(self.items) - 1)] if self.items else None
+        phase = mi.COMMAND_NAMES.get(cur.command, str(cur.command)) if cur is not None else ""
         sys.stderr.write(f"\r[{'#' * fill}{'-' * (n - fill)}] item {done}/{self.total}  t = {flight.t:7.1f} s  "
-                         f"{flight.ap.mode.label:<8s}")
+                         f"alt {alt:6.2f} m  {flight.ap.mode.label:<8s} {phase:<18s}{_to_go(flight, cur):>14s}")
         sys.stderr.flush()
 
     def close(self) -> None:
@@ -143,14 +191,60 @@ class Progress:
             sys.stderr.write("\n")
 
 
+class _Interrupt:
+    """SIGINT turned into a flag the flight loop checks at the navigator rate, so Ctrl-C stops the flight at
+    a tick boundary and everything recorded so far is still written (main thread only)."""
+
+    def __init__(self):
+        self.at: float | None = None
+        self._old = None
+
+    def __enter__(self) -> "_Interrupt":
+        if threading.current_thread() is threading.main_thread():
+            self._old = signal.signal(signal.SIGINT, self._handle)
+        return self
+
+    def _handle(self, _signum, _frame) -> None:
+        self.at = math.nan if self.at is None else self.at
+
+    def __exit__(self, *exc) -> None:
+        if self._old is not None:
+            signal.signal(signal.SIGINT, self._old)
+
+
+def _to_go(flight: Flight, item=None) -> str:
+    """Time left in the current phase: a timed hold (NAV_LOITER_TIME), the navigator's trajectory segment (a
+    leg, a circle), or a descent (altitude over sink rate)."""
+    nav = flight.ap.nav
+    if item is not None and item.command == mi.NAV_LOITER_TIME:
+        reached = [e.t for e in flight.ap.events if e.kind == "item_reached" and e.seq == nav.current]
+        if reached:
+            left = item.param1 - (flight.t - reached[-1])
+            return f"{left:6.1f} s to go" if left > 0 else ""
+    try:
+        left = nav.segment.duration - (flight.t - nav.seg_t0)
+        if not math.isfinite(left):  # a descent lasts until touchdown: altitude / sink rate
+            sink, alt = float(flight.x[S_VEL + 2]), -float(flight.x[S_POS + 2])
+            left = alt / sink if sink > 1e-3 else math.inf
+    except AttributeError:  # the navigator's internals are its own; the bar just shows less
+        return ""
+    return f"{left:6.1f} s to go" if math.isfinite(left) and left > 0 else ""
+
+
 def fly(args: argparse.Namespace) -> tuple[dict, Flight]:
+    """Fly the mission the arguments name; (report, flight). A SIGINT stops the flight where it is: the
+    report, the trace and the log hold what was flown, and report["interrupted_at_s"] says when."""
     flight, plan = prepare(args)
-    progress = Progress(len(plan.items), args.progress or sys.stderr.isatty())
+    progress = Progress(len(plan.items), getattr(args, "progress", False) or sys.stderr.isatty(), plan.items)
     pacer = None if math.isinf(args.speed) else Pacer(args.speed)
     ended_with_land = plan.items[-1].command in (mi.NAV_LAND, mi.NAV_RETURN_TO_LAUNCH)
+    stop = _Interrupt()
 
     def finished(f: Flight) -> bool:
         progress(f)
+        if stop.at is not None:
+            stop.at = f.t
+            return True
         if f.crashed and f.ap.commander.landed:
             return True
         if ended_with_land or f.ap.commander.failsafe:
@@ -158,23 +252,44 @@ def fly(args: argparse.Namespace) -> tuple[dict, Flight]:
         return f.ap.nav.mission_finished
 
     log = None
-    if args.log:
+    if getattr(args, "log", None):
         from .flightlog import FlightLog
 
-        log = FlightLog(args.log, flight, mission_file=args.mission)
+        try:
+            log = FlightLog(args.log, flight, mission_file=args.mission)
+        except OSError as exc:
+            raise FlyError(f"--log {args.log}: {exc.strerror or exc}") from None
     t0 = time.perf_counter()
-    flight.run(until=finished, t_max=args.timeout, pacer=pacer)
+    with stop:
+        try:
+            flight.run(until=finished, t_max=args.timeout, pacer=pacer)
+        except KeyboardInterrupt:  # a second Ctrl-C, or one outside the main thread's handler
+            stop.at = flight.t
     wall = time.perf_counter() - t0
     progress.close()
-    report = evaluate(flight, args.mission, plan.items, wall)
-    if log is not None:
-        log.close(report)
-        report["log"] = str(args.log)
+    report = evaluate(flight, args.mission, plan.items, wall, plan.judged_by)
+    if stop.at is not None:
+        report["interrupted_at_s"] = round(float(stop.at), 3)
     if pacer is not None:
         report["loop_timing"] = pacer.stats()
-    if args.trace:
-        flight.trace.write_csv(args.trace)
-        report["trace"] = str(args.trace)
+    errors = []
+    if log is not None:
+        try:
+            log.close(report)
+            report["log"] = str(args.log)
+        except OSError as exc:
+            errors.append(f"--log {args.log}: {exc.strerror or exc}")
+    if getattr(args, "trace", None):
+        tmp = temp_name(args.trace)
+        try:
+            flight.trace.write_csv(tmp)
+            commit(tmp, args.trace)
+            report["trace"] = str(args.trace)
+        except OSError as exc:
+            discard(tmp)
+            errors.append(f"--trace {args.trace}: {exc.strerror or exc}")
+    if errors:
+        report["output_errors"] = errors
     return report, flight
 
 
@@ -183,16 +298,23 @@ def _cmd(args: argparse.Namespace) -> int:
         report, _ = fly(args)
     except FlyError as exc:
         print(f"vfc fly: {exc}", file=sys.stderr)
-        return 2
+        return EXIT_USAGE
     if args.json:
         print(json.dumps(report))
     else:
         print(format_report(report))
-        if args.trace:
+        if report.get("trace"):
             print(f"trace written to {args.trace}")
-        if args.log:
+        if report.get("log"):
             print(f"log written to {args.log}")
-    return 0 if all(v["pass"] for v in report["verdicts"]) else 1
+    for line in report.get("output_errors", []):
+        print(f"vfc fly: {line}", file=sys.stderr)
+    if "interrupted_at_s" in report:
+        print(f"vfc fly: interrupted at t = {report['interrupted_at_s']:.1f} s", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    if report.get("output_errors"):
+        return EXIT_USAGE
+    return 0 if all_passed(report) else EXIT_VERDICT
 
 
 def register(sub) -> None:
@@ -200,10 +322,13 @@ def register(sub) -> None:
         "fly", help="fly a mission headless and print its report",
         description="Fly a QGC .plan or WPL 110 mission with the autopilot and the plant (no network) and "
                     "print a mission report: a verdict per requirement with the measured figure, energy used "
-                    "and left. Exit status 0 when every verdict passes, 1 when one fails, 2 when the run "
-                    "cannot start (bad file, refused mission, bad option).")
+                    "and left, the autopilot's messages. The requirements are the plan's own (its vfc block) "
+                    "or --requirements NAME. Exit status 0 when every verdict passes, 1 when one fails, 2 "
+                    "when the run cannot start (bad file, refused mission, bad option or output path), 130 "
+                    "when interrupted (the report, trace and log hold what was flown).")
     p.add_argument("mission", type=Path, help="mission file (.plan or QGC WPL 110)")
-    p.add_argument("--vehicle", default="f450", help="shipped vehicle name or TOML file (default f450)")
+    p.add_argument("--vehicle", default="f450",
+                   help="shipped vehicle name or TOML file (default f450; `vfc vehicles` lists them)")
     p.add_argument("--load-mass", type=float, metavar="KG", help="hang a slung load of this mass")
     p.add_argument("--load-angles", type=parse_floats(2), metavar="A,B",
                    help="start airborne with the load at seed 000's (alpha, beta), rad (see --degrees)")
@@ -224,4 +349,8 @@ def register(sub) -> None:
     p.add_argument("--log", type=Path, metavar="FILE.mcap",
                    help="write an MCAP flight log (true state, set-points, motors, power, load; Foxglove-readable)")
     p.add_argument("--progress", action="store_true", help="show the progress bar even when not on a terminal")
+    p.add_argument("--requirements", metavar="NAME",
+                   help="judge the flight by this requirement set (default: the plan's vfc block; sets: "
+                        "hover, circle, l-flight, payload-setpoint, payload-ellipse)")
+    p.add_argument("--force", action="store_true", help="overwrite an existing --trace or --log file")
     p.set_defaults(func=_cmd)
