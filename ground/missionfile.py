@@ -18,41 +18,54 @@ from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
-# MAV_FRAME (common.xml). 13-19 are reserved, so they are rejected.
-FRAME_GLOBAL = 0
-FRAME_LOCAL_NED = 1
-FRAME_MISSION = 2
-FRAME_GLOBAL_RELATIVE_ALT = 3
-GLOBAL_FRAMES = frozenset({0, 3, 5, 6, 10, 11})
-LOCAL_FRAMES = frozenset({1, 4, 7, 8, 9, 12, 20, 21})
+import os
+
+os.environ.setdefault("MAVLINK20", "1")
+
+from pymavlink import mavutil  # noqa: E402
+
+from logs.geodesy import EARTH_RADIUS_M, global_to_local, local_to_global  # noqa: E402,F401
+
+_mav = mavutil.mavlink
+
+# MAV_FRAME (common.xml, from pymavlink's dialect). 13-19 are reserved, so they are rejected.
+FRAME_GLOBAL = _mav.MAV_FRAME_GLOBAL
+FRAME_LOCAL_NED = _mav.MAV_FRAME_LOCAL_NED
+FRAME_MISSION = _mav.MAV_FRAME_MISSION
+FRAME_GLOBAL_RELATIVE_ALT = _mav.MAV_FRAME_GLOBAL_RELATIVE_ALT
+GLOBAL_FRAMES = frozenset({_mav.MAV_FRAME_GLOBAL, _mav.MAV_FRAME_GLOBAL_RELATIVE_ALT, _mav.MAV_FRAME_GLOBAL_INT,
+                           _mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, _mav.MAV_FRAME_GLOBAL_TERRAIN_ALT,
+                           _mav.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT})
+LOCAL_FRAMES = frozenset({_mav.MAV_FRAME_LOCAL_NED, _mav.MAV_FRAME_LOCAL_ENU, _mav.MAV_FRAME_LOCAL_OFFSET_NED,
+                          _mav.MAV_FRAME_BODY_NED, _mav.MAV_FRAME_BODY_OFFSET_NED, _mav.MAV_FRAME_BODY_FRD,
+                          _mav.MAV_FRAME_LOCAL_FRD, _mav.MAV_FRAME_LOCAL_FLU})
 KNOWN_FRAMES = GLOBAL_FRAMES | LOCAL_FRAMES | {FRAME_MISSION}
 
 # MAV_CMD numbers this module (or its mission generator) needs by name.
-CMD_NAV_WAYPOINT = 16
-CMD_NAV_LOITER_UNLIM = 17
-CMD_NAV_LOITER_TURNS = 18
-CMD_NAV_LOITER_TIME = 19
-CMD_NAV_RETURN_TO_LAUNCH = 20
-CMD_NAV_LAND = 21
-CMD_NAV_TAKEOFF = 22
-CMD_DO_ORBIT = 34
-CMD_NAV_LAST = 95  # commands below this are NAV commands (MAV_CMD_NAV_LAST marks the end)
-CMD_CONDITION_YAW = 115
-CMD_DO_JUMP = 177
-CMD_DO_CHANGE_SPEED = 178
-CMD_FENCE_RETURN_POINT = 5000
-CMD_FENCE_POLYGON_INCLUSION = 5001
-CMD_FENCE_POLYGON_EXCLUSION = 5002
-CMD_FENCE_CIRCLE_INCLUSION = 5003
-CMD_FENCE_CIRCLE_EXCLUSION = 5004
-CMD_RALLY_POINT = 5100
+CMD_NAV_WAYPOINT = _mav.MAV_CMD_NAV_WAYPOINT
+CMD_NAV_LOITER_UNLIM = _mav.MAV_CMD_NAV_LOITER_UNLIM
+CMD_NAV_LOITER_TURNS = _mav.MAV_CMD_NAV_LOITER_TURNS
+CMD_NAV_LOITER_TIME = _mav.MAV_CMD_NAV_LOITER_TIME
+CMD_NAV_RETURN_TO_LAUNCH = _mav.MAV_CMD_NAV_RETURN_TO_LAUNCH
+CMD_NAV_LAND = _mav.MAV_CMD_NAV_LAND
+CMD_NAV_TAKEOFF = _mav.MAV_CMD_NAV_TAKEOFF
+CMD_DO_ORBIT = _mav.MAV_CMD_DO_ORBIT
+CMD_NAV_LAST = _mav.MAV_CMD_NAV_LAST  # commands below this are NAV commands
+CMD_CONDITION_YAW = _mav.MAV_CMD_CONDITION_YAW
+CMD_DO_JUMP = _mav.MAV_CMD_DO_JUMP
+CMD_DO_CHANGE_SPEED = _mav.MAV_CMD_DO_CHANGE_SPEED
+CMD_FENCE_RETURN_POINT = _mav.MAV_CMD_NAV_FENCE_RETURN_POINT
+CMD_FENCE_POLYGON_INCLUSION = _mav.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION
+CMD_FENCE_POLYGON_EXCLUSION = _mav.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION
+CMD_FENCE_CIRCLE_INCLUSION = _mav.MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION
+CMD_FENCE_CIRCLE_EXCLUSION = _mav.MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION
+CMD_RALLY_POINT = _mav.MAV_CMD_NAV_RALLY_POINT
 
-MISSION_TYPE_MISSION = 0
-MISSION_TYPE_FENCE = 1
-MISSION_TYPE_RALLY = 2
+MISSION_TYPE_MISSION = _mav.MAV_MISSION_TYPE_MISSION
+MISSION_TYPE_FENCE = _mav.MAV_MISSION_TYPE_FENCE
+MISSION_TYPE_RALLY = _mav.MAV_MISSION_TYPE_RALLY
 
 INT32_MAX = 2**31 - 1  # MISSION_ITEM_INT's "no value" for x/y, the integer twin of NaN
-EARTH_RADIUS_M = 6378137.0  # WGS-84 equatorial radius
 
 WPL_HEADER = "QGC WPL 110"
 WPL_COLUMNS = ("index", "current", "frame", "command", "param1", "param2", "param3", "param4",
@@ -68,7 +81,9 @@ _FIRMWARE_PX4 = 12
 _VEHICLE_QUADROTOR = 2
 _ALT_MODE_RELATIVE = 1
 # QGroundControlQmlGlobal::AltMode per frame: 1 relative, 2 absolute, 4 terrain frame.
-_ALT_MODE = {0: 2, 5: 2, 3: 1, 6: 1, 10: 4, 11: 4}
+_ALT_MODE = {_mav.MAV_FRAME_GLOBAL: 2, _mav.MAV_FRAME_GLOBAL_INT: 2, _mav.MAV_FRAME_GLOBAL_RELATIVE_ALT: 1,
+             _mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT: 1, _mav.MAV_FRAME_GLOBAL_TERRAIN_ALT: 4,
+             _mav.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT: 4}
 _FLATTENED_COMPLEX = ("survey", "CorridorScan")  # these store their generated items in the file
 
 _PARAMS = ("param1", "param2", "param3", "param4", "x", "y", "z")
@@ -98,7 +113,7 @@ class MissionItem:
     """One MISSION_ITEM as a vehicle stores it.
 
     Global frames: x = latitude deg, y = longitude deg (not 1e7-scaled), z = altitude m.
-    LOCAL_NED (1): x, y, z = metres north, east, down. MISSION (2): x, y, z are params 5-7 as given.
+    LOCAL_NED: x, y, z = metres north, east, down. MISSION: x, y, z are params 5-7 as given.
     """
 
     seq: int
@@ -200,35 +215,7 @@ class Mission:
 
 
 # ---------------------------------------------------------------------------------------------
-# Flat-earth conversion
-
-
-def local_to_global(home: tuple[float, float, float], north_m: float, east_m: float,
-                    up_m: float) -> tuple[float, float, float]:
-    """(lat deg, lon deg, alt m) of a point given in metres north/east/up of home.
-
-    Equirectangular projection about home on a sphere of radius 6378137 m. For offsets up to
-    100 m its distances differ from great-circle distances on that sphere by far less than 1 mm
-    (the approximation error is < 1 mm over 100 m). It is not an ellipsoid model: against WGS-84
-    geodesics the scale is off by up to 0.7 % (0.13 % north, 0.18 % east at Zurich), so anything
-    that must agree with these files to the millimetre (the simulator) must use these functions.
-    """
-    lat0, lon0, alt0 = home
-    lat = lat0 + math.degrees(north_m / EARTH_RADIUS_M)
-    lon = lon0 + math.degrees(east_m / (EARTH_RADIUS_M * math.cos(math.radians(lat0))))
-    return lat, lon, alt0 + up_m
-
-
-def global_to_local(home: tuple[float, float, float], lat: float, lon: float,
-                    alt: float) -> tuple[float, float, float]:
-    """(north m, east m, up m) of a global point relative to home; exact inverse of local_to_global.
-
-    Same approximation: < 1 mm error over 100 m against a sphere of radius 6378137 m.
-    """
-    lat0, lon0, alt0 = home
-    north = math.radians(lat - lat0) * EARTH_RADIUS_M
-    east = math.radians(lon - lon0) * EARTH_RADIUS_M * math.cos(math.radians(lat0))
-    return north, east, alt - alt0
+# Local <-> global: PX4's azimuthal equidistant projection, one module for all of vfc (logs.geodesy)
 
 
 def local_target(item: MissionItem, home: tuple[float, float, float]) -> tuple[float, float, float]:
@@ -240,7 +227,7 @@ def local_target(item: MissionItem, home: tuple[float, float, float]) -> tuple[f
     """
     if item.frame in LOCAL_FRAMES:
         return item.x, item.y, item.z
-    rel_alt = item.z - home[2] if item.frame in (0, 5) else item.z
+    rel_alt = item.z - home[2] if item.frame in (_mav.MAV_FRAME_GLOBAL, _mav.MAV_FRAME_GLOBAL_INT) else item.z
     if math.isnan(item.x) or math.isnan(item.y) or (item.x == 0.0 and item.y == 0.0):
         return math.nan, math.nan, -rel_alt
     north, east, _ = global_to_local(home, item.x, item.y, 0.0)

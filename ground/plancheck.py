@@ -15,10 +15,12 @@ os.environ.setdefault("MAVLINK20", "1")
 
 from pymavlink import mavutil  # noqa: E402
 
-from .missionfile import CMD_NAV_LAST, GLOBAL_FRAMES, Mission, MissionFileError  # noqa: E402
+from .missionfile import (  # noqa: E402
+    CMD_NAV_LAND, CMD_NAV_LAST, CMD_NAV_RETURN_TO_LAUNCH, CMD_NAV_TAKEOFF, GLOBAL_FRAMES, Mission, MissionFileError,
+)
 
 KNOWN_COMMANDS = frozenset(mavutil.mavlink.enums["MAV_CMD"])
-HERE_OK = {21, 22}  # NAV_LAND, NAV_TAKEOFF: NaN latitude/longitude means "where the vehicle is"
+HERE_OK = {CMD_NAV_LAND, CMD_NAV_TAKEOFF}  # NaN latitude/longitude means "where the vehicle is"
 
 
 def check(plan: Mission, name: str) -> None:
@@ -27,7 +29,7 @@ def check(plan: Mission, name: str) -> None:
         where = f"item {it.seq}"
         if it.command not in KNOWN_COMMANDS:
             raise MissionFileError(name, f"command {it.command} is not a MAVLink command", where)
-        if it.command >= CMD_NAV_LAST or it.frame not in GLOBAL_FRAMES or it.command == 20:
+        if it.command >= CMD_NAV_LAST or it.frame not in GLOBAL_FRAMES or it.command == CMD_NAV_RETURN_TO_LAUNCH:
             continue
         for value, label, limit in ((it.x, "latitude (x)", 90.0), (it.y, "longitude (y)", 180.0)):
             if math.isnan(value) and it.command in HERE_OK:

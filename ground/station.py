@@ -431,7 +431,7 @@ class Station:
 
     def _mission_reply(self, v: VehicleState, mission_type: int, timeout: float):
         return self._expect(v, ("MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"),
-                            lambda m: getattr(m, "mission_type", 0) == mission_type, timeout)
+                            lambda m: getattr(m, "mission_type", mav.MAV_MISSION_TYPE_MISSION) == mission_type, timeout)
 
     def mission_download(self, mission_type: int = 0, sysid: int | None = None, timeout: float = 1.5,
                          retries: int = 5) -> list[MissionItem]:
@@ -439,7 +439,7 @@ class Station:
         count_msg = None
         for _ in range(retries + 1):
             self.send(self.conn.mav.mission_request_list_encode(v.sysid, v.compid, mission_type))
-            count_msg = self._expect(v, "MISSION_COUNT", lambda m: getattr(m, "mission_type", 0) == mission_type,
+            count_msg = self._expect(v, "MISSION_COUNT", lambda m: getattr(m, "mission_type", mav.MAV_MISSION_TYPE_MISSION) == mission_type,
                                      timeout)
             if count_msg is not None:
                 break
@@ -451,7 +451,7 @@ class Station:
             for _ in range(retries + 1):
                 self.send(self.conn.mav.mission_request_int_encode(v.sysid, v.compid, seq, mission_type))
                 msg = self._expect(v, "MISSION_ITEM_INT", lambda m, s=seq: m.seq == s and
-                                   getattr(m, "mission_type", 0) == mission_type, timeout)
+                                   getattr(m, "mission_type", mav.MAV_MISSION_TYPE_MISSION) == mission_type, timeout)
                 if msg is not None:
                     break
             if msg is None:
@@ -465,7 +465,7 @@ class Station:
         v = self.vehicle(sysid)
         for _ in range(retries + 1):
             self.send(self.conn.mav.mission_clear_all_encode(v.sysid, v.compid, mission_type))
-            ack = self._expect(v, "MISSION_ACK", lambda m: getattr(m, "mission_type", 0) == mission_type, timeout)
+            ack = self._expect(v, "MISSION_ACK", lambda m: getattr(m, "mission_type", mav.MAV_MISSION_TYPE_MISSION) == mission_type, timeout)
             if ack is None:
                 continue
             if ack.type != mav.MAV_MISSION_ACCEPTED:

@@ -5,8 +5,10 @@ per MAVLink frame that alone caps the recorder near 20k frames/s. This writer pa
 with one struct call into a bytearray and keeps the message index as flat lists; the rare records
 (schemas, channels, metadata, attachments, the summary) are written with `mcap.records`. Output: zstd
 chunks with message indexes (which @mcap/core requires), chunk/attachment/metadata indexes, statistics,
-summary offsets and a footer; schemas and channels are also written inside the chunk that first uses them,
-so a file without a summary (a killed recorder) still reads back.
+summary offsets and a footer, with the data-section and summary CRCs computed as the official writer does;
+schemas and channels are also written inside the chunk that first uses them, so a file without a summary
+(a killed recorder) still reads back. `chunk_age_ns` says how long (on the caller's clock) the chunk in
+progress has been open, so a recorder can close chunks by size or by age, whichever comes first.
 """
 
 from __future__ import annotations
@@ -69,10 +71,13 @@ class McapWriter:
         self._metadata_indexes: list[MetadataIndex] = []
         self._attachment_indexes: list[AttachmentIndex] = []
         self._pos = 0
+        self._crc = 0  # running CRC-32 of the data section (magic included, DataEnd excluded)
+        self._opened_ns = 0
         self._write(MAGIC + _record(Header(profile=profile, library=library)))
 
     def _write(self, data: bytes) -> None:
         self._out.write(data)
+        self._crc = zlib.crc32(data, self._crc)
         self._pos += len(data)
 
     def register_schema(self, name: str, encoding: str, data: bytes) -> int:
@@ -90,26 +95,38 @@ class McapWriter:
         self._counts[cid] = 0
         return cid
 
-    def add_message(self, channel_id: int, log_time: int, data: bytes) -> None:
-        """publish_time = log_time; sequence 0 (optional in MCAP)."""
+    def add_message(self, channel_id: int, log_time: int, data: bytes, publish_time: int | None = None,
+                    now_ns: int = 0) -> None:
+        """One message; publish_time defaults to log_time, sequence counts from 1 per channel. `now_ns` (any
+        clock) stamps when a new chunk was opened, for chunk_age_ns."""
         buf = self._chunk
         idx = self._index.get(channel_id)
         if idx is None:
             idx = self._index[channel_id] = []
         if not self._chunk_messages:
             self._cstart = self._cend = log_time
+            self._opened_ns = now_ns
         elif log_time < self._cstart:
             self._cstart = log_time
         elif log_time > self._cend:
             self._cend = log_time
         idx.append(log_time)
         idx.append(len(buf))
-        buf += _MESSAGE.pack(5, 22 + len(data), channel_id, 0, log_time, log_time)
+        seq = self._counts[channel_id] = self._counts[channel_id] + 1
+        buf += _MESSAGE.pack(5, 22 + len(data), channel_id, seq & 0xFFFFFFFF, log_time,
+                             log_time if publish_time is None else publish_time)
         buf += data
-        self._counts[channel_id] += 1
         self._chunk_messages += 1
         if len(buf) >= self._chunk_size:
             self.flush_chunk()
+
+    def chunk_age_ns(self, now_ns: int) -> int:
+        """How long the chunk in progress has been open (0 if it holds no message)."""
+        return now_ns - self._opened_ns if self._chunk_messages else 0
+
+    @property
+    def chunk_count(self) -> int:
+        return len(self._chunk_indexes)
 
     def flush_chunk(self) -> None:
         """Close the chunk in progress (if it holds messages) and write it with its message indexes."""
@@ -169,8 +186,9 @@ class McapWriter:
     def finish(self) -> None:
         """Data end, the summary (schemas, channels, statistics, indexes), summary offsets, footer."""
         self.flush_chunk()
-        self._write(_record(DataEnd(data_section_crc=0)))
+        self._write(_record(DataEnd(data_section_crc=self._crc)))
         summary_start = self._pos
+        self._crc = 0  # from here: the summary CRC (summary records, offsets, the footer's fixed fields)
         groups: list[tuple[int, list[object]]] = [
             (Opcode.SCHEMA, list(self._schemas.values())),
             (Opcode.CHANNEL, list(self._channels.values())),
@@ -192,6 +210,8 @@ class McapWriter:
             self._write(data)
         offset_start = self._pos
         self._write(b"".join(_record(o) for o in offsets))
+        footer_head = struct.pack("<BQQQ", Opcode.FOOTER, 8 + 8 + 4, summary_start, offset_start)
+        crc = zlib.crc32(footer_head, self._crc)
         self._write(_record(Footer(summary_start=summary_start, summary_offset_start=offset_start,
-                                   summary_crc=0)) + MAGIC)
+                                   summary_crc=crc)) + MAGIC)
         self._out.flush()

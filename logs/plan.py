@@ -7,11 +7,19 @@ from __future__ import annotations
 
 import json
 import math
+import os
 from dataclasses import dataclass
 
-GLOBAL_FRAMES = {0, 3, 5, 6, 10, 11}  # GLOBAL, GLOBAL_RELATIVE_ALT, their _INT forms, TERRAIN_ALT(_INT)
-LOCAL_FRAMES = {1}  # LOCAL_NED: x, y in metres, sent as 1e4-scaled ints
-EARTH_RADIUS_M = 6378137.0
+os.environ.setdefault("MAVLINK20", "1")
+
+from pymavlink.dialects.v20 import common as mav  # noqa: E402
+
+from . import geodesy  # noqa: E402
+
+GLOBAL_FRAMES = {mav.MAV_FRAME_GLOBAL, mav.MAV_FRAME_GLOBAL_RELATIVE_ALT, mav.MAV_FRAME_GLOBAL_INT,
+                 mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, mav.MAV_FRAME_GLOBAL_TERRAIN_ALT,
+                 mav.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT}
+LOCAL_FRAMES = {mav.MAV_FRAME_LOCAL_NED}  # x, y in metres, sent as 1e4-scaled ints
 
 
 @dataclass(frozen=True)
@@ -55,7 +63,7 @@ def plan_items(text: str) -> list[PlanItem]:
         if obj.get("type") != "SimpleItem":
             continue
         p = [_num(v) for v in obj.get("params", [])] + [0.0] * 7
-        items.append(PlanItem(len(items), int(obj["command"]), int(obj.get("frame", 0)), tuple(p[:4]),
+        items.append(PlanItem(len(items), int(obj["command"]), int(obj.get("frame", mav.MAV_FRAME_GLOBAL)), tuple(p[:4]),
                               0.0 if math.isnan(p[4]) else p[4], 0.0 if math.isnan(p[5]) else p[5],
                               0.0 if math.isnan(p[6]) else p[6], int(bool(obj.get("autoContinue", True)))))
     return items
@@ -69,7 +77,5 @@ def planned_home(text: str) -> tuple[float, float, float] | None:
 
 
 def to_local(lat: float, lon: float, home_lat: float, home_lon: float) -> tuple[float, float]:
-    """North, east (m) of a point from home, flat Earth: good to millimetres over a few hundred metres."""
-    north = math.radians(lat - home_lat) * EARTH_RADIUS_M
-    east = math.radians(lon - home_lon) * EARTH_RADIUS_M * math.cos(math.radians(home_lat))
-    return north, east
+    """North, east (m) of a point from home, by PX4's projection (logs.geodesy)."""
+    return geodesy.project(home_lat, home_lon, lat, lon)

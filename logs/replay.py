@@ -127,7 +127,7 @@ class Responder:
         items: dict[int, dict[str, Any]] = {}
         for topic in reader.decoded_topics("MISSION_ITEM_INT"):
             for _, m in reader.json_messages(topic):
-                if m.get("mission_type", 0) == 0:
+                if m.get("mission_type", mav.MAV_MISSION_TYPE_MISSION) == mav.MAV_MISSION_TYPE_MISSION:
                     items[m["seq"]] = m
         return [items[s] for s in sorted(items)]
 
@@ -187,12 +187,12 @@ class Responder:
                 next((k for k, p in enumerate(self.params) if p[0] == name), -1)
             return [self._param(i)] if 0 <= i < len(self.params) else []  # a replay is read-only: echo the value
         if t == "MISSION_REQUEST_LIST":
-            n = len(self.mission) if m.mission_type == 0 else 0
+            n = len(self.mission) if m.mission_type == mav.MAV_MISSION_TYPE_MISSION else 0
             return [self._pack(mav.MAVLink_mission_count_message(m.get_srcSystem(), m.get_srcComponent(), n,
                                                                  m.mission_type))]
         if t in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
-            if m.mission_type == 0 and 0 <= m.seq < len(self.mission):
-                return [self._item(m.seq, 0, m)]
+            if m.mission_type == mav.MAV_MISSION_TYPE_MISSION and 0 <= m.seq < len(self.mission):
+                return [self._item(m.seq, mav.MAV_MISSION_TYPE_MISSION, m)]
             return [self._pack(mav.MAVLink_mission_ack_message(m.get_srcSystem(), m.get_srcComponent(),
                                                                mav.MAV_MISSION_INVALID_SEQUENCE, m.mission_type))]
         return []

@@ -20,7 +20,7 @@ os.environ["MAVLINK20"] = "1"
 from pymavlink.dialects.v20 import common as mav
 
 from . import params as param_codec
-from .plan import EARTH_RADIUS_M
+from .geodesy import reproject
 
 HOME = (47.397742, 8.545594, 488.0)
 SIDE_M, SPEED, ALT = 20.0, 3.0, 10.0
@@ -45,20 +45,19 @@ def _square_corners() -> list[tuple[float, float]]:
 
 
 def _global(north: float, east: float) -> tuple[float, float]:
-    lat = HOME[0] + math.degrees(north / EARTH_RADIUS_M)
-    lon = HOME[1] + math.degrees(east / (EARTH_RADIUS_M * math.cos(math.radians(HOME[0]))))
-    return lat, lon
+    return reproject(HOME[0], HOME[1], north, east)
 
 
 def plan_text() -> str:
     """The square mission as a QGC .plan."""
     def item(seq: int, cmd: int, n: float, e: float, alt: float) -> dict:
         lat, lon = _global(n, e)
-        return {"type": "SimpleItem", "command": cmd, "frame": 3, "autoContinue": True, "doJumpId": seq + 1,
-                "params": [0, 0, 0, None, lat, lon, alt]}
+        return {"type": "SimpleItem", "command": cmd, "frame": mav.MAV_FRAME_GLOBAL_RELATIVE_ALT,
+                "autoContinue": True, "doJumpId": seq + 1, "params": [0, 0, 0, None, lat, lon, alt]}
     corners = _square_corners()
-    items = [item(0, 22, 0, 0, ALT)] + [item(i + 1, 16, n, e, ALT) for i, (n, e) in enumerate(corners[1:])]
-    items.append(item(len(items), 21, 0, 0, 0))
+    items = [item(0, mav.MAV_CMD_NAV_TAKEOFF, 0, 0, ALT)] + [
+        item(i + 1, mav.MAV_CMD_NAV_WAYPOINT, n, e, ALT) for i, (n, e) in enumerate(corners[1:])]
+    items.append(item(len(items), mav.MAV_CMD_NAV_LAND, 0, 0, 0))
     return json.dumps({"fileType": "Plan", "version": 1, "groundStation": "QGroundControl",
                        "mission": {"version": 2, "firmwareType": 12, "vehicleType": 2, "cruiseSpeed": 15,
                                    "hoverSpeed": SPEED, "plannedHomePosition": list(HOME), "items": items},
@@ -167,13 +166,15 @@ def flight(duration_s: float = 60.0, t0_ns: int = 1_700_000_000_000_000_000) -> 
             name.encode(), param_codec.encode(value, ptype), ptype, len(PARAMS), i))
     put(0.4, "tx", gcs, mav.MAVLink_mission_request_list_message(1, 1, 0))
     corners = _square_corners()
-    waypoints = [(22, 0.0, 0.0, ALT)] + [(16, n, e, ALT) for n, e in corners[1:]] + [(21, 0.0, 0.0, 0.0)]
+    waypoints = ([(mav.MAV_CMD_NAV_TAKEOFF, 0.0, 0.0, ALT)]
+                 + [(mav.MAV_CMD_NAV_WAYPOINT, n, e, ALT) for n, e in corners[1:]]
+                 + [(mav.MAV_CMD_NAV_LAND, 0.0, 0.0, 0.0)])
     put(0.41, "rx", ap, mav.MAVLink_mission_count_message(255, 190, len(waypoints), 0))
     for seq, (cmd, n, e, alt) in enumerate(waypoints):
         lat, lon = _global(n, e)
         put(0.42 + seq * 0.01, "tx", gcs, mav.MAVLink_mission_request_int_message(1, 1, seq, 0))
         put(0.425 + seq * 0.01, "rx", ap, mav.MAVLink_mission_item_int_message(
-            255, 190, seq, 3, cmd, int(seq == 0), 1, 0, 0, 0, math.nan, int(round(lat * 1e7)),
+            255, 190, seq, mav.MAV_FRAME_GLOBAL_RELATIVE_ALT, cmd, int(seq == 0), 1, 0, 0, 0, math.nan, int(round(lat * 1e7)),
             int(round(lon * 1e7)), alt, 0))
     put(0.5, "tx", gcs, mav.MAVLink_mission_ack_message(1, 1, 0, 0))
     out.sort(key=lambda x: (x[0], x[1]))  # packed in time order, so each sender's seq counts up

@@ -1,8 +1,8 @@
 """Write the shipped .plan files, so every coordinate in them is reproducible from this script.
 
 Run from the repository root: python3 -m missions.make_missions
-Positions are given in metres north/east of home and converted with ground.missionfile's
-flat-earth conversion; all altitudes are relative to home (frame 3) unless stated.
+Positions are given in metres north/east of home and converted with PX4's projection
+(logs.geodesy, through ground.missionfile); all altitudes are relative to home (frame 3) unless stated.
 """
 
 from __future__ import annotations

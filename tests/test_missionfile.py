@@ -267,7 +267,7 @@ def test_hand_written_wpl_parses() -> None:
     assert (wp1.param1, wp1.x, wp1.y) == (2.0, 47.397832, 8.545594)
     assert jump.param1 == 1.0 and jump.param2 == 4.0  # line 2 is wp1, seq 1
     assert mission.items[int(jump.param1)] is wp1
-    assert local(wp1) == pytest.approx((10.019, 0.0), abs=MM)  # 9e-5 deg of latitude
+    assert local(wp1) == pytest.approx((10.0075, 0.0), abs=MM)  # 9e-5 deg of latitude on PX4's 6371 km sphere
     assert mission.source == "hand.waypoints"
 
 
@@ -538,7 +538,7 @@ def test_int_fields_round_trip_to_1e7(item: MissionItem) -> None:
 
 
 # ---------------------------------------------------------------------------------------------
-# Flat-earth conversion
+# Local <-> global (PX4's projection, logs.geodesy)
 
 
 def haversine_m(lat1: float, lon1: float, lat2: float, lon2: float) -> float:
@@ -553,10 +553,11 @@ OFFSETS = [(100.0, 0.0, 0.0), (0.0, 100.0, 5.0), (-70.7, 70.7, -3.0), (-100.0, -
 
 
 @pytest.mark.parametrize("north, east, up", OFFSETS)
-def test_local_global_round_trip_to_1e9_m(north: float, east: float, up: float) -> None:
+def test_local_global_round_trip_to_1e8_m(north: float, east: float, up: float) -> None:
+    # PX4's projection is trigonometric: a double's last digit of latitude is already 1e-9 m
     lat, lon, alt = mf.local_to_global(HOME, north, east, up)
     n2, e2, u2 = mf.global_to_local(HOME, lat, lon, alt)
-    assert abs(n2 - north) < 1e-9 and abs(e2 - east) < 1e-9 and abs(u2 - up) < 1e-9
+    assert abs(n2 - north) < 1e-8 and abs(e2 - east) < 1e-8 and abs(u2 - up) < 1e-9
     assert alt == HOME[2] + up
 
 
@@ -569,5 +570,5 @@ def test_flat_earth_distance_within_1_mm_of_great_circle(north: float, east: flo
 def test_100_m_north_is_100_m() -> None:
     lat, lon, _ = mf.local_to_global(HOME, 100.0, 0.0, 0.0)
     assert lon == HOME[1]
-    assert math.radians(lat - HOME[0]) * 6378137.0 == pytest.approx(100.0, abs=1e-9)
+    assert math.radians(lat - HOME[0]) * 6371000.0 == pytest.approx(100.0, abs=1e-9)  # PX4 CONSTANTS_RADIUS_OF_EARTH
     assert haversine_m(HOME[0], HOME[1], lat, lon) == pytest.approx(100.0, abs=1e-6)

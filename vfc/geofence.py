@@ -5,14 +5,21 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from ground.missionfile import MissionItem, global_to_local
+from ground.missionfile import (
+    CMD_FENCE_CIRCLE_EXCLUSION, CMD_FENCE_CIRCLE_INCLUSION, CMD_FENCE_POLYGON_EXCLUSION,
+    CMD_FENCE_POLYGON_INCLUSION, CMD_FENCE_RETURN_POINT, MissionItem, global_to_local,
+)
+from pymavlink.dialects.v20 import common as mav
 
 from . import mission as mi
 
 # ---- geofence shapes (FENCE mission items, MAVLink's MAV_CMD_NAV_FENCE_*) -------------------------------
-FENCE_RETURN_POINT, FENCE_POLYGON_INCLUSION, FENCE_POLYGON_EXCLUSION = 5000, 5001, 5002
-FENCE_CIRCLE_INCLUSION, FENCE_CIRCLE_EXCLUSION = 5003, 5004
-FENCE_FRAMES = {0, 3, 5, 6}  # global frames; the flat ground makes their altitudes irrelevant here
+FENCE_RETURN_POINT, FENCE_POLYGON_INCLUSION, FENCE_POLYGON_EXCLUSION = (
+    CMD_FENCE_RETURN_POINT, CMD_FENCE_POLYGON_INCLUSION, CMD_FENCE_POLYGON_EXCLUSION)
+FENCE_CIRCLE_INCLUSION, FENCE_CIRCLE_EXCLUSION = CMD_FENCE_CIRCLE_INCLUSION, CMD_FENCE_CIRCLE_EXCLUSION
+# global frames; the flat ground makes their altitudes irrelevant here
+FENCE_FRAMES = {mav.MAV_FRAME_GLOBAL, mav.MAV_FRAME_GLOBAL_RELATIVE_ALT, mav.MAV_FRAME_GLOBAL_INT,
+                mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT}
 
 
 @dataclass(frozen=True)
