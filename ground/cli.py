@@ -55,7 +55,8 @@ class _Recording:
             self.recorder.attach_mission(Path(plan_file).read_text(), Path(plan_file).name)
 
     def frame(self, direction: str, data: bytes, t: float) -> None:
-        self.recorder.record_datagram(data, direction, int(t * 1e9))
+        """Stamped by the recorder's own clock (monotonic; `t`, the station's time.time(), is not used)."""
+        self.recorder.record_datagram(data, direction)
 
     def close(self) -> None:
         self.recorder.close()

@@ -49,8 +49,9 @@ def _import(args: argparse.Namespace) -> int:
 def _replay(args: argparse.Namespace) -> int:
     from .replay import Replay
     rp = Replay(args.file, to=args.to, speed=args.speed, start_s=args.start, until_s=args.until,
-                answer=not args.no_answer)
+                answer=not args.no_answer, vehicle_time=args.vehicle_time)
     print(f"replaying {len(rp.frames)} frames to {rp.target[0]}:{rp.target[1]} at x{args.speed:g}"
+          + (" on the vehicle's clock" if args.vehicle_time else "")
           + (" (recovered log)" if rp.recovered else ""), file=sys.stderr)
     try:
         stats = rp.run(linger_s=args.linger)
@@ -120,6 +121,9 @@ def register(subparsers: argparse._SubParsersAction, record=None, parents=()) ->
     p.add_argument("--linger", type=float, default=0.0, metavar="S",
                    help="keep answering requests S seconds after the last frame")
     p.add_argument("--no-answer", action="store_true", help="send only; do not answer requests")
+    p.add_argument("--vehicle-time", action="store_true",
+                   help="pace by the vehicle's clock (log_time) instead of the recorded arrival times: a "
+                        "flight recorded at 5x replays at its own pace at --speed 1")
     p.set_defaults(func=_guard(_replay))
 
 

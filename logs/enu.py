@@ -32,6 +32,15 @@ def euler_to_quat(roll: float, pitch: float, yaw: float) -> Quat:
             cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy)
 
 
+def quat_to_euler(q: Quat) -> tuple[float, float, float]:
+    """3-2-1 Euler angles (roll, pitch, yaw) of a body->world quaternion; the inverse of euler_to_quat."""
+    w, x, y, z = q
+    roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
+    yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    return roll, pitch, yaw
+
+
 def ned_frd_to_enu_flu(q: Quat) -> Quat:
     """The attitude in ENU world / FLU body axes from the NED/FRD one."""
     w, x, y, z = qmul(qmul((0.0, _H, _H, 0.0), q), (0.0, 1.0, 0.0, 0.0))

@@ -36,9 +36,10 @@ class LogError(Exception):
 
 @dataclass(frozen=True)
 class Frame:
-    log_time: int  # ns since the Unix epoch
+    log_time: int  # vehicle time, ns on the Unix epoch
     direction: str  # "rx" or "tx"
     data: bytes  # the MAVLink frame, byte-exact
+    publish_time: int = 0  # reception time (the wall schedule), ns since the Unix epoch
 
 
 @dataclass(frozen=True)
@@ -119,7 +120,7 @@ class LogReader:
             pass  # the torn last record
         counts: dict[int, int] = {}
         first, last = None, None
-        for cid, t, _ in self._scan(self._chunks, None, None, None):
+        for cid, t, _, _ in self._scan(self._chunks, None, None, None):
             counts[cid] = counts.get(cid, 0) + 1
             first = t if first is None or t < first else first
             last = t if last is None or t > last else last
@@ -136,8 +137,8 @@ class LogReader:
         return stream.read(n)
 
     def _scan(self, chunks: Iterable[_ChunkRef], wanted: set[int] | None, start: int | None,
-              end: int | None) -> Iterator[tuple[int, int, bytes]]:
-        """(channel id, log_time, data) of the messages in these chunks, in file order. Channel and schema
+              end: int | None) -> Iterator[tuple[int, int, int, bytes]]:
+        """(channel id, log_time, publish_time, data) of the messages in these chunks, in file order. Channel and schema
         records met inside chunks are registered (an unfinished file has them nowhere else)."""
         for ref in chunks:
             data = self._chunk_data(ref)
@@ -148,10 +149,10 @@ class LogReader:
                 body = i + 9
                 i = body + length
                 if op == _OP_MESSAGE:
-                    cid, _seq, t, _pub = _MESSAGE.unpack_from(data, body)
+                    cid, _seq, t, pub = _MESSAGE.unpack_from(data, body)
                     if (wanted is None or cid in wanted) and (start is None or t >= start) \
                             and (end is None or t < end):
-                        yield cid, t, bytes(view[body + 22:i])
+                        yield cid, t, pub, bytes(view[body + 22:i])
                 elif op == _OP_CHANNEL:
                     ch = Channel.read(ReadDataStream(io.BytesIO(data[body:i])))
                     self.channels.setdefault(ch.id, ch)
@@ -159,33 +160,43 @@ class LogReader:
                     sc = Schema.read(ReadDataStream(io.BytesIO(data[body:i])))
                     self.schemas.setdefault(sc.id, sc)
 
-    def messages(self, topic_names: Iterable[str], start_ns: int | None = None,
-                 end_ns: int | None = None) -> list[tuple[str, int, bytes]]:
-        """(topic, log_time, data) of the given topics in [start_ns, end_ns), in log-time order."""
+    def _messages(self, topic_names: Iterable[str], start_ns: int | None,
+                  end_ns: int | None) -> list[tuple[str, int, int, bytes]]:
         names = set(topic_names)
         wanted = {cid for cid, ch in self.channels.items() if ch.topic in names}
         if not wanted:
             return []
         chunks = [c for c in self._chunks if (start_ns is None or c.end >= start_ns)
                   and (end_ns is None or c.start < end_ns)]
-        out = [(self.channels[cid].topic, t, d) for cid, t, d in self._scan(chunks, wanted, start_ns, end_ns)]
+        return [(self.channels[cid].topic, t, pub, d) for cid, t, pub, d in self._scan(chunks, wanted, start_ns,
+                                                                                      end_ns)]
+
+    def messages(self, topic_names: Iterable[str], start_ns: int | None = None,
+                 end_ns: int | None = None) -> list[tuple[str, int, bytes]]:
+        """(topic, log_time, data) of the given topics with log_time (vehicle time) in [start_ns, end_ns), in
+        log-time order."""
+        out = [(topic, t, d) for topic, t, _, d in self._messages(topic_names, start_ns, end_ns)]
         out.sort(key=lambda m: m[1])
         return out
 
     def frames(self, directions: Iterable[str] = ("rx", "tx"), start_ns: int | None = None,
-               end_ns: int | None = None) -> list[Frame]:
-        """The raw MAVLink frames of the given directions, byte-exact, in log-time order."""
+               end_ns: int | None = None, order: str = "arrival") -> list[Frame]:
+        """The raw MAVLink frames of the given directions (log_time window), byte-exact, in the order they
+        crossed the socket (publish_time; "arrival") or in vehicle time ("vehicle")."""
         by_topic = {topics.RAW_TOPICS[d]: d for d in directions}
-        return [Frame(t, by_topic[topic], unwrap_frame(d))
-                for topic, t, d in self.messages(by_topic, start_ns, end_ns)]
+        out = [Frame(t, by_topic[topic], unwrap_frame(d), pub)
+               for topic, t, pub, d in self._messages(by_topic, start_ns, end_ns)]
+        out.sort(key=(lambda f: f.publish_time) if order == "arrival" else (lambda f: f.log_time))
+        return out
 
     @property
     def side(self) -> str:
         return self.metadata.get("recording", {}).get("side", "gcs")
 
-    def vehicle_frames(self, start_ns: int | None = None, end_ns: int | None = None) -> list[Frame]:
+    def vehicle_frames(self, start_ns: int | None = None, end_ns: int | None = None,
+                       order: str = "arrival") -> list[Frame]:
         """The frames the vehicle sent: rx in a ground-station log, tx in a vehicle-side log."""
-        return self.frames([topics.vehicle_direction(self.side)], start_ns, end_ns)
+        return self.frames([topics.vehicle_direction(self.side)], start_ns, end_ns, order)
 
     def json_messages(self, topic: str) -> list[tuple[int, dict[str, Any]]]:
         """(log_time, object) of one JSON channel."""

@@ -1,8 +1,9 @@
 """Replay a log over UDP as if the vehicle were live, and answer a ground station's connect handshake.
 
 The vehicle's recorded frames are sent byte-exact, one per datagram, on an absolute schedule on
-time.monotonic (due = start + (log_time - log0) / speed), so lateness never accumulates; late frames go at
-once. The window is preloaded, so no chunk is decompressed while sending. Requests arriving on the same
+time.monotonic (due = start + (t - t0) / speed), so lateness never accumulates; late frames go at once.
+t is the recorded wall schedule (publish_time, when each frame arrived) by default, or the vehicle's clock
+(log_time) with `vehicle_time=True`: a flight recorded at 5x then replays at its own pace at speed 1. The window is preloaded, so no chunk is decompressed while sending. Requests arriving on the same
 socket are answered from the recording (QGC's sequence, /work/shared/reference/qgc.md §2 and §5):
 REQUEST_MESSAGE / REQUEST_AUTOPILOT_CAPABILITIES / REQUEST_PROTOCOL_VERSION with a COMMAND_ACK and the
 message, PARAM_REQUEST_LIST / PARAM_REQUEST_READ / PARAM_SET from the recorded PARAM_VALUEs (or the
@@ -199,11 +200,11 @@ class Responder:
 
 
 class Replay:
-    """One replay run. `start_s`/`until_s` are seconds from the log's first message."""
+    """One replay run. `start_s`/`until_s` are seconds of vehicle time from the log's first message."""
 
     def __init__(self, path: str, to: str = "udpout:127.0.0.1:14550", speed: float = 1.0,
                  start_s: float | None = None, until_s: float | None = None, answer: bool = True,
-                 bind: tuple[str, int] = ("0.0.0.0", 0)):
+                 bind: tuple[str, int] = ("0.0.0.0", 0), vehicle_time: bool = False):
         if not speed > 0:
             raise ValueError(f"--speed must be positive, got {speed}")
         self.target = parse_target(to)
@@ -211,12 +212,13 @@ class Replay:
             t0 = reader.start_ns
             start = None if start_s is None else t0 + int(start_s * 1e9)
             end = None if until_s is None else t0 + int(until_s * 1e9)
-            self.frames: list[Frame] = reader.vehicle_frames(start, end)
+            self.frames: list[Frame] = reader.vehicle_frames(start, end, "vehicle" if vehicle_time else "arrival")
             self.responder = Responder(reader) if answer else None
             self.recovered = reader.recovered
         if not self.frames:
             raise LogError(f"{path}: no vehicle frames in the chosen window")
         self.speed = speed
+        self.vehicle_time = vehicle_time
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, 1 << 20)
         self.sock.bind(bind)
@@ -244,12 +246,13 @@ class Replay:
     def run(self, linger_s: float = 0.0) -> ReplayStats:
         """Send the window, answering requests meanwhile; keep answering `linger_s` after the last frame."""
         stats = ReplayStats()
-        log0 = self.frames[0].log_time
+        when = (lambda f: f.log_time) if self.vehicle_time else (lambda f: f.publish_time or f.log_time)
+        log0 = when(self.frames[0])
         inv = 0.0 if math.isinf(self.speed) else 1e-9 / self.speed
         wall0 = time.monotonic()
         sock, target = self.sock, self.target
         for f in self.frames:
-            due = wall0 + (f.log_time - log0) * inv
+            due = wall0 + (when(f) - log0) * inv
             while True:
                 wait = due - time.monotonic()
                 if wait <= 0:

@@ -24,7 +24,8 @@ def export_tlog(mcap_path: str | Path, tlog_path: str | Path, directions: Iterab
     with LogReader(mcap_path) as reader:
         frames = reader.frames(tuple(directions))
     with open(tlog_path, "wb") as f:
-        f.write(b"".join(_TS.pack((fr.log_time // 1000) & ~3) + fr.data for fr in frames))
+        # a .tlog holds reception times (as QGC writes them): the wall schedule, publish_time
+        f.write(b"".join(_TS.pack(((fr.publish_time or fr.log_time) // 1000) & ~3) + fr.data for fr in frames))
     return len(frames)
 
 

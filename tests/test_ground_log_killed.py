@@ -1,4 +1,5 @@
-"""`ground log -o` recording a live vehicle, killed with SIGKILL: the file reads back but for the last second."""
+"""`ground log -o` recording a live vehicle, killed with SIGKILL: the file reads back but for the last 2 s
+(chunks close by size or after 1.5 s, issue 11 acceptance 8) and names its vehicle."""
 
 import signal
 import subprocess
@@ -24,14 +25,16 @@ def _record_then_kill(tmp_path, instance: int, seconds: float):
 
 
 def test_sigkilled_ground_recorder_leaves_a_recovered_log(tmp_path):
-    log, killed_at = _record_then_kill(tmp_path, instance=27, seconds=2.0)
+    log, killed_at = _record_then_kill(tmp_path, instance=27, seconds=3.0)
     with LogReader(log) as r:
         assert r.recovered
         frames = r.frames(["rx"])
+        vehicle = r.metadata.get("vehicle", {})
+    assert (vehicle.get("sysid"), vehicle.get("autopilot")) == ("28", "MAV_AUTOPILOT_PX4")  # instance 27
     assert len(frames) > 100
-    last = frames[-1].log_time
-    assert killed_at - last < 1.0e9  # at most the last second is lost
-    times = [f.log_time for f in frames]
+    last = frames[-1].publish_time  # arrival time, the recorder's clock
+    assert killed_at - last < 2.0e9  # at most the last 2 s are lost
+    times = [f.publish_time for f in frames]
     assert times == sorted(times)
     info = subprocess.run([sys.executable, "-m", "ground.cli", "log", "info", str(log)], capture_output=True,
                           text=True, timeout=60)

@@ -1,5 +1,6 @@
-"""Logs acceptance 3: a recorder killed with SIGKILL mid-recording leaves a file from which everything but at
-most the last second reads back, and `log info` says it was recovered."""
+"""Logs acceptance 3 (issue 11 acceptance 8): a recorder killed with SIGKILL mid-recording leaves a file from
+which everything but at most the last 2 s reads back (chunks close by size or after 1.5 s), that names its
+vehicle, and that `log info` says was recovered."""
 
 from __future__ import annotations
 
@@ -27,7 +28,7 @@ while True:
 """
 
 
-def test_sigkill_loses_at_most_the_last_second(tmp_path):
+def test_sigkill_loses_at_most_the_last_2_s_and_keeps_the_vehicle(tmp_path):
     path = tmp_path / "killed.mcap"
     proc = subprocess.Popen([sys.executable, "-c", RECORDER, str(path)], stdout=subprocess.PIPE, text=True)
     try:
@@ -37,9 +38,9 @@ def test_sigkill_loses_at_most_the_last_second(tmp_path):
         sent: list[tuple[float, bytes]] = []
         t_start = time.monotonic()
         t0 = datagrams[0].t_ns
-        for d in datagrams:  # 3 s of flight at its real rate (about 100 frames/s)
+        for d in datagrams:  # 5 s of flight at its real rate (about 100 frames/s)
             due = t_start + (d.t_ns - t0) * 1e-9
-            if due > t_start + 3.0:
+            if due > t_start + 5.0:
                 break
             time.sleep(max(0.0, due - time.monotonic()))
             out.sendto(d.data, ("127.0.0.1", port))
@@ -53,8 +54,11 @@ def test_sigkill_loses_at_most_the_last_second(tmp_path):
     with LogReader(path) as r:
         assert r.recovered
         frames = [f.data for f in r.frames(["rx"])]
-    must_have = [data for t, data in sent if t <= killed_at - 1.0]
-    assert len(must_have) > 150
+        vehicle = r.metadata.get("vehicle", {})
+    assert (vehicle.get("sysid"), vehicle.get("type"), vehicle.get("autopilot")) == \
+        ("1", "MAV_TYPE_QUADROTOR", "MAV_AUTOPILOT_PX4")
+    must_have = [data for t, data in sent if t <= killed_at - 2.0]
+    assert len(must_have) > 250
     assert frames == [data for _, data in sent][:len(frames)]  # a prefix, byte-exact, in order
     assert len(frames) >= len(must_have)
     info = log_info(path)

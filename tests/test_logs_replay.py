@@ -62,8 +62,8 @@ def test_replay_sends_the_same_frames_on_schedule(flight_log, speed, start, unti
         conn.close()
     assert proc.returncode == 0, err
     assert [g for _, g in got] == [f.data for f in want]
-    log0 = want[0].log_time
-    offsets = [t - (f.log_time - log0) * 1e-9 / speed for (t, _), f in zip(got, want)]
+    log0 = want[0].publish_time  # the recorded wall schedule
+    offsets = [t - (f.publish_time - log0) * 1e-9 / speed for (t, _), f in zip(got, want)]
     mid = statistics.median(offsets)
     errors = sorted(abs(o - mid) * 1e3 for o in offsets)
     median_ms, p99_ms = statistics.median(errors), errors[int(0.99 * len(errors))]
@@ -137,3 +137,50 @@ def test_protocol_version_answer_says_mavlink2(flight_log):
         frame = Responder(r)._pv()
     assert frame[0] == 0xFD and int.from_bytes(frame[7:10], "little") == 300
     assert int.from_bytes(frame[10:12], "little") == 200  # version 2.0
+
+
+@pytest.fixture(scope="module")
+def fast_log(tmp_path_factory):
+    """The synthetic flight as a station receives it from a vehicle flying at 5x: the frames arrive five
+    times faster than their time_boot_ms advances."""
+    from logs.writer import Recorder
+    path = tmp_path_factory.mktemp("replay5x") / "fast.mcap"
+    datagrams = synthetic.flight(60.0)
+    t0 = datagrams[0].t_ns
+    with Recorder(path, link="synthetic 5x") as rec:
+        for d in datagrams:
+            rec.record_datagram(d.data, d.direction, t0 + (d.t_ns - t0) // 5)
+    return path
+
+
+@pytest.mark.parametrize("vehicle_time", [False, True])
+def test_replay_on_the_wall_schedule_or_the_vehicle_clock(fast_log, vehicle_time):
+    """Issue 11 acceptance 1 (replay): 6 s of a 5x flight replay in 1.2 s by default and in 6 s with
+    --vehicle-time; the frames sent are the same, each on its own clock's schedule."""
+    start, until = 20.0, 26.0
+    with LogReader(fast_log) as r:
+        t0 = r.start_ns
+        assert r.duration_s == pytest.approx(60.0, abs=0.05)  # log_time is the vehicle's clock
+        want = r.vehicle_frames(t0 + int(start * 1e9), t0 + int(until * 1e9),
+                                "vehicle" if vehicle_time else "arrival")
+    port = _free_port()
+    conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=255, source_component=190)
+    proc = _replay(fast_log, port, "--from", str(start), "--until", str(until),
+                   *(["--vehicle-time"] if vehicle_time else []))
+    got: list[tuple[float, bytes]] = []
+    try:
+        deadline = time.monotonic() + (until - start) + 15.0
+        while len(got) < len(want) and time.monotonic() < deadline:
+            m = conn.recv_match(blocking=True, timeout=1.0)
+            if m is not None:
+                got.append((time.monotonic(), bytes(m.get_msgbuf())))
+        proc.communicate(timeout=20)
+    finally:
+        proc.kill()
+        conn.close()
+    assert sorted(g for _, g in got) == sorted(f.data for f in want)
+    span = got[-1][0] - got[0][0]
+    key = (lambda f: f.log_time) if vehicle_time else (lambda f: f.publish_time)
+    recorded = (key(want[-1]) - key(want[0])) * 1e-9
+    assert recorded == pytest.approx(6.0 if vehicle_time else 1.2, abs=0.05)
+    assert span == pytest.approx(recorded, abs=0.1)

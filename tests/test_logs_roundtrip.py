@@ -25,6 +25,8 @@ from logs.plots import nan_equal, plot_data, write_plots
 from logs.reader import LogReader
 from logs.tlog import export_tlog, import_tlog, read_tlog
 
+from fgproto import proto_messages, stamp_ns
+
 JS = Path(__file__).parent / "js"
 
 
@@ -44,7 +46,8 @@ def test_frames_read_back_byte_exact_in_order(flight_log):
     with LogReader(path) as r:
         assert not r.recovered
         frames = r.frames()
-    assert [(f.log_time, f.direction, f.data) for f in frames] == [(d.t_ns, d.direction, d.data) for d in datagrams]
+    assert [(f.publish_time, f.direction, f.data) for f in frames] == [(d.t_ns, d.direction, d.data)
+                                                                       for d in datagrams]
     kinds = {d.data[0] for d in datagrams}
     assert kinds == {0xFD, 0xFE}  # MAVLink 2 and a MAVLink 1 radio
     assert any(d.data[0] == 0xFD and d.data[2] & 1 for d in datagrams)  # signed frames kept
@@ -94,19 +97,17 @@ def test_decoded_channels_equal_pymavlink(flight_log):
 def test_foxglove_channels_convert_ned_to_enu(flight_log):
     path, _ = flight_log
     with LogReader(path) as r:
-        tf = r.json_messages(topics.TF)
         lpn = r.vehicle_messages("LOCAL_POSITION_NED")
-        gps = r.json_messages(topics.GPS)
-        log = r.json_messages(topics.LOG)
         gpi = r.vehicle_messages("GLOBAL_POSITION_INT")
+    tf, gps, log = (proto_messages(path, t) for t in (topics.TF, topics.GPS, topics.LOG))
     assert tf and gps and log
     times = [t for t, _ in lpn]
     import bisect
     for t, m in tf:
-        assert m["parent_frame_id"] == "map" and m["child_frame_id"] == "base_link"
-        assert m["timestamp"]["sec"] * 10**9 + m["timestamp"]["nsec"] == t
+        assert m.parent_frame_id == "map" and m.child_frame_id == "base_link"
+        assert stamp_ns(m.timestamp) == t
         i = bisect.bisect_right(times, t)  # the latest LOCAL_POSITION_NED at or before t (or one at t)
-        got = (m["translation"]["x"], m["translation"]["y"], m["translation"]["z"])
+        got = (m.translation.x, m.translation.y, m.translation.z)
         assert any(got == pytest.approx((p["y"], p["x"], -p["z"])) for _, p in lpn[max(0, i - 2):i])
     assert len(tf) > 1500
     # heading north, level: yaw +90 degrees about ENU up
@@ -114,9 +115,10 @@ def test_foxglove_channels_convert_ned_to_enu(flight_log):
     assert (w, x, y, z) == pytest.approx((math.sqrt(0.5), 0, 0, math.sqrt(0.5)))
     # heading east in NED is yaw 0 in ENU (facing +x = east)
     assert ned_frd_to_enu_flu(euler_to_quat(0, 0, math.pi / 2)) == pytest.approx((1, 0, 0, 0), abs=1e-12)
-    assert [g["latitude"] for _, g in gps] == pytest.approx([m["lat"] * 1e-7 for _, m in gpi])
-    assert {e["message"] for _, e in log} >= {"Takeoff complete", "Landing"}
-    assert all(e["level"] in (2, 3) for _, e in log)
+    assert [g.latitude for _, g in gps] == pytest.approx([m["lat"] * 1e-7 for _, m in gpi])
+    texts = [e for _, e in log if e.name.startswith("mavlink/")]
+    assert {e.message for e in texts} >= {"Takeoff complete", "Landing"}
+    assert all(e.level in (2, 3) for e in texts)
 
 
 @pytest.mark.skipif(shutil.which("node") is None or shutil.which("npm") is None,

@@ -1,10 +1,16 @@
-"""The vehicle's own flight log: every MAVLink datagram it sends and receives, and its internal channels.
+"""The vehicle's own flight log: every MAVLink datagram it sends and receives, its internal channels, and the
+same Foxglove channels a ground log has, taken from the autopilot's state rather than from telemetry.
 
-Same MCAP layout as the ground station's (the logs package owns it), written from
-the vehicle side, plus what only the vehicle knows: the true state, set-points,
-rotor speeds, power and energy, load angles. log_time is simulated time (from
-the flight's start, on the wall clock's epoch), so a log flown at any speed
-factor replays on the flight's own schedule.
+Same MCAP layout as the ground station's (the logs package owns it), written from the vehicle side, plus what
+only the vehicle knows: the true state, set-points, rotor speeds, power and energy, load angles. The viewer
+channels (/vehicle/tf, pose, gps, scene, log, state, attitude, setpoint) come from the autopilot's estimate
+(today the plant's true state: sensing is perfect) and its commander: mode by name, arming, the mission
+item, landed state and failsafes, and every text it says. log_time is simulated time (from the flight's
+start, on the wall clock's epoch, equal to the time_boot_ms the telemetry carries), so the log reads on the
+vehicle's clock at any speed factor; publish_time is the wall time of writing.
+
+With `live` (a logs.live.LiveServer) the same channels are served to Foxglove as they are written; with
+`path=None` only served.
 """
 
 from __future__ import annotations
@@ -14,26 +20,37 @@ import time
 from pathlib import Path
 
 from logs import topics
+from logs.geodesy import local_to_global
+from logs.viewer import LOG_LEVEL
 from logs.writer import Recorder
 from sim.layout import S_LOAD_R, S_POS, S_RATE, S_ROTOR, S_VEL
 from sim.plant import load_angles
 
 INTERNAL_HZ = 50.0
+LANDED = {True: "on ground", False: "in air"}
 
 
 class FlightLog:
-    def __init__(self, path: str | Path, flight, link: str = "", mission_file: str | Path | None = None):
+    def __init__(self, path: str | Path | None, flight, link: str = "", mission_file: str | Path | None = None,
+                 live=None):
         self.flight = flight
         self.t0_ns = time.time_ns() - int(flight.t * 1e9)
-        self.rec = Recorder(path, side="vehicle", link=link, recording={"source": "vfc vehicle"})
+        self.rec = Recorder(path, side="vehicle", link=link, recording={"source": "vfc vehicle"}, live=live,
+                            derive=False)
         v = flight.vehicle
         capacity = flight.e_cap
         self.rec.set_vehicle(name=v.name, battery_capacity_j=capacity, mass_kg=v.mass,
-                             load_kg=v.load.mass if v.load else 0.0)
+                             load_kg=v.load.mass if v.load else 0.0, arm_m=v.rotors.arm_length,
+                             sysid=int(flight.params.get("MAV_SYS_ID")), compid=1, autopilot="MAV_AUTOPILOT_PX4",
+                             type="MAV_TYPE_QUADROTOR")
         self.rec.write_parameters({d.name: (value, 6 if d.type == "INT32" else 9)
                                    for d, (_, value) in zip(flight.params.defs(), flight.params)}, self.now_ns())
+        with self.rec.locked():
+            self.viewer = self.rec.viewer()
+            self.viewer.set_home(*flight.home)
         if mission_file:
             self.rec.attach_mission(Path(mission_file).read_text(), Path(mission_file).name, self.now_ns())
+        self._events = len(flight.ap.events)
         flight.add_task("flightlog", INTERNAL_HZ, self._sample)
 
     def now_ns(self) -> int:
@@ -41,7 +58,7 @@ class FlightLog:
 
     def tap(self, direction: str, data: bytes) -> None:
         """A Link tap: one datagram as it crossed the socket."""
-        self.rec.record_datagram(data, direction, self.now_ns())
+        self.rec.record_datagram(data, direction, vehicle_ns=self.now_ns())
 
     def _sample(self, _t: float) -> None:
         f = self.flight
@@ -68,8 +85,35 @@ class FlightLog:
             alpha, beta = load_angles(x)
             swing = math.degrees(math.acos(max(-1.0, min(1.0, r[2] / math.sqrt(float(r @ r))))))
             rec.write_internal(topics.LOAD, t_ns, {"alpha": alpha, "beta": beta, "swing_deg": swing})
+        self._viewer(t_ns, (px, py, pz), f.ap.yaw_sp)
+
+    def _viewer(self, t_ns: int, sp: tuple[float, float, float], yaw_sp: float) -> None:
+        """The Foxglove channels from the autopilot's estimate and state, as a ground log has them."""
+        f = self.flight
+        est = f.est()
+        cmd = f.ap.commander
+        n, e, d = est.pos
+        with self.rec.locked():
+            v = self.viewer
+            v.position_ned(t_ns, n, e, d, est.vel)
+            v.attitude_ned(t_ns, est.q)
+            lat, lon, alt = local_to_global(f.home, n, e, -d)
+            v.fix(t_ns, lat, lon, alt, est.vel, est.yaw % (2 * math.pi), throttle=True)
+            for ev in f.ap.events[self._events:]:
+                if ev.kind == "status":
+                    v.text(t_ns, LOG_LEVEL[ev.severity & 7], ev.text, "vfc")
+                elif ev.kind == "item_reached":
+                    v.text(t_ns, LOG_LEVEL[6], f"Mission item {ev.seq} reached", "mission")
+                elif ev.kind == "mission_done":
+                    v.text(t_ns, LOG_LEVEL[6], ev.text or "Mission finished", "mission")
+            self._events = len(f.ap.events)
+            v.status(t_ns, mode=cmd.mode.label, armed=cmd.armed, mission_seq=f.ap.nav.current,
+                     landed_state=LANDED[bool(cmd.landed)], failsafe=cmd.failsafe or "")
+            v.setpoint(t_ns, {"north_sp_m": sp[0], "east_sp_m": sp[1], "up_sp_m": -sp[2],
+                              "yaw_sp_deg": math.degrees(yaw_sp)})
 
     def close(self, report: dict | None = None) -> None:
         if report is not None:
             self.rec.write_report(report)
         self.rec.close()
+

@@ -1,6 +1,7 @@
 // Reads a vfc MCAP log with the official TypeScript reader (@mcap/core), as Foxglove-style viewers do:
 // every channel's messages, JSON schemas parsed and messages JSON.parse'd, the raw-frame protobuf schema
-// loaded with protobufjs and every frame decoded, log-time order checked. Prints one JSON summary line.
+// loaded with protobufjs and every protobuf message decoded (raw frames and the official foxglove.* schemas),
+// log-time order checked; the raw frames hashed in arrival (publishTime) order. Prints one JSON summary line.
 import { open } from "node:fs/promises";
 import { createHash } from "node:crypto";
 import { McapIndexedReader } from "@mcap/core";
@@ -35,7 +36,8 @@ for (const [id, schema] of reader.schemasById) {
   }
 }
 const counts = {};
-const rawHash = { rx: createHash("sha256"), tx: createHash("sha256") };
+const rawFrames = { rx: [], tx: [] };
+const decodedTypes = {};
 let last = -1n, total = 0, outOfOrder = 0;
 for await (const msg of reader.readMessages()) {
   const ch = reader.channelsById.get(msg.channelId);
@@ -44,20 +46,28 @@ for await (const msg of reader.readMessages()) {
   if (ch.messageEncoding === "json") {
     JSON.parse(new TextDecoder().decode(msg.data));
   } else {
-    const frame = decoders.get(ch.schemaId).decode(msg.data).frame;
-    if (ch.topic === "/mavlink/rx") rawHash.rx.update(frame);
-    if (ch.topic === "/mavlink/tx") rawHash.tx.update(frame);
+    const decoded = decoders.get(ch.schemaId).decode(msg.data);
+    const name = reader.schemasById.get(ch.schemaId).name;
+    decodedTypes[name] = (decodedTypes[name] ?? 0) + 1;
+    if (ch.topic === "/mavlink/rx") rawFrames.rx.push([msg.publishTime, rawFrames.rx.length, decoded.frame]);
+    if (ch.topic === "/mavlink/tx") rawFrames.tx.push([msg.publishTime, rawFrames.tx.length, decoded.frame]);
   }
   counts[ch.topic] = (counts[ch.topic] ?? 0) + 1;
   total++;
 }
+const hash = (frames) => {
+  frames.sort((a, b) => (a[0] < b[0] ? -1 : a[0] > b[0] ? 1 : a[1] - b[1]));
+  const h = createHash("sha256");
+  for (const f of frames) h.update(f[2]);
+  return h.digest("hex");
+};
 const metadata = [];
 for await (const m of reader.readMetadata()) metadata.push(m.name);
 const attachments = [];
 for await (const a of reader.readAttachments()) attachments.push(a.name);
 console.log(JSON.stringify({
-  total, outOfOrder, counts, metadata, attachments,
+  total, outOfOrder, counts, metadata, attachments, decodedTypes,
   schemas: [...reader.schemasById.values()].map((s) => s.name),
-  sha256: { rx: rawHash.rx.digest("hex"), tx: rawHash.tx.digest("hex") },
+  sha256: { rx: hash(rawFrames.rx), tx: hash(rawFrames.tx) },
 }));
 await fh.close();
