@@ -1,5 +1,6 @@
-"""Schemas of the log's channels: the raw-frame protobuf wrapper, JSON Schemas of decoded MAVLink messages
-(generated from pymavlink's message classes) and the foxglove.* JSON Schemas the viewer panels recognise.
+"""Schemas of the log's own channels: the raw-frame protobuf wrapper and JSON Schemas of decoded MAVLink
+messages (generated from pymavlink's message classes). The foxglove.* schemas are not here: they are the
+official ones foxglove-sdk ships (logs.viewer encodes its messages with the SDK's classes).
 
 The raw frame is wrapped as protobuf `mavlink.RawFrame { bytes frame = 1; }` (2-3 bytes of overhead, a
 well-known encoding, so viewers raise no "unsupported encoding" error). Its FileDescriptorSet is encoded
@@ -96,70 +97,6 @@ def mavlink_json_schema(cls: type) -> dict[str, Any]:
                                     cls.fieldenums_by_name.get(name))
     return {"title": f"mavlink.common.{cls.msgname}", "type": "object", "properties": props,
             "required": list(cls.fieldnames)}
-
-
-_TIME = {"type": "object", "title": "time",
-         "properties": {"sec": {"type": "integer", "minimum": 0},
-                        "nsec": {"type": "integer", "minimum": 0, "maximum": 999999999}}}
-
-
-def _vec(*keys: str, title: str) -> dict[str, Any]:
-    return {"title": title, "type": "object", "properties": {k: {"type": "number"} for k in keys},
-            "required": list(keys)}
-
-
-_VECTOR3 = _vec("x", "y", "z", title="foxglove.Vector3")
-_QUATERNION = _vec("x", "y", "z", "w", title="foxglove.Quaternion")
-
-FOXGLOVE_SCHEMAS: dict[str, dict[str, Any]] = {
-    "foxglove.LocationFix": {
-        "title": "foxglove.LocationFix", "type": "object",
-        "properties": {
-            "timestamp": _TIME, "frame_id": {"type": "string"},
-            "latitude": {"type": "number", "description": "degrees"},
-            "longitude": {"type": "number", "description": "degrees"},
-            "altitude": {"type": "number", "description": "meters (MSL)"},
-            "position_covariance": {"type": "array", "items": {"type": "number"}, "minItems": 9, "maxItems": 9},
-            "position_covariance_type": {"title": "foxglove.PositionCovarianceType",
-                                         "oneOf": [{"title": "UNKNOWN", "const": 0}, {"title": "APPROXIMATED", "const": 1},
-                                                   {"title": "DIAGONAL_KNOWN", "const": 2},
-                                                   {"title": "KNOWN", "const": 3}]},
-            "heading": {"type": "number", "description": "radians clockwise from north"},
-            "velocity": _VECTOR3,
-        },
-        "required": ["timestamp", "frame_id", "latitude", "longitude", "altitude", "position_covariance",
-                     "position_covariance_type"],
-    },
-    "foxglove.FrameTransform": {
-        "title": "foxglove.FrameTransform", "type": "object",
-        "properties": {"timestamp": _TIME, "parent_frame_id": {"type": "string"},
-                       "child_frame_id": {"type": "string"}, "translation": _VECTOR3, "rotation": _QUATERNION},
-        "required": ["timestamp", "parent_frame_id", "child_frame_id", "translation", "rotation"],
-    },
-    "foxglove.PoseInFrame": {
-        "title": "foxglove.PoseInFrame", "type": "object",
-        "properties": {"timestamp": _TIME, "frame_id": {"type": "string"},
-                       "pose": {"title": "foxglove.Pose", "type": "object",
-                                "properties": {"position": _VECTOR3, "orientation": _QUATERNION},
-                                "required": ["position", "orientation"]}},
-        "required": ["timestamp", "frame_id", "pose"],
-    },
-    "foxglove.Log": {
-        "title": "foxglove.Log", "type": "object",
-        "properties": {"timestamp": _TIME,
-                       "level": {"title": "foxglove.LogLevel",
-                                 "oneOf": [{"title": t, "const": i} for i, t in
-                                           enumerate(("UNKNOWN", "DEBUG", "INFO", "WARNING", "ERROR", "FATAL"))]},
-                       "message": {"type": "string"}, "name": {"type": "string"}, "file": {"type": "string"},
-                       "line": {"type": "integer", "minimum": 0}},
-        "required": ["timestamp", "level", "message", "name", "file", "line"],
-    },
-    "foxglove.GeoJSON": {
-        "title": "foxglove.GeoJSON", "type": "object",
-        "properties": {"geojson": {"type": "string", "description": "GeoJSON data encoded as a UTF-8 string"}},
-        "required": ["geojson"],
-    },
-}
 
 
 def _json_type(value: Any) -> dict[str, Any]:
