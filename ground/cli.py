@@ -44,12 +44,22 @@ def _load_plan(path: str) -> mf.Mission:
 
 
 class _Recording:
-    """The station's frames into an MCAP log (the logs package owns the file format)."""
+    """The station's frames into an MCAP log (the logs package owns the file format), and/or live to
+    Foxglove (`foxglove`: a --foxglove [HOST:]PORT option; path None = live only)."""
 
-    def __init__(self, path: str, url: str, plan_file: str | None = None):
+    def __init__(self, path: str | None, url: str, plan_file: str | None = None, foxglove: str | None = None):
         from logs.writer import Recorder
 
-        self.recorder = Recorder(path, side="gcs", link=url, recording={"url": url, **(
+        live = None
+        if foxglove:
+            from logs.live import open_live
+
+            try:
+                live = open_live(foxglove, "vfc ground station")
+            except ValueError as exc:
+                raise UsageError(str(exc)) from None
+            print(f"Foxglove live view: {live.url}", file=sys.stderr, flush=True)
+        self.recorder = Recorder(path, side="gcs", link=url, live=live, recording={"url": url, **(
             {"mission": plan_file} if plan_file else {})})
         if plan_file:
             self.recorder.attach_mission(Path(plan_file).read_text(), Path(plan_file).name)
@@ -60,6 +70,8 @@ class _Recording:
 
     def close(self) -> None:
         self.recorder.close()
+        if self.recorder.live is not None:
+            self.recorder.live.close()
 
 
 def _recorder(path: str | None, url: str, plan_file: str | None = None) -> _Recording | None:
@@ -98,7 +110,16 @@ def _status_line(s: dict) -> str:
 
 
 def cmd_watch(args) -> int:
-    with _station(args) as st:
+    live = _Recording(None, args.url, foxglove=args.foxglove) if args.foxglove else None
+    try:
+        return _watch(args, live)
+    finally:
+        if live is not None:
+            live.close()
+
+
+def _watch(args, live) -> int:
+    with _station(args, live.frame if live else None) as st:
         st.wait_vehicle(args.timeout, args.sysid)
         end = time.monotonic() + args.duration if args.duration else math.inf
         try:
@@ -293,9 +314,10 @@ def fly_mission(st: Station, plan: mf.Mission, args) -> dict:
 
 def cmd_log(args) -> int:
     """Record every frame to MCAP until Ctrl-C or --duration."""
-    if not args.record_to:
-        raise UsageError("log needs -o FILE.mcap to record, or a subcommand: info, plot, export, import")
-    recorder = _recorder(args.record_to, args.url)
+    if not args.record_to and not args.foxglove:
+        raise UsageError("log needs -o FILE.mcap to record (or --foxglove to serve live), or a subcommand: "
+                         "info, plot, export, import")
+    recorder = _Recording(args.record_to, args.url, foxglove=args.foxglove)
     n = 0
     try:
         with _station(args, recorder.frame) as st:
@@ -307,7 +329,7 @@ def cmd_log(args) -> int:
                 pass
     finally:
         recorder.close()
-    print(f"recorded {n} messages to {args.record_to}")
+    print(f"recorded {n} messages" + (f" to {args.record_to}" if args.record_to else ""))
     return 0
 
 
@@ -327,6 +349,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.set_defaults(func=cmd_status)
     s = sub.add_parser("watch", parents=[common], help="a live table: mode, armed, position, battery, msgs/s")
     s.add_argument("--duration", type=float, default=0.0, help="stop after this many seconds")
+    s.add_argument("--foxglove", metavar="[HOST:]PORT",
+                   help="also serve what the station receives live to Foxglove (WebSocket, foxglove.sdk.v1), with "
+                        "the channels of a ground log; 127.0.0.1 unless HOST is given; port 0 picks one")
     s.set_defaults(func=cmd_watch)
     s = sub.add_parser("mission", parents=[common], help="upload, download, clear, start or check a mission")
     s.add_argument("action", choices=["upload", "download", "clear", "start", "check"])

@@ -83,6 +83,9 @@ def register(subparsers: argparse._SubParsersAction, record=None, parents=()) ->
     if record is not None:
         log.add_argument("-o", dest="record_to", metavar="FILE.mcap", help="record to this file until Ctrl-C")
         log.add_argument("--duration", type=float, metavar="S", help="stop recording after S seconds")
+        log.add_argument("--foxglove", metavar="[HOST:]PORT",
+                         help="also serve the recorded channels live to Foxglove (WebSocket, foxglove.sdk.v1); "
+                              "127.0.0.1 unless HOST is given; port 0 picks one")
         log.set_defaults(func=record)
     sub = log.add_subparsers(dest="log_command", metavar="{info,plot,export,import}", required=record is None)
     p = sub.add_parser("info", help="duration, vehicle, message counts and rates, verdicts",

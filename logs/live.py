@@ -75,3 +75,13 @@ class LiveServer:
             self._closed = True
             self.server.stop()
             time.sleep(0.01)
+
+
+def open_live(spec: str, name: str) -> LiveServer:
+    """A server from a `--foxglove [HOST:]PORT` option; ValueError with a one-line reason if it cannot bind."""
+    host, port = parse_hostport(spec)
+    try:
+        return LiveServer(host, port, name)
+    except (RuntimeError, OSError) as e:
+        raise ValueError(f"--foxglove {spec}: cannot serve on {host}:{port}: "
+                         f"{str(e).removeprefix('FoxgloveError: ')}") from None

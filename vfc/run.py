@@ -73,13 +73,21 @@ def _cmd(args: argparse.Namespace) -> int:
         flight, links, sysid, instance=n, params_file=Path(args.params) if args.params else None
     )
     log = None
-    if args.log:
+    if args.log or args.foxglove:
         from .flightlog import FlightLog
 
+        live = None
         try:
-            log = FlightLog(args.log, flight, link=f"udp:{GCS_BIND_BASE + n}")
-        except OSError as exc:
-            print(f"vfc run: --log {args.log}: {exc}", file=sys.stderr)
+            if args.foxglove:
+                from logs.live import open_live
+
+                live = open_live(args.foxglove, f"vfc sysid {sysid}")
+            log = FlightLog(args.log, flight, link=f"udp:{GCS_BIND_BASE + n}", live=live)
+        except (OSError, ValueError) as exc:
+            print(f"vfc run: {exc}" if isinstance(exc, ValueError) else f"vfc run: --log {args.log}: {exc}",
+                  file=sys.stderr)
+            if live is not None:
+                live.close()
             endpoint.close()
             return 2
         for link in links:
@@ -95,7 +103,8 @@ def _cmd(args: argparse.Namespace) -> int:
         f"vfc run: sysid {sysid}, {vehicle.name} at {args.home[0]:.7f},{args.home[1]:.7f},{args.home[2]:g}, "
         f"speed {speed}; GCS udp :{GCS_BIND_BASE + n} -> {', '.join(f'{h}:{p}' for h, p in gcs)}; "
         f"API udp :{API_BIND_BASE + n} -> 127.0.0.1:{API_PORT_BASE + n}"
-        f"{'; signing on' if key else ''}",
+        f"{'; signing on' if key else ''}"
+        f"{f'; Foxglove {log.rec.live.url}' if log is not None and log.rec.live is not None else ''}",
         flush=True,
     )
     wall0 = time.perf_counter()
@@ -107,6 +116,8 @@ def _cmd(args: argparse.Namespace) -> int:
         endpoint.close()
         if log is not None:
             log.close()
+            if log.rec.live is not None:
+                log.rec.live.close()
     wall = time.perf_counter() - wall0
     summary = {
         "sim_s": round(flight.t, 3),
@@ -205,6 +216,9 @@ def register(sub) -> None:
     p.add_argument("--log", metavar="FILE.mcap",
                    help="MCAP flight log from the vehicle side: every datagram both ways, plus the true state, "
                         "set-points, motor speeds, power, energy and load angles at 50 Hz")
+    p.add_argument("--foxglove", metavar="[HOST:]PORT",
+                   help="serve the vehicle's channels live to Foxglove (WebSocket, foxglove.sdk.v1): the same "
+                        "channels and schemas as --log, on 127.0.0.1 unless HOST is given; port 0 picks one")
     p.add_argument(
         "--signing-key",
         metavar="FILE",
