@@ -38,6 +38,7 @@ class LiveServer:
         self._schemas: dict[int, object] = {}
         self._channels: dict[int, object] = {}
         self._last_time = -BROADCAST_PERIOD_NS
+        self._last_wall = -BROADCAST_PERIOD_NS
         self._closed = False
 
     @property
@@ -67,8 +68,10 @@ class LiveServer:
             return
         self._channels[channel_id].log(data, log_time=log_time)
         if log_time - self._last_time >= BROADCAST_PERIOD_NS:
-            self._last_time = log_time
-            self.server.broadcast_time(log_time)  # Foxglove's clock follows the vehicle's
+            now = time.monotonic_ns()
+            if now - self._last_wall >= BROADCAST_PERIOD_NS:  # and at most 10 Hz of wall time
+                self._last_time, self._last_wall = log_time, now
+                self.server.broadcast_time(log_time)  # Foxglove's clock follows the vehicle's
 
     def close(self) -> None:
         if not self._closed:

@@ -10,7 +10,11 @@ start, on the wall clock's epoch, equal to the time_boot_ms the telemetry carrie
 vehicle's clock at any speed factor; publish_time is the wall time of writing.
 
 With `live` (a logs.live.LiveServer) the same channels are served to Foxglove as they are written; with
-`path=None` only served.
+`path=None` only served, and then decimated on the wall clock so that serving costs the vehicle's loop
+almost nothing at any speed: the internal and viewer channels are sampled at most LIVE_HZ per wall second,
+each MAVLink message type is decoded at most LIVE_HZ per wall second (its bytes are looked at, not parsed,
+to decide), and the autopilot's texts and state changes are never dropped (they are read from its event
+list at the next sample).
 """
 
 from __future__ import annotations
@@ -27,6 +31,7 @@ from sim.layout import S_LOAD_R, S_POS, S_RATE, S_ROTOR, S_VEL
 from sim.plant import load_angles
 
 INTERNAL_HZ = 50.0
+LIVE_HZ = 60.0  # live-only: at most this many samples (and frames of one message type) per wall second
 LANDED = {True: "on ground", False: "in air"}
 
 
@@ -51,6 +56,10 @@ class FlightLog:
         if mission_file:
             self.rec.attach_mission(Path(mission_file).read_text(), Path(mission_file).name, self.now_ns())
         self._events = len(flight.ap.events)
+        self._decimate = path is None
+        self._live_period_ns = int(1e9 / LIVE_HZ)
+        self._last_sample = -self._live_period_ns
+        self._last_frame: dict[int, int] = {}
         flight.add_task("flightlog", INTERNAL_HZ, self._sample)
 
     def now_ns(self) -> int:
@@ -58,9 +67,20 @@ class FlightLog:
 
     def tap(self, direction: str, data: bytes) -> None:
         """A Link tap: one datagram as it crossed the socket."""
+        if self._decimate:
+            key = _msgid(data)
+            now = time.monotonic_ns()
+            if now - self._last_frame.get(key, -self._live_period_ns) < self._live_period_ns:
+                return
+            self._last_frame[key] = now
         self.rec.record_datagram(data, direction, vehicle_ns=self.now_ns())
 
     def _sample(self, _t: float) -> None:
+        if self._decimate:
+            now = time.monotonic_ns()
+            if now - self._last_sample < self._live_period_ns:
+                return
+            self._last_sample = now
         f = self.flight
         x = f.x
         t_ns = self.now_ns()
@@ -117,3 +137,13 @@ class FlightLog:
             self.rec.write_report(report)
         self.rec.close()
 
+
+
+def _msgid(data: bytes) -> int:
+    """The message id of the datagram's first frame, from its header bytes (MAVLink 2: 24 bits at 7..9,
+    MAVLink 1: byte 5); -1 if it is not a frame."""
+    if len(data) >= 10 and data[0] == 0xFD:
+        return data[7] | data[8] << 8 | data[9] << 16
+    if len(data) >= 6 and data[0] == 0xFE:
+        return data[5]
+    return -1
