@@ -128,6 +128,11 @@ class McapWriter:
     def chunk_count(self) -> int:
         return len(self._chunk_indexes)
 
+    @property
+    def small_chunks(self) -> int:
+        """Chunks closed before they reached half the chunk size (by age, or a flush)."""
+        return sum(1 for c in self._chunk_indexes if c.uncompressed_size < self._chunk_size // 2)
+
     def flush_chunk(self) -> None:
         """Close the chunk in progress (if it holds messages) and write it with its message indexes."""
         if not self._chunk_messages:
@@ -215,3 +220,46 @@ class McapWriter:
         self._write(_record(Footer(summary_start=summary_start, summary_offset_start=offset_start,
                                    summary_crc=crc)) + MAGIC)
         self._out.flush()
+
+
+def rechunk(src: str, dst: str, chunk_size: int = 1024 * 1024, library: str = "") -> None:
+    """Copy a finished MCAP file into one with `chunk_size` chunks: the same records in the same order (schemas,
+    channels and their ids, messages with their times and sequence numbers, metadata, attachments), only
+    chunked anew. A live recorder closes a chunk every second or two so that a crash loses little; the finished
+    file then costs what large chunks cost (zstd does better on more data, and there are fewer indexes)."""
+    import io
+
+    from mcap.data_stream import ReadDataStream
+    from mcap.records import Attachment as _Attachment, Chunk, Header as _Header, Metadata as _Metadata
+    from mcap.stream_reader import StreamReader, get_chunk_data_stream
+
+    message = struct.Struct("<HIQQ")
+    head = struct.Struct("<BQ")
+    with open(src, "rb") as fin, open(dst, "wb") as fout:
+        w: McapWriter | None = None
+        for rec in StreamReader(fin, emit_chunks=True).records:
+            if isinstance(rec, _Header):
+                w = McapWriter(fout, chunk_size=chunk_size, profile=rec.profile, library=library or rec.library)
+            elif isinstance(rec, Chunk):
+                stream, n = get_chunk_data_stream(rec)
+                data = stream.read(n)
+                i = 0
+                while i + 9 <= n:
+                    op, length = head.unpack_from(data, i)
+                    body, i = i + 9, i + 9 + length
+                    if op == Opcode.MESSAGE:
+                        cid, _seq, log_time, publish_time = message.unpack_from(data, body)
+                        w.add_message(cid, log_time, data[body + 22:i], publish_time)
+                    elif op == Opcode.SCHEMA:
+                        r = Schema.read(ReadDataStream(io.BytesIO(data[body:i])))
+                        assert w.register_schema(r.name, r.encoding, r.data) == r.id
+                    elif op == Opcode.CHANNEL:
+                        r = Channel.read(ReadDataStream(io.BytesIO(data[body:i])))
+                        assert w.register_channel(r.topic, r.message_encoding, r.schema_id, r.metadata) == r.id
+            elif isinstance(rec, _Metadata):
+                w.add_metadata(rec.name, rec.metadata)
+            elif isinstance(rec, _Attachment):
+                w.add_attachment(rec.log_time, rec.create_time, rec.name, rec.media_type, rec.data)
+            elif isinstance(rec, DataEnd):
+                break
+        w.finish()

@@ -40,7 +40,7 @@ from pymavlink.dialects.v20 import common as mav
 from . import params as param_codec
 from . import plan, topics
 from .enu import euler_to_quat
-from .mcap_writer import McapWriter
+from .mcap_writer import McapWriter, rechunk
 from .schemas import RAW_FRAME_DESCRIPTOR, RAW_FRAME_SCHEMA, internal_json_schema, mavlink_json_schema, \
     schema_bytes, wrap_frame
 from .vehicletime import VehicleClock, boot_ns
@@ -171,6 +171,7 @@ class Recorder:
         self.live = live
         self.derive = derive
         self._vehicle_dir = topics.vehicle_direction(side)
+        self._chunk_size = chunk_size
         self._file = open(self.path, "wb") if self.path is not None else None
         self._w = McapWriter(self._file, chunk_size=chunk_size, profile="",
                              library=f"{RECORDER}/{package_version('vfc')} mcap/{package_version('mcap')} "
@@ -527,16 +528,25 @@ class Recorder:
             if not self._closed:
                 self._flush_locked()
 
+    def close_old_chunk(self, max_age_ns: int, now_ns: int | None = None) -> bool:
+        """Close (and flush) the chunk in progress if it has been open max_age_ns; True if it did. The flush
+        thread calls this every FLUSH_CHECK_S; a benchmark replaying a live flight calls it with its own now."""
+        with self._lock:
+            now = self.clock.now_ns() if now_ns is None else now_ns
+            if not self._closed and self._w is not None and self._w.chunk_age_ns(now) >= max_age_ns:
+                self._flush_locked()
+                return True
+        return False
+
     def _flush_loop(self, max_age_s: float) -> None:
         max_age = int(max_age_s * 1e9)
         while not self._stop.wait(FLUSH_CHECK_S):
-            with self._lock:
-                if not self._closed and self._w is not None and \
-                        self._w.chunk_age_ns(self.clock.now_ns()) >= max_age:
-                    self._flush_locked()
+            self.close_old_chunk(max_age)
 
     def close(self) -> None:
-        """Write the vehicle and parameter records, the summary and the footer."""
+        """Write the vehicle and parameter records, the summary and the footer; then, if the live recording
+        closed small chunks, re-chunk the file into chunk_size chunks (atomically: a crash meanwhile leaves the
+        finished file as it was)."""
         if self._closed:
             return
         self._stop.set()
@@ -548,6 +558,13 @@ class Recorder:
             if self._w is not None:
                 self._w.finish()
                 self._file.close()
+                if self._w.chunk_count > 1 and self._w.small_chunks > self._w.chunk_count // 4:
+                    tmp = self.path.with_name(self.path.name + ".rechunk")
+                    try:
+                        rechunk(str(self.path), str(tmp), self._chunk_size)
+                        os.replace(tmp, self.path)
+                    except OSError:
+                        tmp.unlink(missing_ok=True)  # the live-chunked file stays, complete and valid
             self._closed = True
 
     def __enter__(self) -> Recorder:
