@@ -376,7 +376,7 @@ class Recorder:
 
     def _identify(self, m: Any) -> None:
         sysid = m.get_srcSystem()
-        if sysid not in self._viewers:
+        if self.derive and sysid not in self._viewers:
             self.viewer(sysid)
         if self._vehicle_sysid is None:
             self._vehicle_sysid = sysid

@@ -139,6 +139,9 @@ def test_official_typescript_reader(flight_log):
         want = hashlib.sha256(b"".join(x.data for x in datagrams if x.direction == d)).hexdigest()
         assert res["sha256"][d] == want
     assert {"vehicle", "parameters", "recording", "mission"} <= set(res["metadata"])
+    # protobufjs decoded every foxglove.* message with the schema stored in the file
+    assert {"foxglove.LocationFix", "foxglove.FrameTransform", "foxglove.PoseInFrame", "foxglove.Log",
+            "foxglove.SceneUpdate", "foxglove.GeoJSON"} <= set(res["decodedTypes"])
 
 
 def test_tlog_export_reads_in_mavlogdump_and_imports_back(flight_log, tmp_path):
