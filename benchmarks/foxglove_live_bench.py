@@ -10,7 +10,6 @@ import json
 import os
 import re
 import signal
-import socket
 import statistics
 import subprocess
 import sys
@@ -20,19 +19,14 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "tests"))
+
+from vehicle_proc import free_udp_port  # noqa: E402
 
 RUN_S = float(os.environ.get("FOXGLOVE_BENCH_S", "12"))
 PAIRS = int(os.environ.get("FOXGLOVE_BENCH_PAIRS", "3"))
 INSTANCE = 178
 URL = re.compile(r"ws://127\.0\.0\.1:(\d+)")
-
-
-def _free_port() -> int:
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
-    return port
 
 
 class Subscriber(threading.Thread):
@@ -76,7 +70,7 @@ class Subscriber(threading.Thread):
 
 def run_once(foxglove: bool) -> dict:
     cmd = [sys.executable, "-m", "vfc.cli", "run", "--speed", "max", "--instance", str(INSTANCE),
-           "--gcs", f"127.0.0.1:{_free_port()}"] + (["--foxglove", "127.0.0.1:0"] if foxglove else [])
+           "--gcs", f"127.0.0.1:{free_udp_port()}"] + (["--foxglove", "127.0.0.1:0"] if foxglove else [])
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=ROOT,
                             env=dict(os.environ, PYTHONUNBUFFERED="1"))
     first = proc.stdout.readline()
