@@ -1,7 +1,10 @@
 """Live Foxglove view benchmark: the real-time factor of `vfc run --speed max` without and with `--foxglove`
 and one subscribed client (a plain `websockets` client subscribed to every advertised channel, decoding
 nothing, as a viewer that keeps up). Runs alternate (off, on, off, on, ...) so both see the same machine;
-medians and the ratio from one run. Prints a table, then one JSON object (the last line)."""
+medians and the ratio from one run. Two figures: the wall-clock RTF `vfc run` reports, and the RTF per CPU
+second of the vfc process (simulated seconds / its user+system time, the foxglove server's threads
+included), which a machine shared with other jobs disturbs much less. Prints a table, then one JSON object
+(the last line)."""
 
 from __future__ import annotations
 
@@ -9,6 +12,7 @@ import asyncio
 import json
 import os
 import re
+import resource
 import signal
 import statistics
 import subprocess
@@ -24,7 +28,7 @@ sys.path.insert(0, str(ROOT / "tests"))
 from vehicle_proc import free_udp_port  # noqa: E402
 
 RUN_S = float(os.environ.get("FOXGLOVE_BENCH_S", "12"))
-PAIRS = int(os.environ.get("FOXGLOVE_BENCH_PAIRS", "3"))
+PAIRS = int(os.environ.get("FOXGLOVE_BENCH_PAIRS", "5"))
 INSTANCE = 178
 URL = re.compile(r"ws://127\.0\.0\.1:(\d+)")
 
@@ -71,6 +75,7 @@ class Subscriber(threading.Thread):
 def run_once(foxglove: bool) -> dict:
     cmd = [sys.executable, "-m", "vfc.cli", "run", "--speed", "max", "--instance", str(INSTANCE),
            "--gcs", f"127.0.0.1:{free_udp_port()}"] + (["--foxglove", "127.0.0.1:0"] if foxglove else [])
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=ROOT,
                             env=dict(os.environ, PYTHONUNBUFFERED="1"))
     first = proc.stdout.readline()
@@ -85,12 +90,15 @@ def run_once(foxglove: bool) -> dict:
     time.sleep(RUN_S)
     proc.send_signal(signal.SIGINT)
     out, _ = proc.communicate(timeout=60)
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu_s = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
     stop.set()
     if sub:
         sub.join(5)
     line = next(x for x in out.splitlines() if "stopped:" in x)
     summary = json.loads(line.split("stopped:", 1)[1])
-    res = {"rtf": summary["rtf"], "sim_s": summary["sim_s"], "wall_s": summary["wall_s"]}
+    res = {"rtf": summary["rtf"], "sim_s": summary["sim_s"], "wall_s": summary["wall_s"],
+           "cpu_s": round(cpu_s, 3), "rtf_cpu": round(summary["sim_s"] / cpu_s, 2)}
     if sub:
         res.update(client_messages=sub.messages, client_mb=round(sub.bytes / 1e6, 2), channels=sub.channels)
     return res
@@ -104,14 +112,26 @@ def main() -> None:
     rtf_off = statistics.median(r["rtf"] for r in off)
     rtf_on = statistics.median(r["rtf"] for r in on)
     loss = 1.0 - rtf_on / rtf_off
+    cpu_off = statistics.median(r["rtf_cpu"] for r in off)
+    cpu_on = statistics.median(r["rtf_cpu"] for r in on)
+    cpu_loss = 1.0 - cpu_on / cpu_off
+    pair_loss = statistics.median(1.0 - b["rtf_cpu"] / a["rtf_cpu"] for a, b in zip(off, on))
+    pair_wall = statistics.median(1.0 - b["rtf"] / a["rtf"] for a, b in zip(off, on))
     msgs = statistics.median(r["client_messages"] / r["wall_s"] for r in on)
-    rows = [("vfc run --speed max, RTF", f"{rtf_off:.1f}", ", ".join(f"{r['rtf']:.1f}" for r in off)),
-            ("  with --foxglove + 1 client, RTF", f"{rtf_on:.1f}", ", ".join(f"{r['rtf']:.1f}" for r in on)),
-            ("  RTF lost", f"{100 * loss:.1f} %", "limit 5 %"),
+    rows = [("vfc run --speed max, RTF (wall)", f"{rtf_off:.1f}", ", ".join(f"{r['rtf']:.1f}" for r in off)),
+            ("  with --foxglove + 1 client", f"{rtf_on:.1f}", ", ".join(f"{r['rtf']:.1f}" for r in on)),
+            ("  RTF lost (wall)", f"{100 * loss:.1f} %", "limit 5 %; noisy on a shared machine"),
+            ("vfc run --speed max, sim s per CPU s", f"{cpu_off:.1f}", ", ".join(f"{r['rtf_cpu']:.1f}" for r in off)),
+            ("  with --foxglove + 1 client", f"{cpu_on:.1f}", ", ".join(f"{r['rtf_cpu']:.1f}" for r in on)),
+            ("  RTF lost (per CPU second)", f"{100 * cpu_loss:.1f} %", "limit 5 %"),
+            ("  median of the pairs' losses: wall", f"{100 * pair_wall:.1f} %", ""),
+            ("  median of the pairs' losses: per CPU s", f"{100 * pair_loss:.1f} %", ""),
             ("  client received", f"{msgs:,.0f} msg/s", f"{on[0]['channels']} channels subscribed")]
     for name, value, note in rows:
-        print(f"{name:<36} {value:>12}   {note}")
+        print(f"{name:<40} {value:>10}   {note}")
     print(json.dumps({"rtf_off": rtf_off, "rtf_on": rtf_on, "rtf_loss_pct": round(100 * loss, 2),
+                      "rtf_cpu_off": cpu_off, "rtf_cpu_on": cpu_on, "rtf_cpu_loss_pct": round(100 * cpu_loss, 2),
+                      "pair_loss_wall_pct": round(100 * pair_wall, 2), "pair_loss_cpu_pct": round(100 * pair_loss, 2),
                       "client_msgs_per_s": round(msgs), "run_s": RUN_S, "pairs": PAIRS, "runs_off": off,
                       "runs_on": on}))
 

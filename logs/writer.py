@@ -165,6 +165,8 @@ class Recorder:
                  derive: bool = True):
         if side not in ("gcs", "vehicle"):
             raise ValueError(f"side must be 'gcs' or 'vehicle', not {side!r}")
+        if path is None and live is None:
+            raise ValueError("a Recorder needs a path, a live server or both")
         self.path = Path(path) if path is not None else None
         self.side = side
         self.clock = clock or LogClock()

@@ -31,7 +31,7 @@ from sim.layout import S_LOAD_R, S_POS, S_RATE, S_ROTOR, S_VEL
 from sim.plant import load_angles
 
 INTERNAL_HZ = 50.0
-LIVE_HZ = 60.0  # live-only: at most this many samples (and frames of one message type) per wall second
+LIVE_HZ = 25.0  # live-only: at most this many samples (and frames of one message type) per wall second
 LANDED = {True: "on ground", False: "in air"}
 
 
