@@ -73,6 +73,10 @@ class LiveServer:
                 self._last_time, self._last_wall = log_time, now
                 self.server.broadcast_time(log_time)  # Foxglove's clock follows the vehicle's
 
+    def has_sinks(self, channel_id: int) -> bool:
+        """Whether a client subscribes to this channel now."""
+        return self._channels[channel_id].has_sinks()
+
     def close(self) -> None:
         if not self._closed:
             self._closed = True

@@ -148,6 +148,10 @@ class _Tee:
         for sink, cid in self._channels[channel_id - 1]:
             sink.add_message(cid, log_time, data, publish_time, now_ns)
 
+    def has_sinks(self, channel_id: int) -> bool:
+        """Whether anyone takes this channel: a file always, a live server while a client subscribes."""
+        return any(isinstance(s, McapWriter) or s.has_sinks(cid) for s, cid in self._channels[channel_id - 1])
+
 
 class Recorder:
     """Writes one MCAP flight log (and/or feeds a live Foxglove server). Thread-safe; use as a context
@@ -273,6 +277,16 @@ class Recorder:
             for m in msgs:
                 self._write_locked(m, direction, recv, vehicle_ns)
         return msgs
+
+    def wanted(self, sysid: int, compid: int, msgid: int) -> bool:
+        """Whether a frame from (sysid, compid) of type msgid would reach anyone: always with a file; live only,
+        when its decoded channel is still to be advertised or a client subscribes to it."""
+        if self._w is not None:
+            return True
+        dec = self._decoded.get((sysid, compid, msgid), False)
+        if dec is False:
+            return True
+        return dec is not None and self._out.has_sinks(dec.channel_id)
 
     def record_message(self, msg: Any, direction: str = "tx", t_ns: int | None = None,
                        vehicle_ns: int | None = None) -> None:

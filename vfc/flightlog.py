@@ -12,8 +12,9 @@ vehicle's clock at any speed factor; publish_time is the wall time of writing.
 With `live` (a logs.live.LiveServer) the same channels are served to Foxglove as they are written; with
 `path=None` only served, and then decimated on the wall clock so that serving costs the vehicle's loop
 almost nothing at any speed: the internal and viewer channels are sampled at most LIVE_HZ per wall second,
-each MAVLink message type is decoded at most LIVE_HZ per wall second (its bytes are looked at, not parsed,
-to decide), and the autopilot's texts and state changes are never dropped (they are read from its event
+each MAVLink message type is decoded at most LIVE_HZ per wall second and only while a client subscribes to
+its channel (its header bytes are looked at, not parsed, to decide), and the autopilot's texts and state
+changes are never dropped (they are read from its event
 list at the next sample).
 """
 
@@ -73,6 +74,8 @@ class FlightLog:
             if now - self._last_frame.get(key, -self._live_period_ns) < self._live_period_ns:
                 return
             self._last_frame[key] = now
+            if key >= 0 and not self.rec.wanted(*_source(data), key):
+                return  # its channel is advertised and no client takes it
         self.rec.record_datagram(data, direction, vehicle_ns=self.now_ns())
 
     def _sample(self, _t: float) -> None:
@@ -137,6 +140,11 @@ class FlightLog:
             self.rec.write_report(report)
         self.rec.close()
 
+
+
+def _source(data: bytes) -> tuple[int, int]:
+    """(sysid, compid) of the datagram's first frame, from its header bytes."""
+    return (data[5], data[6]) if data[0] == 0xFD else (data[3], data[4])
 
 
 def _msgid(data: bytes) -> int:
