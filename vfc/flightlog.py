@@ -10,9 +10,9 @@ start, on the wall clock's epoch, equal to the time_boot_ms the telemetry carrie
 vehicle's clock at any speed factor; publish_time is the wall time of writing.
 
 With `live` (a logs.live.LiveServer) the same channels are served to Foxglove as they are written; with
-`path=None` only served, and then decimated on the wall clock so that serving costs the vehicle's loop
-almost nothing at any speed: the internal and viewer channels are sampled at most LIVE_HZ per wall second,
-each MAVLink message type is decoded at most LIVE_HZ per wall second and only while a client subscribes to
+`path=None` only served, and then decimated so that serving costs the vehicle's loop little at any speed:
+the internal and viewer channels are sampled at LIVE_HZ of sim time and at most LIVE_HZ per wall second,
+each MAVLink message type is decoded at most LIVE_MAVLINK_HZ per wall second and only while a client takes
 its channel (its header bytes are looked at, not parsed, to decide), and the autopilot's texts and state
 changes are never dropped (they are read from its event
 list at the next sample).
@@ -32,7 +32,8 @@ from sim.layout import S_LOAD_R, S_POS, S_RATE, S_ROTOR, S_VEL
 from sim.plant import load_angles
 
 INTERNAL_HZ = 50.0
-LIVE_HZ = 25.0  # live-only: at most this many samples (and frames of one message type) per wall second
+LIVE_HZ = 25.0  # live-only: the channels sampled at most this often per wall second (and per second of sim time)
+LIVE_MAVLINK_HZ = 10.0  # live-only: each MAVLink message type decoded at most this often per wall second
 LANDED = {True: "on ground", False: "in air"}
 
 
@@ -59,9 +60,10 @@ class FlightLog:
         self._events = len(flight.ap.events)
         self._decimate = path is None
         self._live_period_ns = int(1e9 / LIVE_HZ)
+        self._frame_period_ns = int(1e9 / LIVE_MAVLINK_HZ)
         self._last_sample = -self._live_period_ns
         self._last_frame: dict[int, int] = {}
-        flight.add_task("flightlog", INTERNAL_HZ, self._sample)
+        flight.add_task("flightlog", LIVE_HZ if self._decimate else INTERNAL_HZ, self._sample)
 
     def now_ns(self) -> int:
         return self.t0_ns + int(self.flight.t * 1e9)
@@ -71,7 +73,7 @@ class FlightLog:
         if self._decimate:
             key = _msgid(data)
             now = time.monotonic_ns()
-            if now - self._last_frame.get(key, -self._live_period_ns) < self._live_period_ns:
+            if now - self._last_frame.get(key, -self._frame_period_ns) < self._frame_period_ns:
                 return
             self._last_frame[key] = now
             if key >= 0 and not self.rec.wanted(*_source(data), key):
