@@ -75,3 +75,12 @@ class VehicleClock:
         src.last, src.last_recv = t, recv_ns
         self._latest = src
         return t
+
+    def summary(self) -> dict[str, str]:
+        """For the log's `time_sync` record: per sender, the epoch offset of its boot clock (ns) and the vehicle
+        seconds per reception second observed (the speed factor it flew at)."""
+        out = {}
+        for (sysid, compid), src in sorted(self._sources.items()):
+            out[f"{sysid}/{compid}.boot_offset_ns"] = str(src.offset)
+            out[f"{sysid}/{compid}.vehicle_s_per_wall_s"] = f"{src.rate():.4f}"
+        return out

@@ -571,6 +571,9 @@ class Recorder:
             self.write_parameters(self._params)
         with self._lock:
             self._write_vehicle_locked()
+            sync = self.vclock.summary()
+            if self._w is not None and sync:
+                self._w.add_metadata("time_sync", sync)
             if self._w is not None:
                 self._w.finish()
                 self._file.close()

@@ -32,6 +32,8 @@ def test_log_info_and_the_landing_plot_read_vehicle_time(demo):
     with LogReader(demo) as r:
         wall = (max(f.publish_time for f in r.frames()) - min(f.publish_time for f in r.frames())) * 1e-9
         assert wall < 0.4 * info["duration_s"]  # it really was flown at 5x
+        sync = r.metadata["time_sync"]  # the speed factor the station observed, per sender
+        assert float(sync["171/1.vehicle_s_per_wall_s"]) == pytest.approx(5.0, rel=0.1)
         data = plot_data(r)
     a, b = data["landing"]["window_s"]
     assert 100.0 < b - a < 125.0  # the ~111 s of NAV_LAND (1 m at 0.9 cm/s and the fast part), not ~22 s
