@@ -122,26 +122,39 @@ def _load_plan(path: str, requirements: str | None = None) -> mf.Mission:
 
 
 class _Recording:
-    """The station's frames into an MCAP log (the logs package owns the file format)."""
+    """The station's frames into an MCAP log (the logs package owns the file format), and/or live to
+    Foxglove (`foxglove`: a --foxglove [HOST:]PORT option; path None = live only)."""
 
-    def __init__(self, path: str, url: str, plan_file: str | None = None):
+    def __init__(self, path: str | None, url: str, plan_file: str | None = None, foxglove: str | None = None):
         from logs.writer import Recorder
 
         self.path = path
         self.frames = 0
-        self.recorder = Recorder(path, side="gcs", link=url, recording={"url": url, **(
+        live = None
+        if foxglove:
+            from logs.live import open_live
+
+            try:
+                live = open_live(foxglove, "vfc ground station")
+            except ValueError as exc:
+                raise UsageError(str(exc)) from None
+            print(f"Foxglove live view: {live.url}", file=sys.stderr, flush=True)
+        self.recorder = Recorder(path, side="gcs", link=url, live=live, recording={"url": url, **(
             {"mission": plan_file} if plan_file else {})})
         if plan_file:
             self.recorder.attach_mission(Path(plan_file).read_text(), Path(plan_file).name)
 
     def frame(self, direction: str, data: bytes, t: float) -> None:
+        """Stamped by the recorder's own clock (monotonic; `t`, the station's time.time(), is not used)."""
         self.frames += direction == "rx"
-        self.recorder.record_datagram(data, direction, int(t * 1e9))
+        self.recorder.record_datagram(data, direction)
 
     def close(self, keep_empty: bool = True) -> None:
         """Close the file; one that never received a frame is removed unless keep_empty (nothing to keep)."""
         self.recorder.close()
-        if not keep_empty and self.frames == 0:
+        if self.recorder.live is not None:
+            self.recorder.live.close()
+        if not keep_empty and self.frames == 0 and self.path:
             Path(self.path).unlink(missing_ok=True)
 
 
@@ -181,7 +194,16 @@ def _status_line(s: dict) -> str:
 
 
 def cmd_watch(args) -> int:
-    with _station(args) as st:
+    live = _Recording(None, args.url, foxglove=args.foxglove) if args.foxglove else None
+    try:
+        return _watch(args, live)
+    finally:
+        if live is not None:
+            live.close()
+
+
+def _watch(args, live) -> int:
+    with _station(args, live.frame if live else None) as st:
         st.wait_vehicle(args.timeout, args.sysid)
         end = time.monotonic() + args.duration if args.duration else math.inf
         try:
@@ -542,13 +564,15 @@ def _default_rates(st: Station, sysid: int) -> None:
 
 def cmd_log(args) -> int:
     """Record every frame to MCAP until Ctrl-C or --duration."""
-    if not args.record_to:
-        raise UsageError("log needs -o FILE.mcap to record, or a subcommand: info, plot, export, import")
+    if not args.record_to and not args.foxglove:
+        raise UsageError("log needs -o FILE.mcap to record (or --foxglove to serve live), or a subcommand: "
+                         "info, plot, export, import")
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
         raise UsageError(f"--duration: {args.duration:g} must be > 0 seconds")
-    _output(args.record_to, "-o", args.force)
+    if args.record_to:
+        _output(args.record_to, "-o", args.force)
     st = _station(args)
-    recorder = _recorder(args.record_to, args.url)
+    recorder = _Recording(args.record_to, args.url, foxglove=args.foxglove)
     st.on_frame = recorder.frame
     n = 0
     try:
@@ -569,7 +593,7 @@ def cmd_log(args) -> int:
                 sys.stderr.write("\n")
     finally:
         recorder.close()
-    print(f"recorded {n} messages to {args.record_to}")
+    print(f"recorded {n} messages" + (f" to {args.record_to}" if args.record_to else ""))
     if n == 0:
         print(f"ground log: no MAVLink message arrived on {args.url} (is the vehicle sending to it?)",
               file=sys.stderr)
@@ -645,6 +669,9 @@ def build_parser() -> argparse.ArgumentParser:
     s = add("watch", "a live table: mode, armed, position, battery, msgs/s",
             "Print every vehicle's status line once a second until Ctrl-C or --duration.")
     s.add_argument("--duration", type=_positive("--duration"), default=0.0, help="stop after this many seconds")
+    s.add_argument("--foxglove", metavar="[HOST:]PORT",
+                   help="also serve what the station receives live to Foxglove (WebSocket, foxglove.sdk.v1), with "
+                        "the channels of a ground log; 127.0.0.1 unless HOST is given; port 0 picks one")
     s.set_defaults(func=cmd_watch)
 
     m = sub.add_parser("mission", help="upload, download, clear, start or check a mission",

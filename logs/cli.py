@@ -106,8 +106,9 @@ def _replay(args: argparse.Namespace) -> int:
     _check_input(args.file)
     _warn_damage(args.file)
     rp = Replay(args.file, to=args.to, speed=args.speed, start_s=args.start, until_s=args.until,
-                answer=not args.no_answer)
+                answer=not args.no_answer, vehicle_time=args.vehicle_time)
     print(f"replaying {len(rp.frames)} frames to {rp.target[0]}:{rp.target[1]} at x{args.speed:g}"
+          + (" on the vehicle's clock" if args.vehicle_time else "")
           + (" (recovered log)" if rp.recovered else ""), file=sys.stderr)
     try:
         stats = rp.run(linger_s=args.linger)
@@ -144,6 +145,9 @@ def register(subparsers: argparse._SubParsersAction, record=None, parents=()) ->
         log.add_argument("-o", dest="record_to", metavar="FILE.mcap", help="record to this file until Ctrl-C")
         log.add_argument("--duration", type=float, metavar="S", help="stop recording after S seconds")
         log.add_argument("--force", action="store_true", help="replace an existing recording")
+        log.add_argument("--foxglove", metavar="[HOST:]PORT",
+                         help="also serve the recorded channels live to Foxglove (WebSocket, foxglove.sdk.v1); "
+                              "127.0.0.1 unless HOST is given; port 0 picks one")
         log.set_defaults(func=record)
     sub = log.add_subparsers(dest="log_command", metavar="{info,plot,export,import}", required=record is None)
     p = sub.add_parser("info", help="duration, vehicle, message counts and rates, verdicts",
@@ -188,6 +192,9 @@ def register(subparsers: argparse._SubParsersAction, record=None, parents=()) ->
     p.add_argument("--linger", type=float, default=0.0, metavar="S",
                    help="keep answering requests S seconds after the last frame")
     p.add_argument("--no-answer", action="store_true", help="send only; do not answer requests")
+    p.add_argument("--vehicle-time", action="store_true",
+                   help="pace by the vehicle's clock (log_time) instead of the recorded arrival times: a "
+                        "flight recorded at 5x replays at its own pace at --speed 1")
     p.set_defaults(func=_guard(_replay))
 
 
