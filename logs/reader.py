@@ -262,7 +262,7 @@ class LogReader:
         count messages that can no longer be read)."""
         before = len(self._bad)
         counts: dict[int, int] = {}
-        for cid, _t, _ in self._scan(self._chunks, None, None, None):
+        for cid, _t, _p, _ in self._scan(self._chunks, None, None, None):
             counts[cid] = counts.get(cid, 0) + 1
         if len(self._bad) != before or self.damaged:
             self.counts = counts

@@ -54,12 +54,12 @@ def change_speed(ground_speed: float) -> MissionItem:
     return MissionItem(0, FRAME_MISSION, CMD_DO_CHANGE_SPEED, 0, 1, SPEED_GROUND, ground_speed, -1.0, 0.0)
 
 
-def mission(*items: MissionItem, requirements: str) -> Mission:
+def mission(*items: MissionItem, requirements: str | None = None) -> Mission:
     """A mission from home with the items numbered from 0; QGC's default planning speeds; the requirement set
-    (ground.verdicts.REQUIREMENTS) that judges it, declared in the plan's "vfc" block."""
+    (ground.verdicts.REQUIREMENTS) that judges it, declared in the plan's "vfc" block (none: generic verdicts)."""
     numbered = [replace(item, seq=seq) for seq, item in enumerate(items)]
     return Mission(items=numbered, home=HOME, cruise_speed=15.0, hover_speed=5.0,
-                   requirements={"requirements": requirements, "limits": {}})
+                   requirements={"requirements": requirements, "limits": {}} if requirements else None)
 
 
 def hover() -> Mission:

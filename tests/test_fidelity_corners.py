@@ -5,7 +5,7 @@ from dataclasses import replace
 import numpy as np
 
 from conftest import MISSIONS, failed, fly_args, verdicts
-from ground.missionfile import CMD_NAV_WAYPOINT, Mission, load, save_plan
+from ground.missionfile import CMD_NAV_WAYPOINT, load, save_plan
 from vfc.fly import fly
 
 LOAD = dict(vehicle="slung", load_mass=0.5, load_angles=(1.2, 1.2))
@@ -24,9 +24,9 @@ def _lap(report, flight):
 def test_the_payload_ellipse_flies_through_its_vertices_at_least_twice_as_fast_and_as_accurately(tmp_path):
     plan = load(MISSIONS / "payload-ellipse.plan")
     # the same mission with a (1 ms) hold at every vertex: rest-to-rest, as every waypoint used to be flown
-    stops = Mission(items=[replace(it, param1=0.001) if it.command == CMD_NAV_WAYPOINT else it for it in plan.items],
-                    home=plan.home)
-    save_plan(stops, tmp_path / "payload-ellipse.plan")  # the same name: the report judges it as the ellipse
+    stops = replace(plan, items=[replace(it, param1=0.001) if it.command == CMD_NAV_WAYPOINT else it
+                                 for it in plan.items])
+    save_plan(stops, tmp_path / "payload-ellipse.plan")  # the plan's vfc block: judged as the ellipse
     through = fly(fly_args("payload-ellipse.plan", **LOAD))
     stopping = fly(fly_args(tmp_path / "payload-ellipse.plan", **LOAD))
     assert not failed(through[0]), failed(through[0])
