@@ -10,7 +10,7 @@ from ground.missionfile import local_to_global
 from sim import Plant, load_vehicle
 from sim.frames import quat_from_euler, rotation_matrix
 from sim.layout import S_POS, S_QUAT, S_TIME, S_VEL
-from sim.sensors import Fault, GnssConfig, ImuConfig, RangeConfig, Sensors, ned_to_global, profile
+from sim.sensors import Fault, GnssConfig, ImuConfig, MagConfig, RangeConfig, Sensors, ned_to_global, profile
 from sim.sensors.layout import (
     B_ALT, B_PRESS, G_EPH, G_FIX, G_NED, G_SATS, G_T, G_TARR, G_VEL, I_ACC, I_CLIP, I_GYRO, M_FIELD, R_DIST,
     R_VALID,
@@ -191,7 +191,7 @@ def test_mag_field_is_the_world_magnetic_model_at_home_rotated_into_the_body(x0)
     m = np.array([s.poll(at(x0, k * 0.02, q=q)).mag[M_FIELD:M_FIELD + 3] for k in range(5000)])
     expect = rotation_matrix(q).T @ (np.array([ref.x, ref.y, ref.z]) * 1e-5)
     np.testing.assert_allclose(m.mean(axis=0), expect, atol=4 * 0.03 / math.sqrt(5000))
-    np.testing.assert_allclose(m.std(axis=0), (0.02, 0.02, 0.03), rtol=0.06)
+    np.testing.assert_allclose(m.std(axis=0), MagConfig().noise, rtol=0.06)
     # the compass heading (level: atan2(-m_y, m_x)) plus the WMM declination is the true yaw, 90 deg
     mean = m.mean(axis=0)
     assert math.degrees(math.atan2(-mean[1], mean[0])) + ref.d == pytest.approx(90.0, abs=0.3)

@@ -50,8 +50,8 @@ class GnssConfig:
     pos_gm_sigma_h: float = 0.5      # SIM_GPS1_PNSE_H, m per axis, correlated (Gauss-Markov) error
     pos_gm_sigma_v: float = 1.0      # SIM_GPS1_PNSE_V, m
     pos_gm_tau: float = 60.0         # SIM_GPS1_PTAU, s: Gazebo gps plugin kGpsCorrelationTime
-    pos_white_h: float = 0.1         # SIM_GPS1_WNSE_H, m per axis, per fix
-    pos_white_v: float = 0.2         # SIM_GPS1_WNSE_V, m
+    pos_white_h: float = 0.03        # SIM_GPS1_WNSE_H, m per axis, per fix (vfc: u-blox fixes jitter by cm)
+    pos_white_v: float = 0.06        # SIM_GPS1_WNSE_V, m
     vel_noise_h: float = 0.05        # SIM_GPS1_VERR_H, m/s per axis: NEO-M8N datasheet
     vel_noise_v: float = 0.08        # SIM_GPS1_VERR_V, m/s: vfc, 1.5 x horizontal as PX4 SIH's vertical
     lock_time_s: float = 2.0         # SIM_GPS1_LCKTIME, s until the first 3D fix (hot start: NEO-M8N 1 s)
@@ -66,7 +66,9 @@ class MagConfig:
     """Magnetometer: World Magnetic Model field at home (pygeomag), rotated into the body frame."""
 
     rate_hz: float = 50.0            # SIM_MAG_RATE: PX4 SensorMagSim 20 ms
-    noise: tuple[float, float, float] = (0.02, 0.02, 0.03)  # SIM_MAG_RND, G per axis: PX4 SensorMagSim
+    # SIM_MAG_RND, G per axis. vfc: a calibrated external compass (the IST8310 of Holybro's M8N/M9N GPS
+    # modules, ~0.5 uT RMS after PX4's 10-sample driver averaging); PX4 SensorMagSim uses (0.02, 0.02, 0.03)
+    noise: tuple[float, float, float] = (0.005, 0.005, 0.0075)
     offset: tuple[float, float, float] = (0.0, 0.0, 0.0)  # SIM_MAG_OFFSET_X/Y/Z, G hard iron: PX4 SIH 0
     epoch: float = 2026.0            # decimal year for the WMM (the sim has no calendar)
 

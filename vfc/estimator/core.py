@@ -1,0 +1,249 @@
+"""The error-state EKF's compiled maths: strapdown mechanisation, covariance prediction, scalar fusion.
+
+Nominal state X (19 floats): quaternion body->world [w x y z] (0..3), velocity NED (4..6),
+position NED (7..9), gyro bias rad/s (10..12), accel bias m/s^2 (13..15), GNSS position
+bias m (16..18: the receiver's slowly wandering error, a first-order Gauss-Markov process),
+barometer bias m (19: its offset from the height datum set at alignment, a random walk).
+Error state (19): attitude error in the world frame (R_true = (I + [dth x]) R_est), dv, dp,
+dbg, dba, db_gnss, db_baro. Every update is the Joseph form, computed in factored O(n^2) form for a
+scalar measurement, then symmetrised; the error is injected into X and reset to zero.
+"""
+
+import math
+
+import numpy as np
+from numba import njit
+
+_CACHE = True
+
+X_Q, X_V, X_P, X_BG, X_BA, X_BN, X_BB = 0, 4, 7, 10, 13, 16, 19
+N_X = 20
+E_TH, E_V, E_P, E_BG, E_BA, E_BN, E_BB = 0, 3, 6, 9, 12, 15, 18
+N_E = 19
+
+# prm slots (filled by vfc.estimator.ekf from the EKF2_* parameters)
+K_GYR_NOISE, K_ACC_NOISE, K_GYR_B_NOISE, K_ACC_B_NOISE = 0, 1, 2, 3
+K_GPSB_SD, K_GPSB_TAU, K_PREDICT_DT, K_G = 4, 5, 6, 7
+K_GYR_B_LIM, K_ACC_B_LIM, K_BARO_BRW = 8, 9, 10
+N_K = 11
+
+
+@njit(cache=_CACHE)
+def rot(q):
+    w, x, y, z = q[0], q[1], q[2], q[3]
+    r = np.empty((3, 3))
+    r[0, 0] = 1 - 2 * (y * y + z * z)
+    r[0, 1] = 2 * (x * y - w * z)
+    r[0, 2] = 2 * (x * z + w * y)
+    r[1, 0] = 2 * (x * y + w * z)
+    r[1, 1] = 1 - 2 * (x * x + z * z)
+    r[1, 2] = 2 * (y * z - w * x)
+    r[2, 0] = 2 * (x * z - w * y)
+    r[2, 1] = 2 * (y * z + w * x)
+    r[2, 2] = 1 - 2 * (x * x + y * y)
+    return r
+
+
+@njit(cache=_CACHE)
+def qmul(a, b):
+    out = np.empty(4)
+    out[0] = a[0] * b[0] - a[1] * b[1] - a[2] * b[2] - a[3] * b[3]
+    out[1] = a[0] * b[1] + a[1] * b[0] + a[2] * b[3] - a[3] * b[2]
+    out[2] = a[0] * b[2] - a[1] * b[3] + a[2] * b[0] + a[3] * b[1]
+    out[3] = a[0] * b[3] + a[1] * b[2] - a[2] * b[1] + a[3] * b[0]
+    return out
+
+
+@njit(cache=_CACHE)
+def qexp(v):
+    """Quaternion of the rotation vector v."""
+    a = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+    out = np.empty(4)
+    out[0] = math.cos(0.5 * a)
+    s = math.sin(0.5 * a) / a if a > 1e-12 else 0.5
+    out[1], out[2], out[3] = s * v[0], s * v[1], s * v[2]
+    return out
+
+
+@njit(cache=_CACHE)
+def qnorm(q):
+    n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    if q[0] < 0:
+        n = -n
+    for i in range(4):
+        q[i] /= n
+
+
+@njit(cache=_CACHE)
+def mech(X, gyro, acc, dt, g):
+    """Strapdown step of q, v, p over dt with bias-corrected IMU averages (mid-interval attitude)."""
+    dth = np.empty(3)
+    dv = np.empty(3)
+    for i in range(3):
+        dth[i] = (gyro[i] - X[X_BG + i]) * dt
+        dv[i] = (acc[i] - X[X_BA + i]) * dt
+    q = X[X_Q:X_Q + 4].copy()
+    qm = qmul(q, qexp(0.5 * dth))
+    dvw = rot(qm) @ dv
+    dvw[2] += g * dt
+    qn = qmul(q, qexp(dth))
+    qnorm(qn)
+    X[X_Q:X_Q + 4] = qn
+    for i in range(3):
+        X[X_P + i] += (X[X_V + i] + 0.5 * dvw[i]) * dt
+        X[X_V + i] += dvw[i]
+    return dvw
+
+
+@njit(cache=_CACHE)
+def predict_cov(P, X, dvw_sum, dt, prm, Q_scale):
+    """P <- F P F^T + Q over an accumulated interval dt (F from the world delta velocity and R)."""
+    r = rot(X[X_Q:X_Q + 4])
+    F = np.eye(N_E)
+    # attitude error driven by the gyro bias error: dth' = -R dbg
+    for i in range(3):
+        for j in range(3):
+            F[E_TH + i, E_BG + j] = -r[i, j] * dt
+            F[E_V + i, E_BA + j] = -r[i, j] * dt
+        F[E_P + i, E_V + i] = dt
+    # dv' = -[(R f) x] dth
+    ax, ay, az = dvw_sum[0], dvw_sum[1], dvw_sum[2] - prm[K_G] * dt
+    F[E_V + 0, E_TH + 1] = az
+    F[E_V + 0, E_TH + 2] = -ay
+    F[E_V + 1, E_TH + 0] = -az
+    F[E_V + 1, E_TH + 2] = ax
+    F[E_V + 2, E_TH + 0] = ay
+    F[E_V + 2, E_TH + 1] = -ax
+    phi = math.exp(-dt / prm[K_GPSB_TAU])
+    for i in range(3):
+        F[E_BN + i, E_BN + i] = phi
+    # FP with F's sparsity, then (FP) F^T
+    FP = np.zeros((N_E, N_E))
+    for i in range(N_E):
+        for k in range(N_E):
+            f = F[i, k]
+            if f != 0.0:
+                for j in range(N_E):
+                    FP[i, j] += f * P[k, j]
+    Pn = np.zeros((N_E, N_E))
+    for j in range(N_E):
+        for k in range(N_E):
+            f = F[j, k]
+            if f != 0.0:
+                for i in range(N_E):
+                    Pn[i, j] += FP[i, k] * f
+    # process noise: EKF2's convention, sigma given at the filter rate (var = (sigma dt)^2 per step of
+    # EKF2_PREDICT_US), scaled to the actual interval so the accumulated variance does not depend on it
+    h = prm[K_PREDICT_DT]
+    qa = (prm[K_GYR_NOISE] * h) ** 2 * dt / h
+    qv = (prm[K_ACC_NOISE] * h) ** 2 * dt / h
+    qbg = (prm[K_GYR_B_NOISE] * h) ** 2 * dt / h
+    qba = (prm[K_ACC_B_NOISE] * h) ** 2 * dt / h
+    for i in range(3):
+        Pn[E_TH + i, E_TH + i] += qa
+        Pn[E_V + i, E_V + i] += qv
+        Pn[E_BG + i, E_BG + i] += qbg
+        Pn[E_BA + i, E_BA + i] += qba
+        sd = prm[K_GPSB_SD] * (2.0 if i == 2 else 1.0)
+        Pn[E_BN + i, E_BN + i] += sd * sd * (1.0 - phi * phi)
+    Pn[E_BB, E_BB] += prm[K_BARO_BRW] ** 2 * dt
+    for i in range(N_E):
+        for j in range(i + 1, N_E):
+            m = 0.5 * (Pn[i, j] + Pn[j, i])
+            Pn[i, j] = m
+            Pn[j, i] = m
+    P[:, :] = Pn
+
+
+@njit(cache=_CACHE)
+def fuse(X, P, H, innov, R, gate, prm, mask):
+    """One scalar measurement: innovation test ratio, and if it passes the gate a Joseph-form update
+    with the gain restricted to the states where mask is 1 (all ones: the ordinary EKF update).
+
+    Returns (test ratio = innov^2 / (gate^2 S), innovation variance S, accepted 1/0).
+    """
+    PH = P @ H
+    S = H @ PH + R
+    if not S > 0.0:
+        return np.inf, S, 0.0
+    ratio = innov * innov / (gate * gate * S)
+    if ratio > 1.0:
+        return ratio, S, 0.0
+    K = PH / S * mask
+    # Joseph form (I - K H) P (I - K H)^T + K R K^T, factored: M = P - K (H P); P' = M - (M H) K^T + R K K^T
+    M = P - np.outer(K, PH)
+    MH = M @ H
+    Pn = M - np.outer(MH, K) + R * np.outer(K, K)
+    for i in range(N_E):
+        for j in range(i + 1, N_E):
+            m = 0.5 * (Pn[i, j] + Pn[j, i])
+            Pn[i, j] = m
+            Pn[j, i] = m
+        if Pn[i, i] < 1e-18:
+            Pn[i, i] = 1e-18
+    P[:, :] = Pn
+    inject(X, K * innov, prm)
+    return ratio, S, 1.0
+
+
+@njit(cache=_CACHE)
+def inject(X, dx, prm):
+    """Add an error-state correction to the nominal state (attitude: q <- exp(dth) q, world frame)."""
+    q = qmul(qexp(dx[E_TH:E_TH + 3]), X[X_Q:X_Q + 4])
+    qnorm(q)
+    X[X_Q:X_Q + 4] = q
+    for i in range(3):
+        X[X_V + i] += dx[E_V + i]
+        X[X_P + i] += dx[E_P + i]
+        X[X_BG + i] = min(max(X[X_BG + i] + dx[E_BG + i], -prm[K_GYR_B_LIM]), prm[K_GYR_B_LIM])
+        X[X_BA + i] = min(max(X[X_BA + i] + dx[E_BA + i], -prm[K_ACC_B_LIM]), prm[K_ACC_B_LIM])
+        X[X_BN + i] += dx[E_BN + i]
+    X[X_BB] += dx[E_BB]
+
+
+@njit(cache=_CACHE)
+def yaw_of(q):
+    return math.atan2(2 * (q[1] * q[2] + q[0] * q[3]), 1 - 2 * (q[2] * q[2] + q[3] * q[3]))
+
+
+@njit(cache=_CACHE)
+def mag_heading(q, mag_body, declination):
+    """Compass heading fusion: (innovation, H, horizontal field strength).
+
+    The innovation is the declination minus the bearing of the field tilt-compensated with the
+    estimated attitude, R_est m_body. A world-frame attitude error dth moves that field by
+    m x dth, so H = (-m_x m_z / h^2, -m_y m_z / h^2, 1): at Zurich's 63 deg inclination a tilt
+    error moves the measured heading twice as much. The filter uses that H for the innovation
+    variance and the covariance, but (see HEADING_MASK) corrects only yaw and its relatives.
+    """
+    mw = rot(q) @ mag_body
+    h2 = mw[0] * mw[0] + mw[1] * mw[1]
+    e = declination - math.atan2(mw[1], mw[0])
+    H = np.zeros(N_E)
+    H[E_TH + 0] = -mw[0] * mw[2] / h2
+    H[E_TH + 1] = -mw[1] * mw[2] / h2
+    H[E_TH + 2] = 1.0
+    return math.atan2(math.sin(e), math.cos(e)), H, math.sqrt(h2)
+
+
+def heading_mask():
+    """Gain mask of the compass update (a Schmidt "consider" update): tilt and the horizontal accel
+    biases are not corrected by the compass, as EKF2's heading fusion keeps magnetic disturbances
+    out of tilt. The Joseph form holds for any gain, so the covariance stays honest."""
+    m = np.ones(N_E)
+    m[E_TH + 0] = m[E_TH + 1] = 0.0
+    m[E_BA + 0] = m[E_BA + 1] = 0.0
+    return m
+
+
+HEADING_MASK = heading_mask()
+ALL_STATES = np.ones(N_E)
+
+
+@njit(cache=_CACHE)
+def reintegrate(X, buf, start, n, cap, g, out):
+    """The current-time output state: X (valid at the fusion horizon) run through n buffered IMU samples."""
+    out[:] = X
+    for k in range(n):
+        row = buf[(start + k) % cap]
+        mech(out, row[2:5], row[5:8], row[1], g)

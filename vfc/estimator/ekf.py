@@ -1,0 +1,380 @@
+"""The estimator: alignment, GNSS checks, a delayed fusion horizon and an output predictor around core.py.
+
+Measurements wait in a time-ordered queue and are fused when the filter's state (kept
+EKF2_GPS_DELAY + 5 ms behind the newest IMU sample) reaches their time of validity, so a
+GNSS fix is fused against the state at the instant it was measured. The output the
+autopilot reads is that state run forward through the buffered IMU samples (recomputed after
+every correction, stepped incrementally otherwise), as EKF2's output predictor does.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ground.missionfile import global_to_local
+from sim.sensors.layout import (
+    B_ALT, G_EPH, G_EPV, G_FIX, G_HDOP, G_LAT, G_LON, G_ALT, G_SACC, G_SATS, G_VDOP, G_VEL, I_ACC, I_DT, I_GYRO,
+    I_T, M_FIELD, R_DIST, R_VALID,
+)
+
+from .core import (
+    E_BA, E_BB, E_BG, E_BN, E_P, E_TH, E_V, K_ACC_B_LIM, K_ACC_B_NOISE, K_ACC_NOISE, K_G, K_GPSB_SD, K_GPSB_TAU,
+    K_BARO_BRW, K_GYR_B_LIM, K_GYR_B_NOISE, K_GYR_NOISE, K_PREDICT_DT, N_E, N_K, N_X, X_BA, X_BB, X_BG, X_BN, X_P, X_Q, X_V, fuse,
+    ALL_STATES, HEADING_MASK, mag_heading, mech, predict_cov, reintegrate, rot,
+)
+from .params import EkfParams
+
+ALIGN_S = 1.0          # seconds of still IMU data averaged for the tilt (and compass heading) alignment
+BUF_CAP = 512          # IMU ring buffer, samples (>= horizon x IMU rate)
+G0 = 9.80665
+
+# gps_check_fail_flags bits (PX4 estimator_gps_status order)
+GPS_FAIL_FIX, GPS_FAIL_NSATS, GPS_FAIL_PDOP, GPS_FAIL_HACC, GPS_FAIL_VACC, GPS_FAIL_SACC = 0, 1, 2, 3, 4, 5
+GPS_FAIL_HDRIFT, GPS_FAIL_VDRIFT, GPS_FAIL_HSPD, GPS_FAIL_VSPD = 6, 7, 8, 9
+# PX4's pre-flight strings for the first failing flag (Commander estimatorCheck)
+GPS_FAIL_TEXT = {
+    GPS_FAIL_FIX: "GPS fix too low", GPS_FAIL_NSATS: "not enough GPS Satellites", GPS_FAIL_PDOP: "GPS PDOP too high",
+    GPS_FAIL_HACC: "GPS Horizontal Pos Error too high", GPS_FAIL_VACC: "GPS Vertical Pos Error too high",
+    GPS_FAIL_SACC: "GPS Speed Accuracy too low", GPS_FAIL_HDRIFT: "GPS Horizontal Pos Drift too high",
+    GPS_FAIL_VDRIFT: "GPS Vertical Pos Drift too high", GPS_FAIL_HSPD: "GPS Hor Speed Drift too high",
+    GPS_FAIL_VSPD: "GPS Vert Speed Drift too high",
+}
+# EKF2_GPS_CHECK bit -> fail flag (bit 0 sats ... bit 8 vertical speed)
+_CHECK_BITS = (GPS_FAIL_NSATS, GPS_FAIL_PDOP, GPS_FAIL_HACC, GPS_FAIL_VACC, GPS_FAIL_SACC, GPS_FAIL_HDRIFT,
+               GPS_FAIL_VDRIFT, GPS_FAIL_HSPD, GPS_FAIL_VSPD)
+MEAS_BARO, MEAS_MAG, MEAS_GNSS, MEAS_RNG = 0, 1, 2, 3
+
+
+def geo_field(lat: float, lon: float, alt_m: float, epoch: float = 2026.0) -> tuple[float, float, float]:
+    """(declination rad, horizontal and vertical field gauss) at home from the WMM (EKF2_DECL_TYPE geo lookup)."""
+    from pygeomag import GeoMag
+
+    r = GeoMag().calculate(glat=lat, glon=lon, alt=alt_m / 1000.0, time=epoch, allow_date_outside_lifespan=True)
+    return math.radians(r.d), r.h * 1e-5, r.z * 1e-5
+
+
+@dataclass
+class EkfStatus:
+    """One record the commander's checks, the telemetry and the logs all read."""
+
+    tilt_aligned: bool = False
+    yaw_aligned: bool = False
+    gps_checks_passed: bool = False
+    gnss_fusing: bool = False
+    gps_fail_flags: int = 1 << GPS_FAIL_FIX
+    at_rest: bool = False
+    vel_test_ratio: float = 0.0
+    pos_test_ratio: float = 0.0
+    hgt_test_ratio: float = 0.0
+    hdg_test_ratio: float = 0.0
+    rng_test_ratio: float = 0.0
+    last_aid_t: float = -math.inf
+    innovations: dict = field(default_factory=dict)  # kind -> (t, innovation, variance, ratio)
+
+
+class Ekf:
+    def __init__(self, prm: EkfParams, home: tuple[float, float, float], gravity: float = G0):
+        self.prm = prm
+        self.home = home
+        self.g = gravity
+        self.k = np.zeros(N_K)
+        self.set_params(prm)
+        self.X = np.zeros(N_X)
+        self.X[X_Q] = 1.0
+        self.P = np.zeros((N_E, N_E))
+        self.out = self.X.copy()
+        self.buf = np.zeros((BUF_CAP, 8))  # t, dt, gyro x3, acc x3
+        self.head = 0
+        self.n = 0      # buffered samples not yet at the fusion horizon
+        self.t = 0.0    # newest IMU time
+        self.t_delayed = -math.inf
+        self.queue: list[tuple] = []
+        self._seq = 0
+        self.status = EkfStatus()
+        self.landed = True  # the land detector's verdict, set by the vehicle (EKF2's in_air from land_detected)
+        self.decl, self.mag_h, self._mag_v = geo_field(*home)
+        self.gyro = np.zeros(3)
+        self._align: dict[str, list] = {"acc": [], "gyro": [], "mag": [], "baro": []}
+        self.baro_ref = math.nan
+        self._dvw = np.zeros(3)
+        self._acc_dt = 0.0
+        self._gps_ok_since = math.nan
+        self._gps_prev: tuple | None = None
+        self._drift = np.zeros(4)  # filtered h/v position drift rate, h/v speed (m/s)
+
+    def set_params(self, prm: EkfParams) -> None:
+        self.prm = prm
+        k = self.k
+        k[K_GYR_NOISE], k[K_ACC_NOISE] = prm.EKF2_GYR_NOISE, prm.EKF2_ACC_NOISE
+        k[K_GYR_B_NOISE], k[K_ACC_B_NOISE] = prm.EKF2_GYR_B_NOISE, prm.EKF2_ACC_B_NOISE
+        k[K_GPSB_SD], k[K_GPSB_TAU] = prm.VFC_EKF_GPSB_SD, prm.VFC_EKF_GPSB_TAU
+        k[K_PREDICT_DT] = prm.EKF2_PREDICT_US * 1e-6
+        k[K_G] = self.g if hasattr(self, "g") else G0
+        k[K_GYR_B_LIM], k[K_ACC_B_LIM] = prm.EKF2_GYR_B_LIM, prm.EKF2_ABL_LIM
+        k[K_BARO_BRW] = prm.VFC_EKF_BARO_BRW
+        self.horizon = prm.EKF2_GPS_DELAY * 1e-3 + 0.005
+
+    # ---- measurements in -----------------------------------------------------------
+    def _push(self, t: float, kind: int, data) -> None:
+        if t < self.t_delayed:
+            return  # older than the fusion horizon: too late to use
+        heapq.heappush(self.queue, (t, self._seq, kind, data))
+        self._seq += 1
+
+    def baro(self, s: np.ndarray) -> None:
+        if not self.status.tilt_aligned:
+            self._align["baro"].append(s[B_ALT])
+            return
+        self._push(s[0], MEAS_BARO, s[B_ALT] - self.baro_ref)
+
+    def mag(self, s: np.ndarray) -> None:
+        if not self.status.tilt_aligned:
+            self._align["mag"].append(s[M_FIELD:M_FIELD + 3].copy())
+            return
+        self._push(s[0], MEAS_MAG, s[M_FIELD:M_FIELD + 3].copy())
+
+    def rng(self, s: np.ndarray) -> None:
+        if self.status.tilt_aligned and s[R_VALID] > 0:
+            self._push(s[0], MEAS_RNG, s[R_DIST])
+
+    def gnss(self, s: np.ndarray, now: float) -> None:
+        """A fix that reached the autopilot at `now`; its time of validity is now - EKF2_GPS_DELAY."""
+        t = now - self.prm.EKF2_GPS_DELAY * 1e-3
+        self._gnss_checks(s, t)
+        if not self.status.gps_checks_passed or s[G_FIX] < 3 or not self.status.tilt_aligned:
+            return
+        n, e, up = global_to_local(self.home, s[G_LAT], s[G_LON], s[G_ALT])
+        self._push(t, MEAS_GNSS, (n, e, -up, s[G_VEL], s[G_VEL + 1], s[G_VEL + 2]))
+
+    def _gnss_checks(self, s: np.ndarray, t: float) -> None:
+        p = self.prm
+        flags = 0
+        if s[G_FIX] < 3:
+            flags |= 1 << GPS_FAIL_FIX
+        checks = ((GPS_FAIL_NSATS, s[G_SATS] < p.EKF2_REQ_NSATS),
+                  (GPS_FAIL_PDOP, math.hypot(s[G_HDOP], s[G_VDOP]) > p.EKF2_REQ_PDOP),
+                  (GPS_FAIL_HACC, s[G_EPH] > p.EKF2_REQ_EPH), (GPS_FAIL_VACC, s[G_EPV] > p.EKF2_REQ_EPV),
+                  (GPS_FAIL_SACC, s[G_SACC] > p.EKF2_REQ_SACC))
+        for bit, bad in checks:
+            flags |= (1 << bit) if bad else 0
+        # drift checks (PX4: only while at rest): filtered position rate and speed, 10 s time constant
+        n, e, up = global_to_local(self.home, s[G_LAT], s[G_LON], s[G_ALT])
+        if self._gps_prev is not None and self.status.at_rest and s[G_FIX] >= 3:
+            t0, n0, e0, u0 = self._gps_prev
+            dt = t - t0
+            if dt > 0:
+                a = min(dt / 10.0, 1.0)
+                raw = (math.hypot(n - n0, e - e0) / dt, abs(up - u0) / dt,
+                       math.hypot(s[G_VEL], s[G_VEL + 1]), abs(s[G_VEL + 2]))
+                self._drift = (1 - a) * self._drift + a * np.array(raw)
+            lim = (p.EKF2_REQ_HDRIFT, p.EKF2_REQ_VDRIFT, p.EKF2_REQ_HDRIFT, p.EKF2_REQ_VDRIFT)
+            for bit, v, lo in zip((GPS_FAIL_HDRIFT, GPS_FAIL_VDRIFT, GPS_FAIL_HSPD, GPS_FAIL_VSPD), self._drift, lim):
+                flags |= (1 << bit) if v > lo else 0
+        self._gps_prev = (t, n, e, up)
+        mask = 1 << GPS_FAIL_FIX
+        for i, bit in enumerate(_CHECK_BITS):
+            if p.EKF2_GPS_CHECK & (1 << i):
+                mask |= 1 << bit
+        flags &= mask
+        st = self.status
+        st.gps_fail_flags = flags
+        if st.gps_checks_passed:
+            return
+        if flags:
+            self._gps_ok_since = math.nan
+        elif math.isnan(self._gps_ok_since):
+            self._gps_ok_since = t
+        elif t - self._gps_ok_since >= max(1.0, p.EKF2_REQ_GPS_H):
+            st.gps_checks_passed = True
+
+    # ---- IMU: prediction, fusion at the horizon, output --------------------------------
+    def imu(self, s: np.ndarray) -> None:
+        gyro, acc, dt, t = s[I_GYRO:I_GYRO + 3], s[I_ACC:I_ACC + 3], s[I_DT], s[I_T]
+        self.t = t
+        self.status.at_rest = self.landed and bool(np.dot(gyro, gyro) < 0.05 ** 2
+                                                   and abs(math.sqrt(np.dot(acc, acc)) - self.g) < 0.5)
+        if not self.status.tilt_aligned:
+            self._try_align(s)
+            return
+        self.gyro = gyro - self.X[X_BG:X_BG + 3]
+        row = self.buf[self.head]
+        row[0], row[1] = t, dt
+        row[2:5], row[5:8] = gyro, acc
+        self.head = (self.head + 1) % BUF_CAP
+        self.n = min(self.n + 1, BUF_CAP)
+        mech(self.out, gyro, acc, dt, self.g)
+        corrected = False
+        horizon_t = t - self.horizon
+        while self.n > 0:
+            tail = (self.head - self.n) % BUF_CAP
+            r = self.buf[tail]
+            if r[0] > horizon_t:
+                break
+            self._dvw += mech(self.X, r[2:5], r[5:8], r[1], self.g)
+            self._acc_dt += r[1]
+            self.t_delayed = r[0]
+            self.n -= 1
+            due = bool(self.queue) and self.queue[0][0] <= self.t_delayed
+            if due or self._acc_dt >= self.k[K_PREDICT_DT] - 1e-9:
+                predict_cov(self.P, self.X, self._dvw, self._acc_dt, self.k, 1.0)
+                self._dvw[:] = 0.0
+                self._acc_dt = 0.0
+            if due and self.status.at_rest and not self.status.gnss_fusing:
+                self._fuse_zero_velocity()
+            while self.queue and self.queue[0][0] <= self.t_delayed:
+                _, _, kind, data = heapq.heappop(self.queue)
+                self._fuse(kind, data)
+                corrected = True
+        if corrected:
+            reintegrate(self.X, self.buf, (self.head - self.n) % BUF_CAP, self.n, BUF_CAP, self.g, self.out)
+
+    def _record(self, kind: str, innov: float, var: float, ratio: float) -> None:
+        self.status.innovations[kind] = (self.t_delayed, innov, var, ratio)
+
+    def _fuse(self, kind: int, data) -> None:
+        p, X, P, st = self.prm, self.X, self.P, self.status
+        H = np.zeros(N_E)
+        if kind == MEAS_BARO:
+            H[E_P + 2] = -1.0
+            H[E_BB] = 1.0
+            innov = data + X[X_P + 2] - X[X_BB]
+            ratio, var, _ = fuse(X, P, H, innov, p.EKF2_BARO_NOISE ** 2, p.EKF2_BARO_GATE, self.k, ALL_STATES)
+            st.hgt_test_ratio = ratio
+            self._record("baro", innov, var, ratio)
+        elif kind == MEAS_MAG:
+            innov, H, _ = mag_heading(X[X_Q:X_Q + 4], data, self.decl)
+            ratio, var, _ = fuse(X, P, H, innov, (p.EKF2_MAG_NOISE / self.mag_h) ** 2, p.EKF2_HDG_GATE, self.k, HEADING_MASK)
+            st.hdg_test_ratio = ratio
+            self._record("heading", innov, var, ratio)
+        elif kind == MEAS_RNG:
+            r22 = rot(X[X_Q:X_Q + 4])[2, 2]
+            if r22 < 0.7 or -X[X_P + 2] > p.EKF2_RNG_A_HMAX:
+                return
+            H[E_P + 2] = -1.0 / r22
+            innov = data - (max(-X[X_P + 2], 0.0) / r22 + p.EKF2_MIN_RNG)
+            ratio, var, _ = fuse(X, P, H, innov, p.EKF2_RNG_NOISE ** 2, p.EKF2_RNG_GATE, self.k, ALL_STATES)
+            st.rng_test_ratio = ratio
+            self._record("range", innov, var, ratio)
+        else:
+            self._fuse_gnss(data)
+
+    def _fuse_gnss(self, z) -> None:
+        p, X, P, st = self.prm, self.X, self.P, self.status
+        if not st.gnss_fusing:
+            st.gnss_fusing = True
+        pos_ratio = vel_ratio = 0.0
+        used = False
+        for i in range(3):
+            H = np.zeros(N_E)
+            H[E_V + i] = 1.0
+            innov = z[3 + i] - X[X_V + i]
+            r = p.EKF2_GPS_V_NOISE * (1.6 if i == 2 else 1.0)
+            ratio, var, ok = fuse(X, P, H, innov, r * r, p.EKF2_GPS_V_GATE, self.k, ALL_STATES)
+            vel_ratio = max(vel_ratio, ratio)
+            used |= ok > 0
+            self._record(f"gps_vel{i}", innov, var, ratio)
+        for i in range(3):
+            H = np.zeros(N_E)
+            H[E_P + i] = 1.0
+            H[E_BN + i] = 1.0
+            innov = z[i] - X[X_P + i] - X[X_BN + i]
+            r = p.EKF2_GPS_P_NOISE * (2.0 if i == 2 else 1.0)
+            ratio, var, ok = fuse(X, P, H, innov, r * r, p.EKF2_GPS_P_GATE, self.k, ALL_STATES)
+            if i < 2:
+                pos_ratio = max(pos_ratio, ratio)
+            used |= ok > 0
+            self._record(f"gps_pos{i}", innov, var, ratio)
+        st.vel_test_ratio, st.pos_test_ratio = vel_ratio, pos_ratio
+        if used:
+            st.last_aid_t = self.t_delayed
+
+    def _fuse_zero_velocity(self) -> None:
+        """At rest and not yet aided (PX4 fuses fake data then): the velocity is zero, 0.1 m/s."""
+        for i in range(3):
+            H = np.zeros(N_E)
+            H[E_V + i] = 1.0
+            fuse(self.X, self.P, H, -self.X[X_V + i], 0.01, 5.0, self.k, ALL_STATES)
+
+    # ---- alignment ------------------------------------------------------------------
+    def _try_align(self, s: np.ndarray) -> None:
+        a = self._align
+        gyro, acc = s[I_GYRO:I_GYRO + 3], s[I_ACC:I_ACC + 3]
+        still = (0.8 * self.g < np.linalg.norm(acc) < 1.2 * self.g) and np.linalg.norm(gyro) < math.radians(15)
+        if not still:
+            for v in a.values():
+                v.clear()
+            return
+        a["acc"].append((s[I_DT], acc.copy()))
+        a["gyro"].append(gyro.copy())
+        if sum(d for d, _ in a["acc"]) < ALIGN_S or len(a["mag"]) < 5 or len(a["baro"]) < 5:
+            return
+        f = np.mean([v for _, v in a["acc"]], axis=0)
+        roll = math.atan2(-f[1], -f[2])
+        pitch = math.atan2(f[0], math.hypot(f[1], f[2]))
+        m = np.mean(a["mag"], axis=0)
+        # tilt-compensate the field (body -> level frame), then heading = bearing + declination
+        cr, sr, cp, sp = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch)
+        mx = cp * m[0] + sp * sr * m[1] + sp * cr * m[2]
+        my = cr * m[1] - sr * m[2]
+        yaw = math.atan2(-my, mx) + self.decl
+        from sim.frames import quat_from_euler
+
+        self.X[X_Q:X_Q + 4] = quat_from_euler(roll, pitch, yaw)
+        self.X[X_V:X_V + 3] = 0.0
+        self.X[X_P:X_P + 3] = 0.0
+        self.X[X_BG:X_BG + 3] = np.mean(a["gyro"], axis=0)  # at rest the gyro reads its bias (and Earth rate)
+        self.baro_ref = float(np.mean(a["baro"]))
+        p = self.prm
+        tilt_sd = p.EKF2_ABIAS_INIT / self.g  # the accel bias tilts the gravity vector the alignment sees
+        incl = math.atan2(abs(self._mag_v), self.mag_h)
+        head_sd = math.hypot(p.EKF2_MAG_NOISE / self.mag_h / math.sqrt(len(a["mag"])), tilt_sd * math.tan(incl))
+        gyr_sd = p.EKF2_GYR_NOISE * math.sqrt(self.k[K_PREDICT_DT] / ALIGN_S)  # of the at-rest average
+        P = np.zeros((N_E, N_E))
+        for i in range(3):
+            P[E_TH + i, E_TH + i] = (tilt_sd if i < 2 else min(2.0 * head_sd, p.EKF2_ANGERR_INIT)) ** 2
+            P[E_V + i, E_V + i] = 0.5 ** 2
+            # the height datum is where the vehicle sits now: exact by definition; the baro's
+            # reference (the mean of the alignment samples) carries their noise as its bias
+            P[E_P + i, E_P + i] = 10.0 ** 2 if i < 2 else 1e-6
+            P[E_BG + i, E_BG + i] = min(p.EKF2_GBIAS_INIT, 2.0 * gyr_sd) ** 2
+            P[E_BA + i, E_BA + i] = p.EKF2_ABIAS_INIT ** 2
+            sd = p.VFC_EKF_GPSB_SD * (2.0 if i == 2 else 1.0)
+            P[E_BN + i, E_BN + i] = sd * sd
+        P[E_BB, E_BB] = p.EKF2_BARO_NOISE ** 2 / len(a["baro"])
+        self.P[:, :] = P
+        self.out[:] = self.X
+        self.t_delayed = s[I_T]
+        self.status.tilt_aligned = True
+        self.status.yaw_aligned = True
+        self.gyro = gyro - self.X[X_BG:X_BG + 3]
+        for v in a.values():
+            v.clear()
+
+    # ---- outputs ----------------------------------------------------------------------
+    @property
+    def q(self) -> np.ndarray:
+        return self.out[X_Q:X_Q + 4]
+
+    @property
+    def vel(self) -> np.ndarray:
+        return self.out[X_V:X_V + 3]
+
+    @property
+    def pos(self) -> np.ndarray:
+        return self.out[X_P:X_P + 3]
+
+    def sigmas(self) -> dict[str, float]:
+        """1-sigma accuracies (EKF2's pos_horiz_accuracy is sqrt(P_nn + P_ee))."""
+        d = np.diag(self.P)
+        return {"pos_h": math.sqrt(d[E_P] + d[E_P + 1]), "pos_v": math.sqrt(d[E_P + 2]),
+                "vel_h": math.sqrt(d[E_V] + d[E_V + 1]), "vel_v": math.sqrt(d[E_V + 2]),
+                "att": math.sqrt(d[E_TH] + d[E_TH + 1] + d[E_TH + 2])}
+
+    @property
+    def local_position_valid(self) -> bool:
+        st = self.status
+        return st.gnss_fusing and self.t_delayed - st.last_aid_t < self.prm.EKF2_NOAID_TOUT
