@@ -53,6 +53,7 @@ class Commander:
         self.manual = (0.0, 0.0, 0.0, 0.0)
         self.est: Est | None = None
         self.link_now = 0.0  # the link clock (wall time in `vfc run`) at the last update
+        self.preflight_check = None  # () -> PX4 "Preflight Fail: ..." text or "" (the estimator's checks)
 
     # ---- helpers --------------------------------------------------------------------
     def say(self, t: float, text: str, severity: int = SEV_INFO) -> None:
@@ -88,6 +89,10 @@ class Commander:
             return "no vehicle state yet"
         if not self.landed:
             return "Arming denied: vehicle not landed"
+        if self.preflight_check is not None:
+            failure = self.preflight_check()
+            if failure:
+                return failure
         w, x, y, z = est.q
         tilt = math.acos(max(-1.0, min(1.0, 1 - 2 * (x * x + y * y))))
         if tilt > LEVEL_TILT_MAX:

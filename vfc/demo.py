@@ -40,7 +40,8 @@ def _cmd(args: argparse.Namespace) -> int:
     plot_dir = out / "demo-plots"
     port = _free_port()
     cmd = [sys.executable, "-m", "vfc.cli", "run", "--speed", str(args.speed), "--instance", str(args.instance),
-           "--gcs", f"127.0.0.1:{port}", "--gcs", "127.0.0.1:14550"]
+           "--gcs", f"127.0.0.1:{port}", "--gcs", "127.0.0.1:14550"] + (
+           ["--sensors", args.sensors] if args.sensors else [])
     print(f"starting the autopilot: vfc run --speed {args.speed} (QGroundControl on UDP 14550 sees it live)")
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                             env=dict(os.environ, PYTHONUNBUFFERED="1"))
@@ -90,6 +91,9 @@ def register(sub) -> None:
     p.add_argument("--mission", type=Path, default=MISSION, help="mission file (default missions/l-flight.plan)")
     p.add_argument("--speed", type=float, default=5.0, help="speed factor of the autopilot (default 5: ~30 s)")
     p.add_argument("--instance", type=int, default=0, help="vfc run instance (sysid 1+N)")
+    from .estimator.onboard import add_sensor_option
+
+    add_sensor_option(p)
     p.add_argument("--output-dir", default=".", help="where demo.mcap and demo-plots/ go (default: here)")
     p.set_defaults(func=_cmd)
 

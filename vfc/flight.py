@@ -122,8 +122,10 @@ MODE_CODES = {m: i for i, m in enumerate(Mode)}
 
 class Flight:
     def __init__(self, vehicle, params, home=(47.397742, 8.545594, 488.0), env: Environment = Environment(),
-                 rates: LoopRates = LoopRates(), trace_hz: float = 50.0, link_clock: Callable[[], float] | None = None):
+                 rates: LoopRates = LoopRates(), trace_hz: float = 50.0, link_clock: Callable[[], float] | None = None,
+                 sensors=None, sensor_seed: int = 0):
         self.plant = Plant(vehicle, env)
+        self.sensing = None  # None: perfect sensing (the `ideal` profile); else vfc.estimator.onboard.Sensing
         self.vehicle = vehicle
         self.ap = Autopilot(vehicle, params, home, rates)
         self.params = params
@@ -148,6 +150,11 @@ class Flight:
         self.dt = self.scheduler.dt
         self._nav_dt = dt_nav
         self.pacer = Pacer(math.inf)
+        if sensors is not None and not sensors.ideal:
+            from .estimator.onboard import Sensing
+
+            self.sensing = Sensing(sensors, home, params, sensor_seed, env.gravity, rates.rate, rates.physics)
+            self.ap.commander.preflight_check = self.sensing.preflight_failure
         self.ap.commander.update(self.est(), 0.0)
         # load the compiled plant now, not on the first paced tick (it takes ~0.2 s from the cache)
         rk4_run(self.x, np.zeros(4), MODE_MOTOR, self.plant.params, self.dt, 0, np.empty_like(self.x))
@@ -157,18 +164,23 @@ class Flight:
         return self.link_clock() if self.link_clock else self.x[S_TIME]
 
     def est(self) -> Est:
-        """The autopilot's view of the vehicle (perfect sensing), built once per tick."""
+        """The autopilot's view of the vehicle, built once per tick: the true state with perfect
+        sensing, else the EKF's output (attitude, rates, velocity, position). The battery gauge,
+        the ground-contact switch and the load's swing still read the plant."""
         if self._est_tick == self.scheduler.tick and self._est is not None:
             return self._est
         x = self.x.tolist()
-        q = (x[S_QUAT], x[S_QUAT + 1], x[S_QUAT + 2], x[S_QUAT + 3])
+        if self.sensing is not None:
+            self.sensing.update(self.x, self.scheduler.tick, self.ap.commander.landed)
+            pos, vel, q, rates = self.sensing.state()
+        else:
+            pos, vel = (x[S_POS], x[S_POS + 1], x[S_POS + 2]), (x[S_VEL], x[S_VEL + 1], x[S_VEL + 2])
+            q, rates = (x[S_QUAT], x[S_QUAT + 1], x[S_QUAT + 2], x[S_QUAT + 3]), (x[S_RATE], x[S_RATE + 1], x[S_RATE + 2])
         w, qx, qy, qz = q
         yaw = math.atan2(2 * (qx * qy + w * qz), 1 - 2 * (qy * qy + qz * qz))
         soc = x[S_ENERGY] / self.e_cap if self.e_cap > 0 else 1.0
         load_v = (x[S_LOAD_V], x[S_LOAD_V + 1], x[S_LOAD_V + 2]) if self.vehicle.load else None
-        self._est = Est(t=x[S_TIME], pos=(x[S_POS], x[S_POS + 1], x[S_POS + 2]),
-                        vel=(x[S_VEL], x[S_VEL + 1], x[S_VEL + 2]), q=q,
-                        rates=(x[S_RATE], x[S_RATE + 1], x[S_RATE + 2]), yaw=yaw, soc=soc,
+        self._est = Est(t=x[S_TIME], pos=pos, vel=vel, q=q, rates=rates, yaw=yaw, soc=soc,
                         on_ground=bool(x[S_LANDED]), load_rel_vel=load_v)
         self._est_tick = self.scheduler.tick
         return self._est

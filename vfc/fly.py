@@ -17,14 +17,19 @@ from pathlib import Path
 from ground.missionfile import MissionFileError, load
 
 from sim import Environment, VehicleError, load_vehicle
+from sim.sensors import SensorProfileError
 from sim.layout import S_ENERGY
 
 from . import mission as mi
 from .clock import Pacer
+from .estimator.onboard import add_sensor_option, choose_profile
 from .flight import Flight
 from .modes import Mode
 from .params import ParamError, ParamRegistry
 from .report import evaluate, format_report
+
+
+SENSOR_READY_S = 60.0  # sim seconds to wait on the ground for the estimator before giving up
 
 
 class FlyError(Exception):
@@ -85,12 +90,20 @@ def prepare(args: argparse.Namespace) -> tuple[Flight, object]:
     try:
         for name, value in args.param or []:
             params.set(name, value)
-    except ParamError as exc:
+        sensors = choose_profile(getattr(args, "sensors", None), params, {n for n, _ in args.param or []})
+    except (ParamError, SensorProfileError) as exc:
         raise FlyError(str(exc)) from None
     env = Environment(wind=args.wind or (0.0, 0.0, 0.0), gust_std=args.gust, seed=args.seed)
-    flight = Flight(vehicle, params, home, env)
+    flight = Flight(vehicle, params, home, env, sensors=sensors, sensor_seed=args.seed)
     c = flight.ap.commander
     airborne = args.load_angles is not None
+    if flight.sensing is not None:
+        if airborne:
+            raise FlyError("--load-angles starts in the air: it needs --sensors ideal (the estimator aligns at rest)")
+        # as on a real vehicle: wait on the ground until the estimator has aligned and GNSS passed its checks
+        flight.run(until=lambda f: not f.sensing.preflight_failure(), t_max=SENSOR_READY_S)
+        if flight.sensing.preflight_failure():
+            raise FlyError(f"not ready to arm after {SENSOR_READY_S:g} s: {flight.sensing.preflight_failure()}")
     if airborne:
         if vehicle.load is None:
             raise FlyError("--load-angles needs a vehicle with a load (give --load-mass or a vehicle with [load])")
@@ -210,7 +223,8 @@ def register(sub) -> None:
     p.add_argument("--degrees", action="store_true", help="--load-angles are in degrees")
     p.add_argument("--speed", type=parse_speed, default=math.inf, metavar="X|max",
                    help="speed factor against the wall clock; 'max' (default) runs as fast as it can")
-    p.add_argument("--seed", type=int, default=0, help="seed for the wind gusts (default 0)")
+    p.add_argument("--seed", type=int, default=0, help="seed for the wind gusts and the sensor noise (default 0)")
+    add_sensor_option(p)
     p.add_argument("--wind", type=parse_floats(3), metavar="N,E,D", help="constant wind, m/s")
     p.add_argument("--gust", type=float, default=0.0, metavar="STD", help="gust RMS, m/s (default 0)")
     p.add_argument("--drag", type=float, metavar="N_PER_M_S",

@@ -332,3 +332,56 @@ PARAMS: tuple[ParamDef, ...] = (
           "How much the attitude loop weighs yaw against roll and pitch errors"),
 )
 # fmt: on
+
+# --- Sensing and estimation (issue 8): the sensor profile and EKF2's parameters, appended in
+# their own block. Defaults come from vfc.estimator.params.EkfParams (deviations from PX4 are
+# documented there with PX4's value); ranges are PX4's module.yaml bounds where it gives them. ---
+from vfc.estimator.params import EkfParams as _Ekf  # noqa: E402
+
+_E = _Ekf()
+_GATE = "Innovation gate in standard deviations for"
+# fmt: off
+SENSING_PARAMS: tuple[ParamDef, ...] = (
+    _int("VFC_SENSORS", 0, 0, 2, "", "Sensor profile: the autopilot flies on perfect sensing or on the EKF",
+         {0: "ideal", 1: "rtk", 2: "default"}),
+    _real("EKF2_PREDICT_US", _E.EKF2_PREDICT_US, 1000.0, 20000.0, "us", "EKF covariance prediction period"),
+    _real("EKF2_GYR_NOISE", _E.EKF2_GYR_NOISE, 0.0001, 0.1, "rad/s", "Rate gyro noise for covariance prediction"),
+    _real("EKF2_ACC_NOISE", _E.EKF2_ACC_NOISE, 0.01, 1.0, "m/s^2", "Accelerometer noise for covariance prediction"),
+    _real("EKF2_GYR_B_NOISE", _E.EKF2_GYR_B_NOISE, 0.0, 0.01, "rad/s^2", "Process noise for the gyro bias"),
+    _real("EKF2_ACC_B_NOISE", _E.EKF2_ACC_B_NOISE, 0.0, 0.01, "m/s^3", "Process noise for the accelerometer bias"),
+    _real("EKF2_GBIAS_INIT", _E.EKF2_GBIAS_INIT, 0.0, 0.2, "rad/s", "1-sigma initial gyro bias uncertainty"),
+    _real("EKF2_ABIAS_INIT", _E.EKF2_ABIAS_INIT, 0.0, 0.5, "m/s^2", "1-sigma initial accelerometer bias uncertainty"),
+    _real("EKF2_ANGERR_INIT", _E.EKF2_ANGERR_INIT, 0.0, 0.5, "rad", "1-sigma initial yaw uncertainty (upper bound)"),
+    _real("EKF2_GYR_B_LIM", _E.EKF2_GYR_B_LIM, 0.0, 0.4, "rad/s", "Gyro bias estimate limit"),
+    _real("EKF2_ABL_LIM", _E.EKF2_ABL_LIM, 0.0, 0.8, "m/s^2", "Accelerometer bias estimate limit"),
+    _real("EKF2_GPS_DELAY", _E.EKF2_GPS_DELAY, 0.0, 300.0, "ms", "GNSS measurement delay relative to the IMU"),
+    _real("EKF2_GPS_P_NOISE", _E.EKF2_GPS_P_NOISE, 0.001, 10.0, "m",
+          "GNSS horizontal position noise per fix (vertical: twice)"),
+    _real("EKF2_GPS_V_NOISE", _E.EKF2_GPS_V_NOISE, 0.01, 5.0, "m/s", "GNSS horizontal velocity noise (vertical: 1.6x)"),
+    _real("EKF2_GPS_P_GATE", _E.EKF2_GPS_P_GATE, 1.0, 10.0, "SD", f"{_GATE} GNSS position"),
+    _real("EKF2_GPS_V_GATE", _E.EKF2_GPS_V_GATE, 1.0, 10.0, "SD", f"{_GATE} GNSS velocity"),
+    _real("VFC_EKF_GPSB_SD", _E.VFC_EKF_GPSB_SD, 0.001, 10.0, "m",
+          "1-sigma of the GNSS receiver's correlated horizontal error (vertical: twice)"),
+    _real("VFC_EKF_GPSB_TAU", _E.VFC_EKF_GPSB_TAU, 1.0, 3600.0, "s", "Correlation time of the GNSS receiver's error"),
+    _real("EKF2_BARO_NOISE", _E.EKF2_BARO_NOISE, 0.01, 15.0, "m", "Barometric height measurement noise"),
+    _real("EKF2_BARO_GATE", _E.EKF2_BARO_GATE, 1.0, 10.0, "SD", f"{_GATE} barometric height"),
+    _real("VFC_EKF_BARO_BRW", _E.VFC_EKF_BARO_BRW, 0.0, 0.1, "m/s^0.5", "Random walk of the barometer's offset"),
+    _real("EKF2_MAG_NOISE", _E.EKF2_MAG_NOISE, 0.001, 1.0, "gauss", "Magnetometer measurement noise"),
+    _real("EKF2_HDG_GATE", _E.EKF2_HDG_GATE, 1.0, 10.0, "SD", f"{_GATE} compass heading"),
+    _real("EKF2_RNG_NOISE", _E.EKF2_RNG_NOISE, 0.001, 1.0, "m", "Range finder measurement noise"),
+    _real("EKF2_RNG_GATE", _E.EKF2_RNG_GATE, 1.0, 10.0, "SD", f"{_GATE} range finder height"),
+    _real("EKF2_MIN_RNG", _E.EKF2_MIN_RNG, 0.01, 10.0, "m", "Range finder reading when on the ground"),
+    _real("EKF2_RNG_A_HMAX", _E.EKF2_RNG_A_HMAX, 1.0, 10.0, "m", "Use the range finder for height below this"),
+    _real("EKF2_REQ_GPS_H", _E.EKF2_REQ_GPS_H, 0.0, 30.0, "s", "GNSS checks must pass this long before it is used"),
+    _int("EKF2_GPS_CHECK", _E.EKF2_GPS_CHECK, 0, 1023, "", "GNSS checks required before use (bitmask)"),
+    _int("EKF2_REQ_NSATS", _E.EKF2_REQ_NSATS, 4, 12, "", "Required GNSS satellite count"),
+    _real("EKF2_REQ_PDOP", _E.EKF2_REQ_PDOP, 1.5, 5.0, "", "Required GNSS PDOP"),
+    _real("EKF2_REQ_EPH", _E.EKF2_REQ_EPH, 2.0, 100.0, "m", "Required GNSS horizontal position accuracy"),
+    _real("EKF2_REQ_EPV", _E.EKF2_REQ_EPV, 2.0, 100.0, "m", "Required GNSS vertical position accuracy"),
+    _real("EKF2_REQ_SACC", _E.EKF2_REQ_SACC, 0.5, 5.0, "m/s", "Required GNSS speed accuracy"),
+    _real("EKF2_REQ_HDRIFT", _E.EKF2_REQ_HDRIFT, 0.1, 1.0, "m/s", "Maximum GNSS horizontal drift speed at rest"),
+    _real("EKF2_REQ_VDRIFT", _E.EKF2_REQ_VDRIFT, 0.1, 1.5, "m/s", "Maximum GNSS vertical drift speed at rest"),
+    _real("EKF2_NOAID_TOUT", _E.EKF2_NOAID_TOUT, 0.5, 10.0, "s", "Dead reckoning time before position is invalid"),
+)
+# fmt: on
+PARAMS = PARAMS + SENSING_PARAMS

@@ -31,6 +31,9 @@ def _cmd(args: argparse.Namespace) -> int:
     from .link.connection import Link, load_signing_key, parse_address
     from .link.endpoint import Endpoint
     from .params import ParamError, ParamRegistry
+    from sim.sensors import SensorProfileError
+
+    from .estimator.onboard import choose_profile
 
     n = args.instance
     if not 0 <= n <= 200:
@@ -50,10 +53,12 @@ def _cmd(args: argparse.Namespace) -> int:
             print(f"vfc run: {warning}", file=sys.stderr)
     try:
         params.set("MAV_SYS_ID", sysid)
-    except ParamError as exc:
+        sensors = choose_profile(args.sensors, params)
+    except (ParamError, SensorProfileError) as exc:
         print(f"vfc run: {exc}", file=sys.stderr)
         return 2
-    flight = Flight(vehicle, params, args.home, trace_hz=0.0, link_clock=time.monotonic)
+    flight = Flight(vehicle, params, args.home, trace_hz=0.0, link_clock=time.monotonic, sensors=sensors,
+                    sensor_seed=args.seed)
     try:
         links = [
             Link("gcs", ("0.0.0.0", GCS_BIND_BASE + n), gcs, sysid, signing_key=key, link_id=0),
@@ -202,6 +207,10 @@ def register(sub) -> None:
         metavar="FILE",
         help="parameter file (QGC format): loaded at start if it exists, saved on every PARAM_SET",
     )
+    from .estimator.onboard import add_sensor_option
+
+    add_sensor_option(p)
+    p.add_argument("--seed", type=int, default=0, help="seed for the sensor noise (default 0)")
     p.add_argument("--log", metavar="FILE.mcap",
                    help="MCAP flight log from the vehicle side: every datagram both ways, plus the true state, "
                         "set-points, motor speeds, power, energy and load angles at 50 Hz")

@@ -95,6 +95,7 @@ class Ekf:
         self.queue: list[tuple] = []
         self._seq = 0
         self.status = EkfStatus()
+        self.innovation_log: list[tuple] | None = None  # set to a list to keep every innovation
         self.landed = True  # the land detector's verdict, set by the vehicle (EKF2's in_air from land_detected)
         self.decl, self.mag_h, self._mag_v = geo_field(*home)
         self.gyro = np.zeros(3)
@@ -104,7 +105,7 @@ class Ekf:
         self._acc_dt = 0.0
         self._gps_ok_since = math.nan
         self._gps_prev: tuple | None = None
-        self._drift = np.zeros(4)  # filtered h/v position drift rate, h/v speed (m/s)
+        self._drift = np.zeros(6)  # low-passed GNSS position rate NEU and velocity NED, m/s
 
     def set_params(self, prm: EkfParams) -> None:
         self.prm = prm
@@ -161,18 +162,20 @@ class Ekf:
                   (GPS_FAIL_SACC, s[G_SACC] > p.EKF2_REQ_SACC))
         for bit, bad in checks:
             flags |= (1 << bit) if bad else 0
-        # drift checks (PX4: only while at rest): filtered position rate and speed, 10 s time constant
+        # drift checks (PX4: only while at rest): the position rate and the velocity, each low-passed
+        # as a vector (10 s time constant), then their horizontal norms and vertical magnitudes
         n, e, up = global_to_local(self.home, s[G_LAT], s[G_LON], s[G_ALT])
         if self._gps_prev is not None and self.status.at_rest and s[G_FIX] >= 3:
             t0, n0, e0, u0 = self._gps_prev
             dt = t - t0
             if dt > 0:
                 a = min(dt / 10.0, 1.0)
-                raw = (math.hypot(n - n0, e - e0) / dt, abs(up - u0) / dt,
-                       math.hypot(s[G_VEL], s[G_VEL + 1]), abs(s[G_VEL + 2]))
-                self._drift = (1 - a) * self._drift + a * np.array(raw)
+                raw = np.array([(n - n0) / dt, (e - e0) / dt, (up - u0) / dt, s[G_VEL], s[G_VEL + 1], s[G_VEL + 2]])
+                self._drift = (1 - a) * self._drift + a * raw
+            d = self._drift
+            metrics = (math.hypot(d[0], d[1]), abs(d[2]), math.hypot(d[3], d[4]), abs(d[5]))
             lim = (p.EKF2_REQ_HDRIFT, p.EKF2_REQ_VDRIFT, p.EKF2_REQ_HDRIFT, p.EKF2_REQ_VDRIFT)
-            for bit, v, lo in zip((GPS_FAIL_HDRIFT, GPS_FAIL_VDRIFT, GPS_FAIL_HSPD, GPS_FAIL_VSPD), self._drift, lim):
+            for bit, v, lo in zip((GPS_FAIL_HDRIFT, GPS_FAIL_VDRIFT, GPS_FAIL_HSPD, GPS_FAIL_VSPD), metrics, lim):
                 flags |= (1 << bit) if v > lo else 0
         self._gps_prev = (t, n, e, up)
         mask = 1 << GPS_FAIL_FIX
@@ -234,6 +237,8 @@ class Ekf:
 
     def _record(self, kind: str, innov: float, var: float, ratio: float) -> None:
         self.status.innovations[kind] = (self.t_delayed, innov, var, ratio)
+        if self.innovation_log is not None:
+            self.innovation_log.append((kind, self.t_delayed, innov, var, ratio))
 
     def _fuse(self, kind: int, data) -> None:
         p, X, P, st = self.prm, self.X, self.P, self.status

@@ -21,7 +21,7 @@ class EkfParams:
     EKF2_GYR_B_NOISE: float = 4.0e-4   # rad/s^2; vfc: PX4 0.001. Sim walk 3.88e-5 rad/s^2/sqrt(Hz) / 0.1
     EKF2_ACC_B_NOISE: float = 3.0e-3   # m/s^3, PX4 default (= sim walk 3e-4 m/s^3/sqrt(Hz) / 0.1)
     EKF2_GBIAS_INIT: float = 0.01      # rad/s; vfc: PX4 0.1. Sim turn-on gyro bias 0.0087 rad/s
-    EKF2_ABIAS_INIT: float = 0.03      # m/s^2; vfc: PX4 0.2. Sim (calibrated) turn-on accel bias
+    EKF2_ABIAS_INIT: float = 0.02      # m/s^2; vfc: PX4 0.2. Sim (calibrated) turn-on accel bias
     EKF2_ANGERR_INIT: float = 0.1      # rad, PX4 default (yaw; tilt starts from EKF2_ABIAS_INIT / g)
     EKF2_GYR_B_LIM: float = 0.15       # rad/s, PX4 default
     EKF2_ABL_LIM: float = 0.4          # m/s^2, PX4 default

@@ -15,8 +15,9 @@ from .core import N_E, X_BG, X_Q
 from .ekf import Ekf
 
 
-def feed(ekf: Ekf, sensors: Sensors, x_prev: np.ndarray, x: np.ndarray) -> None:
-    """One IMU tick: sample every sensor due at x's time and hand the samples to the estimator."""
+def feed(ekf: Ekf, sensors: Sensors, x_prev: np.ndarray, x: np.ndarray, fixes: list | None = None) -> None:
+    """One IMU tick: sample every sensor due at x's time and hand the samples to the estimator
+    (GNSS fixes are also appended to `fixes` when given)."""
     ekf.landed = bool(x[S_LANDED])
     imu = sensors.imu(x_prev, x)
     got = sensors.poll(x)
@@ -28,6 +29,8 @@ def feed(ekf: Ekf, sensors: Sensors, x_prev: np.ndarray, x: np.ndarray) -> None:
         ekf.rng(got.rng)
     for fix in got.gnss or ():
         ekf.gnss(fix, float(x[S_TIME]))
+        if fixes is not None:
+            fixes.append(fix)
     if imu is not None:
         ekf.imu(imu)
 
@@ -37,8 +40,9 @@ def replay(truth: np.ndarray, sensors: Sensors, ekf: Ekf, every: int = 1) -> dic
     record the output estimate and the filter's state and covariance at its fusion horizon."""
     rec: dict[str, list] = {"t": [], "out": [], "t_delayed": [], "X": [], "P": [], "aligned": [], "fusing": [],
                             "ratios": []}
+    fixes: list[np.ndarray] = []
     for k in range(1, len(truth)):
-        feed(ekf, sensors, truth[k - 1], truth[k])
+        feed(ekf, sensors, truth[k - 1], truth[k], fixes)
         if k % every == 0:
             st = ekf.status
             rec["t"].append(truth[k, S_TIME])
@@ -49,7 +53,9 @@ def replay(truth: np.ndarray, sensors: Sensors, ekf: Ekf, every: int = 1) -> dic
             rec["aligned"].append(st.tilt_aligned)
             rec["fusing"].append(st.gnss_fusing)
             rec["ratios"].append((st.vel_test_ratio, st.pos_test_ratio, st.hgt_test_ratio, st.hdg_test_ratio))
-    return {k: np.array(v) for k, v in rec.items()}
+    out = {k: np.array(v) for k, v in rec.items()}
+    out["gnss"] = np.array(fixes)
+    return out
 
 
 __all__ = ["feed", "replay", "X_BG", "X_Q"]

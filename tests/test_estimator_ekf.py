@@ -1,0 +1,179 @@
+"""The estimator on seed 001's missions: accurate, honest about its uncertainty, deterministic.
+
+Each mission is flown once by the autopilot on the true state (vfc.fly's flight, waiting
+10 s on the ground first, as a vehicle waits for its estimator), recorded at the IMU rate;
+then for each of 20 sensor seeds the `default` sensors are sampled from that truth and
+the EKF is run over them (vfc.estimator.replay). Figures are on the true state.
+"""
+
+import math
+
+import numpy as np
+import pytest
+from scipy.stats import chi2
+
+from sim.layout import S_LANDED, S_POS, S_QUAT, S_TIME, S_VEL
+from sim.sensors import Sensors, profile
+from sim.sensors.layout import G_NED, G_T
+from tests.conftest import fly_args
+from vfc.estimator import EkfParams
+from vfc.estimator.ekf import Ekf
+from vfc.estimator.core import E_P, E_TH, E_V, rot
+from vfc.estimator.replay import replay
+from vfc.fly import prepare
+from vfc.modes import Mode
+
+HOME = (47.397742, 8.545594, 488.0)
+SEEDS = 20
+MISSIONS = ("hover.plan", "circle.plan", "l-flight.plan")
+EVERY = 20  # record every 20th IMU tick (20 Hz)
+
+
+def fly_truth(mission: str, wait_s: float = 10.0, hz: float = 400.0) -> np.ndarray:
+    """The true states at the IMU rate of a flight that waits wait_s on the ground, then flies the mission."""
+    flight, _ = prepare(fly_args(mission))
+    c = flight.ap.commander
+    c.disarm()
+    rows = []
+    flight.add_task("truth", hz, lambda t: rows.append(flight.x.copy()))
+    flight.run(t_max=wait_s)
+    c.set_mode(Mode.MISSION)
+    assert c.arm().ok
+    flight.run(until=lambda f: not f.ap.armed, t_max=600.0)
+    return np.array(rows)
+
+
+def att_error(q_est, q_true) -> np.ndarray:
+    """World-frame attitude error vector: R_true R_est^T = I + [e x]."""
+    m = rot(np.asarray(q_true)) @ rot(np.asarray(q_est)).T
+    return 0.5 * np.array([m[2, 1] - m[1, 2], m[0, 2] - m[2, 0], m[1, 0] - m[0, 1]])
+
+
+def run_seed(truth: np.ndarray, seed: int, prm: EkfParams = EkfParams()) -> dict:
+    ekf = Ekf(prm, HOME)
+    ekf.innovation_log = []
+    rec = replay(truth, Sensors(profile("default"), HOME, seed=seed), ekf, every=EVERY)
+    ts = truth[:, S_TIME]
+    ko = np.searchsorted(ts, rec["t"] - 1e-9)
+    kd = np.searchsorted(ts, rec["t_delayed"] - 1e-9)
+    flying = (truth[ko, S_LANDED] == 0) & (truth[kd, S_LANDED] == 0) & rec["fusing"]
+    i = np.nonzero(flying)[0]
+    xo, xd = truth[ko[i]], truth[kd[i]]
+    out, X, P = rec["out"][i], rec["X"][i], rec["P"][i]
+    e_att = np.array([att_error(out[j, 0:4], xo[j, S_QUAT:S_QUAT + 4]) for j in range(len(i))])
+    e_vel = out[:, 4:7] - xo[:, S_VEL:S_VEL + 3]
+    e_pos = out[:, 7:10] - xo[:, S_POS:S_POS + 3]
+    # NEES of the filter's own state (at its fusion horizon) against the truth at that instant
+    d_att = np.array([att_error(X[j, 0:4], xd[j, S_QUAT:S_QUAT + 4]) for j in range(len(i))])
+    d_vel = xd[:, S_VEL:S_VEL + 3] - X[:, 4:7]
+    d_pos = xd[:, S_POS:S_POS + 3] - X[:, 7:10]
+
+    def nees(e, blk):
+        return np.einsum("ni,ni->n", e, np.linalg.solve(P[:, blk:blk + 3, blk:blk + 3], e[:, :, None])[:, :, 0])
+
+    fixes = rec["gnss"]
+    t0, t1 = rec["t"][i[0]], rec["t"][i[-1]]
+    fx = fixes[(fixes[:, G_T] >= t0) & (fixes[:, G_T] <= t1)]
+    kf = np.searchsorted(ts, fx[:, G_T] - 1e-9)
+    rx_err = fx[:, G_NED:G_NED + 2] - truth[kf, S_POS:S_POS + 2]
+    sd_h = np.sqrt(P[:, E_P, E_P] + P[:, E_P + 1, E_P + 1])
+    sd_v = np.sqrt(P[:, E_V, E_V] + P[:, E_V + 1, E_V + 1] + P[:, E_V + 2, E_V + 2])
+    sym = max(np.abs(p - p.T).max() for p in rec["P"][rec["aligned"]])
+    min_eig = min(np.linalg.eigvalsh(p).min() for p in rec["P"][rec["aligned"]][::10])
+    return {
+        "att_rms": math.degrees(math.sqrt(np.mean(np.sum(e_att ** 2, axis=1)))),
+        "att_max": math.degrees(np.sqrt(np.sum(e_att ** 2, axis=1)).max()),
+        "vel_rms": math.sqrt(np.mean(np.sum(e_vel ** 2, axis=1))),
+        "hgt_rms": math.sqrt(np.mean(e_pos[:, 2] ** 2)),
+        "hpos_rms": math.sqrt(np.mean(np.sum(e_pos[:, :2] ** 2, axis=1))),
+        "rx_rms": math.sqrt(np.mean(np.sum(rx_err ** 2, axis=1))),
+        "nees": {"pos": nees(d_pos, E_P), "vel": nees(d_vel, E_V), "att": nees(d_att, E_TH)},
+        "t": rec["t"][i],
+        "acc_ratio_pos_h": math.sqrt(np.mean(np.sum(d_pos[:, :2] ** 2, axis=1))) / math.sqrt(np.mean(sd_h ** 2)),
+        "acc_ratio_vel": math.sqrt(np.mean(np.sum(d_vel ** 2, axis=1))) / math.sqrt(np.mean(sd_v ** 2)),
+        "innovations": ekf.innovation_log,
+        "sym": sym, "min_eig": min_eig,
+        "t_aligned": rec["t"][np.argmax(rec["aligned"])], "t_fusing": rec["t"][np.argmax(rec["fusing"])],
+        "out_bytes": rec["out"].tobytes(),
+    }
+
+
+@pytest.fixture(scope="module")
+def results():
+    res = {}
+    for m in MISSIONS:
+        truth = fly_truth(m)
+        res[m] = [run_seed(truth, seed) for seed in range(SEEDS)]
+    return res
+
+
+@pytest.mark.parametrize("mission", MISSIONS)
+def test_estimate_accuracy_with_default_sensors_over_20_seeds(results, mission):
+    for seed, r in enumerate(results[mission]):
+        where = f"{mission} seed {seed}"
+        assert r["att_rms"] <= 0.3, (where, r["att_rms"])
+        assert r["att_max"] <= 1.5, (where, r["att_max"])
+        assert r["vel_rms"] <= 0.05, (where, r["vel_rms"])
+        assert r["hgt_rms"] <= 0.15, (where, r["hgt_rms"])
+        # the filter must not make GNSS worse: its horizontal error is no larger than the receiver's own
+        assert r["hpos_rms"] <= r["rx_rms"], (where, r["hpos_rms"], r["rx_rms"])
+
+
+@pytest.mark.parametrize("mission", MISSIONS)
+def test_ensemble_nees_lies_in_its_95_percent_interval_90_percent_of_the_time(results, mission):
+    runs = results[mission]
+    n = min(len(r["t"]) for r in runs)
+    lo, hi = chi2.ppf(0.025, 3 * SEEDS) / SEEDS, chi2.ppf(0.975, 3 * SEEDS) / SEEDS
+    for block in ("pos", "vel", "att"):
+        avg = np.mean([r["nees"][block][:n] for r in runs], axis=0)
+        inside = np.mean((avg > lo) & (avg < hi))
+        assert inside >= 0.9, (mission, block, inside, float(np.mean(avg)), (lo, hi))
+
+
+@pytest.mark.parametrize("mission", MISSIONS)
+def test_reported_accuracies_match_the_true_error_within_a_factor_1_5(results, mission):
+    for seed, r in enumerate(results[mission]):
+        assert 1 / 1.5 <= r["acc_ratio_pos_h"] <= 1.5, (mission, seed, r["acc_ratio_pos_h"])
+        assert 1 / 1.5 <= r["acc_ratio_vel"] <= 1.5, (mission, seed, r["acc_ratio_vel"])
+
+
+@pytest.mark.parametrize("mission", MISSIONS)
+def test_innovation_test_ratios_average_below_half_and_stay_below_one_99_percent(results, mission):
+    by_kind: dict[str, list] = {}
+    for r in results[mission]:
+        for kind, _, _, _, ratio in r["innovations"]:
+            by_kind.setdefault(kind.rstrip("012"), []).append(ratio)
+    assert set(by_kind) >= {"baro", "heading", "gps_vel", "gps_pos"}
+    for kind, ratios in by_kind.items():
+        ratios = np.array(ratios)
+        assert ratios.mean() < 0.5, (kind, ratios.mean())
+        assert np.mean(ratios < 1.0) >= 0.99, (kind, np.mean(ratios < 1.0))
+
+
+def test_covariance_stays_symmetric_and_positive_definite(results):
+    for m in MISSIONS:
+        for r in results[m]:
+            assert r["sym"] == 0.0
+            assert r["min_eig"] > 0.0
+
+
+def test_aligned_at_once_and_gnss_fused_within_10_s_of_start(results):
+    for m in MISSIONS:
+        for r in results[m]:
+            assert r["t_aligned"] <= 1.1  # one second of still IMU data
+            assert r["t_fusing"] <= 10.0  # GNSS lock (2 s) + EKF2_REQ_GPS_H (5 s) + the 110 ms delay
+
+
+def test_same_seed_same_estimate_other_seed_other_estimate(results):
+    truth = fly_truth("circle.plan")
+    again = run_seed(truth, 0)
+    assert again["out_bytes"] == results["circle.plan"][0]["out_bytes"]
+    assert results["circle.plan"][1]["out_bytes"] != results["circle.plan"][0]["out_bytes"]
+
+
+def test_fusing_gnss_at_its_own_time_beats_fusing_it_on_arrival():
+    """Tell the filter the fix is current (EKF2_GPS_DELAY 0) and the 110 ms lag shows in the velocity."""
+    truth = fly_truth("l-flight.plan")
+    right = run_seed(truth, 3)
+    wrong = run_seed(truth, 3, EkfParams(EKF2_GPS_DELAY=0.0))
+    assert wrong["vel_rms"] > 1.3 * right["vel_rms"], (wrong["vel_rms"], right["vel_rms"])
