@@ -15,6 +15,7 @@ import signal
 import socket
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 MISSION = Path(__file__).resolve().parent.parent / "missions" / "l-flight.plan"
@@ -61,7 +62,15 @@ def _cmd(args: argparse.Namespace) -> int:
             except GroundError:
                 pass
             print(f"flying {args.mission} ...")
-            report = fly_mission(st, plan, fly_args)
+            deadline = time.monotonic() + 60.0
+            while True:  # on sensors the vehicle refuses to arm ("Preflight Fail: ...") until its EKF is ready
+                try:
+                    report = fly_mission(st, plan, fly_args)
+                    break
+                except GroundError as exc:
+                    if "Preflight Fail" not in str(exc) or time.monotonic() > deadline:
+                        raise
+                    time.sleep(0.5)
             recorder.write_report(report)
     except GroundError as exc:
         print(f"vfc demo: {exc}", file=sys.stderr)

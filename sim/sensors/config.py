@@ -23,7 +23,7 @@ class ImuConfig:
     # vfc: Gazebo's 6e-3 m/s^3/sqrt(Hz) walk and 0.196 m/s^2 turn-on bias are an *uncalibrated* ADIS16448
     # (PX4-gazebo-models #81: "way too high"); these are the residuals after PX4's accel calibration.
     accel_bias_rw: float = 3.0e-4    # SIM_ACC_BRW, m/s^3/sqrt(Hz)
-    accel_bias_init: float = 0.02    # SIM_ACC_BIAS, m/s^2, 1-sigma turn-on bias
+    accel_bias_init: float = 0.01    # SIM_ACC_BIAS, m/s^2, 1-sigma turn-on bias (1 mg)
     accel_range: float = 16 * 9.80665  # SIM_ACC_RANGE, m/s^2: ICM-42688-P +-16 g; clipped beyond
     gyro_range: float = 2000 * 0.017453292519943295  # SIM_GYR_RANGE, rad/s: ICM-42688-P +-2000 dps
     accel_lsb: float = 2 * 16 * 9.80665 / 65536  # m/s^2 per count (16 bit over +-16 g)

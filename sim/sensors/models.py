@@ -136,6 +136,16 @@ def imu_sample(t, dt, q0, q1, v0, v1, g, bias, prm, w):
 
 
 @njit(cache=_CACHE)
+def imu_tick(t, dt, q0, q1, v0, v1, g, bias, walk, prm, w):
+    """Walk the six biases over dt (walk = [gyro, accel] density per sqrt(s)), then sample: w = 12 normals."""
+    kg, ka = walk[0] * math.sqrt(dt), walk[1] * math.sqrt(dt)
+    for i in range(3):
+        bias[i] += kg * w[i]
+        bias[3 + i] += ka * w[3 + i]
+    return imu_sample(t, dt, q0, q1, v0, v1, g, bias, prm, w[6:])
+
+
+@njit(cache=_CACHE)
 def random_walk(b, sigma_rw, dt, w):
     """A random-walk state after dt: b + sigma_rw sqrt(dt) w (sigma_rw per sqrt(s))."""
     k = sigma_rw * math.sqrt(dt)

@@ -22,7 +22,7 @@ from .layout import (
     BARO_VALUES, G_ALT, G_EPH, G_EPV, G_FIX, G_HDOP, G_LAT, G_LON, G_NED, G_SACC, G_SATS, G_T, G_TARR, G_VDOP,
     G_VEL, GNSS_VALUES, IMU_VALUES, MAG_VALUES, N_GNSS, RNG_VALUES,
 )
-from .models import baro_sample, gauss_markov, imu_sample, mag_sample, random_walk, range_sample
+from .models import baro_sample, gauss_markov, imu_tick, mag_sample, random_walk, range_sample
 
 EARTH_RADIUS_M = 6378137.0  # the same sphere as ground.missionfile's local/global conversion
 SENSOR_IDS = {"imu": 1, "baro": 2, "gnss": 3, "mag": 4, "rng": 5}
@@ -82,6 +82,7 @@ class Sensors:
         imu = cfg.imu
         self.imu_prm = np.array([imu.gyro_noise, imu.accel_noise, imu.gyro_range, imu.accel_range,
                                  imu.gyro_lsb, imu.accel_lsb])
+        self.imu_walk = np.array([imu.gyro_bias_rw, imu.accel_bias_rw])
         w = self.streams["imu"].take(6)
         self.imu_bias = np.concatenate([imu.gyro_bias_init * w[:3], imu.accel_bias_init * w[3:]])
         self.baro_drift = 0.0
@@ -102,13 +103,9 @@ class Sensors:
         dt = t1 - t0
         if dt <= 0.0:
             return None
-        cfg = self.cfg.imu
-        s = self.streams["imu"]
-        wb = s.take(6)
-        self.imu_bias[:3] = random_walk(self.imu_bias[:3], cfg.gyro_bias_rw, dt, wb[:3])
-        self.imu_bias[3:] = random_walk(self.imu_bias[3:], cfg.accel_bias_rw, dt, wb[3:])
-        out = imu_sample(t1, dt, x0[S_QUAT:S_QUAT + 4], x1[S_QUAT:S_QUAT + 4], x0[S_VEL:S_VEL + 3],
-                         x1[S_VEL:S_VEL + 3], self.g, self.imu_bias, self.imu_prm, s.take(6))
+        w = self.streams["imu"].take(12)  # 6 for the bias walk, then 6 for the white noise
+        out = imu_tick(t1, dt, x0[S_QUAT:S_QUAT + 4], x1[S_QUAT:S_QUAT + 4], x0[S_VEL:S_VEL + 3],
+                       x1[S_VEL:S_VEL + 3], self.g, self.imu_bias, self.imu_walk, self.imu_prm, w)
         return self.faults.apply("imu", out, IMU_VALUES)
 
     # ---- the slower sensors -------------------------------------------------------

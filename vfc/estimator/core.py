@@ -247,3 +247,47 @@ def reintegrate(X, buf, start, n, cap, g, out):
     for k in range(n):
         row = buf[(start + k) % cap]
         mech(out, row[2:5], row[5:8], row[1], g)
+
+
+@njit(cache=_CACHE)
+def imu_step(X, P, out, buf, idx, acc, gyro, accel, t, dt, horizon_t, meas_t, prm, g):
+    """One IMU sample: buffer it, step the output state, and run the fusion-horizon state forward.
+
+    idx = [head, n] of the ring buffer; acc = [sum of world delta-v x3, accumulated dt, horizon time].
+    The horizon state runs through buffered samples no newer than horizon_t, predicting the
+    covariance every EKF2_PREDICT_US, and stops (returning 1) right after reaching meas_t, where
+    a measurement is due; the caller fuses it and calls advance() to go on.
+    """
+    cap = buf.shape[0]
+    h = idx[0]
+    buf[h, 0] = t
+    buf[h, 1] = dt
+    for i in range(3):
+        buf[h, 2 + i] = gyro[i]
+        buf[h, 5 + i] = accel[i]
+    idx[0] = (h + 1) % cap
+    idx[1] = min(idx[1] + 1, cap)
+    mech(out, gyro, accel, dt, g)
+    return advance(X, P, buf, idx, acc, horizon_t, meas_t, prm, g)
+
+
+@njit(cache=_CACHE)
+def advance(X, P, buf, idx, acc, horizon_t, meas_t, prm, g):
+    cap = buf.shape[0]
+    while idx[1] > 0:
+        tail = (idx[0] - idx[1]) % cap
+        if buf[tail, 0] > horizon_t:
+            return 0
+        dvw = mech(X, buf[tail, 2:5], buf[tail, 5:8], buf[tail, 1], g)
+        for i in range(3):
+            acc[i] += dvw[i]
+        acc[3] += buf[tail, 1]
+        acc[4] = buf[tail, 0]
+        idx[1] -= 1
+        due = acc[4] >= meas_t
+        if due or acc[3] >= prm[K_PREDICT_DT] - 1e-9:
+            predict_cov(P, X, acc[0:3], acc[3], prm, 1.0)
+            acc[0] = acc[1] = acc[2] = acc[3] = 0.0
+        if due:
+            return 1
+    return 0

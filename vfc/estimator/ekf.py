@@ -24,7 +24,7 @@ from sim.sensors.layout import (
 from .core import (
     E_BA, E_BB, E_BG, E_BN, E_P, E_TH, E_V, K_ACC_B_LIM, K_ACC_B_NOISE, K_ACC_NOISE, K_G, K_GPSB_SD, K_GPSB_TAU,
     K_BARO_BRW, K_GYR_B_LIM, K_GYR_B_NOISE, K_GYR_NOISE, K_PREDICT_DT, N_E, N_K, N_X, X_BA, X_BB, X_BG, X_BN, X_P, X_Q, X_V, fuse,
-    ALL_STATES, HEADING_MASK, mag_heading, mech, predict_cov, reintegrate, rot,
+    ALL_STATES, HEADING_MASK, advance, imu_step, mag_heading, predict_cov, reintegrate, rot,
 )
 from .params import EkfParams
 
@@ -88,8 +88,8 @@ class Ekf:
         self.P = np.zeros((N_E, N_E))
         self.out = self.X.copy()
         self.buf = np.zeros((BUF_CAP, 8))  # t, dt, gyro x3, acc x3
-        self.head = 0
-        self.n = 0      # buffered samples not yet at the fusion horizon
+        self.idx = np.zeros(2, np.int64)  # ring buffer head, and samples not yet at the fusion horizon
+        self._acc = np.array([0.0, 0.0, 0.0, 0.0, -math.inf])  # delta-v sum, dt sum, horizon time
         self.t = 0.0    # newest IMU time
         self.t_delayed = -math.inf
         self.queue: list[tuple] = []
@@ -101,8 +101,6 @@ class Ekf:
         self.gyro = np.zeros(3)
         self._align: dict[str, list] = {"acc": [], "gyro": [], "mag": [], "baro": []}
         self.baro_ref = math.nan
-        self._dvw = np.zeros(3)
-        self._acc_dt = 0.0
         self._gps_ok_since = math.nan
         self._gps_prev: tuple | None = None
         self._drift = np.zeros(6)  # low-passed GNSS position rate NEU and velocity NED, m/s
@@ -204,36 +202,25 @@ class Ekf:
             self._try_align(s)
             return
         self.gyro = gyro - self.X[X_BG:X_BG + 3]
-        row = self.buf[self.head]
-        row[0], row[1] = t, dt
-        row[2:5], row[5:8] = gyro, acc
-        self.head = (self.head + 1) % BUF_CAP
-        self.n = min(self.n + 1, BUF_CAP)
-        mech(self.out, gyro, acc, dt, self.g)
-        corrected = False
         horizon_t = t - self.horizon
-        while self.n > 0:
-            tail = (self.head - self.n) % BUF_CAP
-            r = self.buf[tail]
-            if r[0] > horizon_t:
-                break
-            self._dvw += mech(self.X, r[2:5], r[5:8], r[1], self.g)
-            self._acc_dt += r[1]
-            self.t_delayed = r[0]
-            self.n -= 1
-            due = bool(self.queue) and self.queue[0][0] <= self.t_delayed
-            if due or self._acc_dt >= self.k[K_PREDICT_DT] - 1e-9:
-                predict_cov(self.P, self.X, self._dvw, self._acc_dt, self.k, 1.0)
-                self._dvw[:] = 0.0
-                self._acc_dt = 0.0
-            if due and self.status.at_rest and not self.status.gnss_fusing:
+        q = self.queue
+        due = imu_step(self.X, self.P, self.out, self.buf, self.idx, self._acc, gyro, acc, t, dt, horizon_t,
+                       q[0][0] if q else math.inf, self.k, self.g)
+        corrected = False
+        while due:
+            self.t_delayed = self._acc[4]
+            if self.status.at_rest and not self.status.gnss_fusing:
                 self._fuse_zero_velocity()
-            while self.queue and self.queue[0][0] <= self.t_delayed:
-                _, _, kind, data = heapq.heappop(self.queue)
+            while q and q[0][0] <= self.t_delayed:
+                _, _, kind, data = heapq.heappop(q)
                 self._fuse(kind, data)
                 corrected = True
+            due = advance(self.X, self.P, self.buf, self.idx, self._acc, horizon_t, q[0][0] if q else math.inf,
+                          self.k, self.g)
+        self.t_delayed = self._acc[4]
         if corrected:
-            reintegrate(self.X, self.buf, (self.head - self.n) % BUF_CAP, self.n, BUF_CAP, self.g, self.out)
+            n = int(self.idx[1])
+            reintegrate(self.X, self.buf, (int(self.idx[0]) - n) % BUF_CAP, n, BUF_CAP, self.g, self.out)
 
     def _record(self, kind: str, innov: float, var: float, ratio: float) -> None:
         self.status.innovations[kind] = (self.t_delayed, innov, var, ratio)
@@ -350,9 +337,31 @@ class Ekf:
             sd = p.VFC_EKF_GPSB_SD * (2.0 if i == 2 else 1.0)
             P[E_BN + i, E_BN + i] = sd * sd
         P[E_BB, E_BB] = p.EKF2_BARO_NOISE ** 2 / len(a["baro"])
-        self.P[:, :] = P
+        # The alignment levels the *measured* specific force, so the tilt error is the accel bias seen
+        # as gravity: dth x e3 = -R dba / g, i.e. dth_n = (R dba)_e / g, dth_e = -(R dba)_n / g. The compass
+        # heading is tilt-compensated with that tilt, so its error follows: dth_d = -(Hn dth_n + He dth_e)
+        # + compass noise (H of the heading measurement). Without these correlations the filter would
+        # later learn "tilt = bias / g" and halve a variance that is really all still there.
+        r = rot(self.X[X_Q:X_Q + 4])
+        mw = (self.mag_h * math.cos(self.decl), self.mag_h * math.sin(self.decl), self._mag_v)
+        hn, he = -mw[0] * mw[2] / self.mag_h ** 2, -mw[1] * mw[2] / self.mag_h ** 2
+        A = np.zeros((3, 3))
+        A[0] = r[1] / self.g
+        A[1] = -r[0] / self.g
+        A[2] = -(hn * A[0] + he * A[1])
+        pb = P[E_BA:E_BA + 3, E_BA:E_BA + 3]
+        # plus the white noise of the averaged accel (tilt) and compass (heading) samples
+        noise = p.EKF2_MAG_NOISE / self.mag_h / math.sqrt(len(a["mag"]))
+        tilt_noise = p.EKF2_ACC_NOISE * math.sqrt(self.k[K_PREDICT_DT] / ALIGN_S) / self.g
+        B = np.array([[1.0, 0.0], [0.0, 1.0], [-hn, -he]])
+        P[E_TH:E_TH + 3, E_TH:E_TH + 3] = (A @ pb @ A.T + tilt_noise ** 2 * (B @ B.T)
+                                           + np.diag([0.0, 0.0, noise ** 2]))
+        P[E_TH:E_TH + 3, E_BA:E_BA + 3] = A @ pb
+        P[E_BA:E_BA + 3, E_TH:E_TH + 3] = (A @ pb).T
+        self.P[:, :] = 0.5 * (P + P.T)
         self.out[:] = self.X
         self.t_delayed = s[I_T]
+        self._acc[4] = s[I_T]
         self.status.tilt_aligned = True
         self.status.yaw_aligned = True
         self.gyro = gyro - self.X[X_BG:X_BG + 3]

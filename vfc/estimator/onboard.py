@@ -14,6 +14,7 @@ import numpy as np
 
 from sim.layout import S_TIME
 from sim.sensors import SensorConfig, Sensors
+from sim.sensors.layout import G_ALT, G_EPH, G_EPV, G_FIX, G_HDOP, G_LAT, G_LON, G_SACC, G_SATS, G_VDOP, G_VEL
 
 from .core import X_BG
 from .ekf import GPS_FAIL_TEXT, Ekf
@@ -33,6 +34,8 @@ class Sensing:
         self.count = 0
         self.next_tick = 0
         self.x_prev: np.ndarray | None = None
+        self.fixes: list[np.ndarray] = []  # GNSS fixes delivered since the last update
+        self.last_fix: np.ndarray | None = None
 
     def _reread(self, name: str) -> None:
         if name.startswith(("EKF2_", "VFC_EKF_")):
@@ -48,7 +51,10 @@ class Sensing:
             self.x_prev = x.copy()
             return
         self.ekf.landed = landed
-        feed(self.ekf, self.sensors, self.x_prev, x)
+        self.fixes.clear()
+        feed(self.ekf, self.sensors, self.x_prev, x, self.fixes)
+        if self.fixes:
+            self.last_fix = self.fixes[-1]
         self.x_prev = x.copy()
 
     # ---- what the autopilot reads ------------------------------------------------------
@@ -73,6 +79,21 @@ class Sensing:
         if not self.ekf.local_position_valid:
             return "Preflight Fail: Estimator not using GPS"
         return ""
+
+    def gps_raw_int(self) -> tuple:
+        """GPS_RAW_INT fields from the receiver's last fix, as PX4 fills them: eph/epv are HDOP/VDOP x 100,
+        the metric accuracies go in h_acc/v_acc (mm) and vel_acc (mm/s); no fix yet: fix type 0."""
+        f = self.last_fix
+        t_us = int(round(self.x_prev[S_TIME] * 1e6)) if self.x_prev is not None else 0
+        if f is None:
+            return (t_us, 0, 0, 0, 0, 0xFFFF, 0xFFFF, 0xFFFF, 0xFFFF, 0, 0, 0, 0, 0, 0, 0)
+        gs = math.hypot(f[G_VEL], f[G_VEL + 1])
+        cog = int(round(math.degrees(math.atan2(f[G_VEL + 1], f[G_VEL])) % 360 * 100)) % 36000 if gs > 0.1 else 0xFFFF
+        alt_mm = int(round(f[G_ALT] * 1000))
+        return (t_us, int(f[G_FIX]), int(round(f[G_LAT] * 1e7)), int(round(f[G_LON] * 1e7)), alt_mm,
+                min(int(round(f[G_HDOP] * 100)), 0xFFFE), min(int(round(f[G_VDOP] * 100)), 0xFFFE),
+                min(int(gs * 100), 0xFFFE), cog, int(f[G_SATS]), alt_mm, int(round(f[G_EPH] * 1000)),
+                int(round(f[G_EPV] * 1000)), int(round(f[G_SACC] * 1000)), 0, 0)
 
     @property
     def gyro_bias(self) -> np.ndarray:

@@ -21,7 +21,7 @@ class EkfParams:
     EKF2_GYR_B_NOISE: float = 4.0e-4   # rad/s^2; vfc: PX4 0.001. Sim walk 3.88e-5 rad/s^2/sqrt(Hz) / 0.1
     EKF2_ACC_B_NOISE: float = 3.0e-3   # m/s^3, PX4 default (= sim walk 3e-4 m/s^3/sqrt(Hz) / 0.1)
     EKF2_GBIAS_INIT: float = 0.01      # rad/s; vfc: PX4 0.1. Sim turn-on gyro bias 0.0087 rad/s
-    EKF2_ABIAS_INIT: float = 0.02      # m/s^2; vfc: PX4 0.2. Sim (calibrated) turn-on accel bias
+    EKF2_ABIAS_INIT: float = 0.012     # m/s^2; vfc: PX4 0.2. Sim turn-on accel bias 0.01 + 20 % (NEES-tested margin)
     EKF2_ANGERR_INIT: float = 0.1      # rad, PX4 default (yaw; tilt starts from EKF2_ABIAS_INIT / g)
     EKF2_GYR_B_LIM: float = 0.15       # rad/s, PX4 default
     EKF2_ABL_LIM: float = 0.4          # m/s^2, PX4 default
@@ -35,7 +35,7 @@ class EkfParams:
     EKF2_BARO_NOISE: float = 0.11      # m; vfc: PX4 3.5. MS5611 1.2 Pa RMS at ~11.5 Pa/m
     EKF2_BARO_GATE: float = 5.0        # SD, PX4 default
     VFC_EKF_BARO_BRW: float = 1.0e-3   # m/sqrt(s), the baro offset's random walk (sim SIM_BARO_DRIFT)
-    EKF2_MAG_NOISE: float = 0.005      # gauss; vfc: PX4 0.05. The sim compass's 0.005 G per axis
+    EKF2_MAG_NOISE: float = 0.0055     # gauss; vfc: PX4 0.05. The sim compass's 0.005 G per axis + 10 %
     EKF2_HDG_GATE: float = 2.6         # SD, PX4 default
     EKF2_RNG_NOISE: float = 0.01       # m; vfc: PX4 0.1. LIDAR-Lite v3HP
     EKF2_RNG_GATE: float = 5.0         # SD, PX4 default

@@ -195,6 +195,8 @@ class Telemetry:
         return mav.MAVLink_system_time_message(int(time.time() * 1e6), self.boot_ms)
 
     def gps_raw_int(self) -> MAVLinkMessage:
+        if self.flight.sensing is not None:  # the simulated receiver (vfc.estimator.onboard)
+            return mav.MAVLink_gps_raw_int_message(*self.flight.sensing.gps_raw_int())
         x = self.flight.x
         lat, lon, alt = self._global()
         vn, ve = x[S_VEL], x[S_VEL + 1]
