@@ -1,5 +1,6 @@
-"""What a ground station sees of the sensors: GPS_RAW_INT from the simulated receiver (PX4's conventions)
-and arming refused over MAVLink with PX4's pre-flight text until the estimator is ready."""
+"""What a ground station sees of the sensors: GPS_RAW_INT from the simulated receiver, SYS_STATUS bits and
+ESTIMATOR_STATUS from the estimator (PX4's conventions), and arming refused with PX4's pre-flight text until
+the estimator is ready."""
 
 import math
 import time
@@ -17,17 +18,26 @@ def test_gps_raw_int_follows_the_receiver_and_arming_waits_for_the_estimator():
     with VehicleProcess(INSTANCE, speed=SPEED, extra=["--sensors", "default", "--seed", "3"]) as v:
         gcs = mavutil.mavlink_connection(v.url, source_system=255, source_component=190)
         try:
-            gps, texts, acks = [], [], []
+            gps, texts, acks, sys_status, est_status = [], [], [], [], []
+            asked = False
             armed_ok = None
             end = time.monotonic() + 30.0
             sent_early = sent_late = False
-            while time.monotonic() < end and armed_ok is None:
+            while time.monotonic() < end and (armed_ok is None or not gps or gps[-1].time_usec < 12e6):
                 m = gcs.recv_match(blocking=True, timeout=0.2)
                 if m is None:
                     continue
                 kind = m.get_type()
                 if kind == "HEARTBEAT" and m.get_srcSystem() == SYS:
                     gcs.mav.heartbeat_send(6, 8, 0, 0, 0)
+                    if not asked:  # ESTIMATOR_STATUS at 5 Hz, SYS_STATUS at 5 Hz
+                        gcs.mav.command_long_send(SYS, 1, 511, 0, 230, 200000, 0, 0, 0, 0, 0)
+                        gcs.mav.command_long_send(SYS, 1, 511, 0, 1, 200000, 0, 0, 0, 0, 0)
+                        asked = True
+                elif kind == "SYS_STATUS":
+                    sys_status.append((gps[-1].time_usec if gps else 0, m))
+                elif kind == "ESTIMATOR_STATUS":
+                    est_status.append(m)
                 elif kind == "GPS_RAW_INT":
                     gps.append(m)
                 elif kind == "STATUSTEXT":
@@ -60,3 +70,22 @@ def test_gps_raw_int_follows_the_receiver_and_arming_waits_for_the_estimator():
         # within 4 m of home: the receiver's error, not a constant
         assert abs(m.lat - 473977420) < 400 and abs(m.lon - 85455940) < 600
     assert len({(m.lat, m.lon) for m in after}) > 1
+
+
+    # SYS_STATUS: GPS present only once the EKF fuses GNSS (PX4's EstimatorChecks); PREARM_CHECK healthy then
+    gps_bit, prearm = 0x20, 0x10000000
+    early = [m for t, m in sys_status if 1e6 < t < 6e6]
+    late = [m for t, m in sys_status if t > 8.5e6]
+    assert early and all(not m.onboard_control_sensors_present & gps_bit for m in early)
+    assert all(m.onboard_control_sensors_enabled & gps_bit and not m.onboard_control_sensors_health & prearm
+               for m in early)
+    assert late and all(m.onboard_control_sensors_present & gps_bit and m.onboard_control_sensors_health & gps_bit
+                        for m in late)
+    # ESTIMATOR_STATUS: EKF2's solution flags and 1-sigma accuracies
+    ready = 1 | 2 | 4 | 8 | 16 | 32 | 256 | 512
+    e_early = [m for m in est_status if 1.5e6 < m.time_usec < 6e6]
+    e_late = [m for m in est_status if m.time_usec > 8.5e6]
+    assert e_early and all(m.flags & 1 and not m.flags & 16 for m in e_early)
+    assert e_late and all(m.flags & ready == ready for m in e_late)
+    assert all(0.05 < m.pos_horiz_accuracy < 1.5 and m.pos_vert_accuracy < 0.2 for m in e_late)
+    assert all(m.vel_ratio < 1 and m.pos_horiz_ratio < 1 for m in e_late)

@@ -95,6 +95,42 @@ class Sensing:
                 min(int(gs * 100), 0xFFFE), cog, int(f[G_SATS]), alt_mm, int(round(f[G_EPH] * 1000)),
                 int(round(f[G_EPV] * 1000)), int(round(f[G_SACC] * 1000)), 0, 0)
 
+    # MAV_SYS_STATUS_SENSOR bits (common.xml) that depend on the estimator, and ESTIMATOR_STATUS_FLAGS
+    GPS, AHRS, ATTITUDE, XY_POS = 0x20, 0x200000, 0x800, 0x4000
+
+    def sys_status_bits(self, present: int, health: int) -> tuple[int, int, int]:
+        """(present, enabled, health) as PX4's health report sets them: the GPS bit is present only while
+        the EKF fuses GNSS; the attitude estimate is healthy once aligned; position control once the local
+        position is valid. Enabled is present or unhealthy ("required but missing")."""
+        st = self.ekf.status
+        unhealthy = 0
+        if not st.gnss_fusing:
+            present &= ~self.GPS
+            unhealthy |= self.GPS
+        if not (st.tilt_aligned and st.yaw_aligned):
+            unhealthy |= self.AHRS | self.ATTITUDE
+        if not self.ekf.local_position_valid:
+            unhealthy |= self.XY_POS
+        health &= ~unhealthy
+        return present, present | unhealthy, health
+
+    def estimator_status(self) -> tuple:
+        """ESTIMATOR_STATUS fields (time_usec, flags, vel, pos_horiz, pos_vert, mag, hagl, tas ratios,
+        pos_horiz_accuracy, pos_vert_accuracy), with the flags EKF2's get_ekf_soln_status sets."""
+        e, st = self.ekf, self.ekf.status
+        aligned = st.tilt_aligned and st.yaw_aligned
+        local = e.local_position_valid
+        rng = st.innovations.get("range")
+        agl = rng is not None and e.t_delayed - rng[0] < 1.0
+        glitch = st.vel_test_ratio > 1.0 or st.pos_test_ratio > 1.0
+        flags = ((1 if aligned else 0) | (2 if local else 0) | (4 if aligned else 0) | (8 if local else 0)
+                 | (16 if local else 0) | (32 if aligned else 0) | (64 if agl else 0) | (128 if st.at_rest else 0)
+                 | (256 if st.gnss_fusing else 0) | (512 if st.gnss_fusing else 0) | (1024 if glitch else 0))
+        sd = e.sigmas() if st.tilt_aligned else {"pos_h": 0.0, "pos_v": 0.0}
+        t_us = int(round(self.x_prev[S_TIME] * 1e6)) if self.x_prev is not None else 0
+        return (t_us, flags, st.vel_test_ratio, st.pos_test_ratio, st.hgt_test_ratio, st.hdg_test_ratio,
+                st.rng_test_ratio if agl else 0.0, 0.0, sd["pos_h"], sd["pos_v"])
+
     @property
     def gyro_bias(self) -> np.ndarray:
         return self.ekf.X[X_BG:X_BG + 3]

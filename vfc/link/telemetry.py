@@ -99,6 +99,9 @@ class Telemetry:
             mav.MAVLINK_MSG_ID_HOME_POSITION: self.home_position,
             mav.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: self.extended_sys_state,
         }
+        if self.flight.sensing is not None:  # on simulated sensors: the estimator's own status
+            self.producers[mav.MAVLINK_MSG_ID_ESTIMATOR_STATUS] = lambda: mav.MAVLink_estimator_status_message(
+                *self.flight.sensing.estimator_status())
         self._cache: dict[int, MAVLinkMessage] = {}
         self._cpu = (time.process_time(), time.monotonic(), 0)
 
@@ -161,13 +164,16 @@ class Telemetry:
         b = f.plant.battery(f.x)
         volt = int(b["voltage_v"] * 1000) if math.isfinite(b["voltage_v"]) else UINT16_MAX
         remaining = int(round(b["soc"] * 100)) if math.isfinite(b["soc"]) else -1
+        enabled = present
+        if f.sensing is not None:  # bits that follow the estimator (vfc.estimator.onboard)
+            present, enabled, health = f.sensing.sys_status_bits(present, health)
         stats = [lk.stats for lk in self.ep.links]
         bad = sum(s.bad for s in stats)
         total = bad + sum(s.messages for s in stats)
         drop = int(10000 * bad / total) if total else 0
         return mav.MAVLink_sys_status_message(
             present,
-            present,
+            enabled,
             health | (present & ~SENSORS),
             self._load(),
             min(volt, UINT16_MAX - 1),
