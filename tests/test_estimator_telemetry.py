@@ -18,7 +18,7 @@ def test_gps_raw_int_follows_the_receiver_and_arming_waits_for_the_estimator():
     with VehicleProcess(INSTANCE, speed=SPEED, extra=["--sensors", "default", "--seed", "3"]) as v:
         gcs = mavutil.mavlink_connection(v.url, source_system=255, source_component=190)
         try:
-            gps, texts, acks, sys_status, est_status = [], [], [], [], []
+            gps, texts, acks, sys_status, est_status, gpos = [], [], [], [], [], []
             asked = False
             armed_ok = None
             end = time.monotonic() + 30.0
@@ -38,6 +38,8 @@ def test_gps_raw_int_follows_the_receiver_and_arming_waits_for_the_estimator():
                     sys_status.append((gps[-1].time_usec if gps else 0, m))
                 elif kind == "ESTIMATOR_STATUS":
                     est_status.append(m)
+                elif kind == "GLOBAL_POSITION_INT":
+                    gpos.append((gps[-1].time_usec if gps else 0, m))
                 elif kind == "GPS_RAW_INT":
                     gps.append(m)
                 elif kind == "STATUSTEXT":
@@ -89,3 +91,8 @@ def test_gps_raw_int_follows_the_receiver_and_arming_waits_for_the_estimator():
     assert e_late and all(m.flags & ready == ready for m in e_late)
     assert all(0.05 < m.pos_horiz_accuracy < 1.5 and m.pos_vert_accuracy < 0.2 for m in e_late)
     assert all(m.vel_ratio < 1 and m.pos_horiz_ratio < 1 for m in e_late)
+    # GLOBAL_POSITION_INT is the estimate: on the ground at home it sits where GNSS puts it, not at home
+    g_late = [m for t, m in gpos if t > 9e6]
+    fix = after[-1]
+    assert g_late and any((m.lat, m.lon) != (473977420, 85455940) for m in g_late)
+    assert all(abs(m.lat - fix.lat) < 60 and abs(m.lon - fix.lon) < 90 for m in g_late)  # within ~0.7 m

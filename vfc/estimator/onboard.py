@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-from sim.layout import S_TIME
+from sim.layout import S_POS, S_QUAT, S_RATE, S_TIME, S_VEL
 from sim.sensors import SensorConfig, Sensors
 from sim.sensors.layout import G_ALT, G_EPH, G_EPV, G_FIX, G_HDOP, G_LAT, G_LON, G_SACC, G_SATS, G_VDOP, G_VEL
 
@@ -64,6 +64,17 @@ class Sensing:
         p, v, q = e.pos, e.vel, e.q
         return ((p[0], p[1], p[2]), (v[0], v[1], v[2]), (q[0], q[1], q[2], q[3]),
                 (e.gyro[0], e.gyro[1], e.gyro[2]))
+
+    def estimated_state(self, x: np.ndarray) -> np.ndarray:
+        """A copy of the plant state with position, velocity, attitude and rates replaced by the estimate
+        (what telemetry reports on sensors: ATTITUDE, GLOBAL_POSITION_INT, VFR_HUD, ... from the EKF)."""
+        y = x.copy()
+        e = self.ekf
+        y[S_POS:S_POS + 3] = e.pos
+        y[S_VEL:S_VEL + 3] = e.vel
+        y[S_QUAT:S_QUAT + 4] = e.q
+        y[S_RATE:S_RATE + 3] = e.gyro
+        return y
 
     def preflight_failure(self) -> str:
         """PX4's pre-flight message for the first estimator or GNSS check that fails, or ''."""

@@ -144,8 +144,13 @@ class Telemetry:
     def boot_ms(self) -> int:
         return int(self.flight.t * 1000) & 0xFFFFFFFF
 
+    def _x(self):
+        """The state telemetry reports: on simulated sensors the estimate (vfc.estimator.onboard), else the plant's."""
+        s = self.flight.sensing
+        return self.flight.x if s is None else s.estimated_state(self.flight.x)
+
     def _global(self) -> tuple[float, float, float]:
-        x = self.flight.x
+        x = self._x()
         return local_to_global(self.flight.home, x[S_POS], x[S_POS + 1], -x[S_POS + 2])
 
     def _heading_cdeg(self) -> int:
@@ -228,14 +233,14 @@ class Telemetry:
         )
 
     def attitude(self) -> MAVLinkMessage:
-        x = self.flight.x
+        x = self._x()
         roll, pitch, yaw = self.flight.plant.euler(x)
         return mav.MAVLink_attitude_message(
             self.boot_ms, roll, pitch, yaw, x[S_RATE], x[S_RATE + 1], x[S_RATE + 2]
         )
 
     def attitude_quaternion(self) -> MAVLinkMessage:
-        x = self.flight.x
+        x = self._x()
         return mav.MAVLink_attitude_quaternion_message(
             self.boot_ms,
             x[S_QUAT],
@@ -249,13 +254,13 @@ class Telemetry:
         )
 
     def local_position_ned(self) -> MAVLinkMessage:
-        x = self.flight.x
+        x = self._x()
         return mav.MAVLink_local_position_ned_message(
             self.boot_ms, x[S_POS], x[S_POS + 1], x[S_POS + 2], x[S_VEL], x[S_VEL + 1], x[S_VEL + 2]
         )
 
     def global_position_int(self) -> MAVLinkMessage:
-        x = self.flight.x
+        x = self._x()
         lat, lon, alt = self._global()
 
         def cms(v: float) -> int:
@@ -275,7 +280,7 @@ class Telemetry:
 
     def nav_controller_output(self) -> MAVLinkMessage:
         f = self.flight
-        ap, x = f.ap, f.x
+        ap, x = f.ap, self._x()
         seg = ap.nav.segment
         end = seg.sample(seg.duration)[0] if math.isfinite(seg.duration) else ap.sp[0]
         dn, de = end[0] - x[S_POS], end[1] - x[S_POS + 1]
@@ -292,7 +297,7 @@ class Telemetry:
 
     def vfr_hud(self) -> MAVLinkMessage:
         f = self.flight
-        x = f.x
+        x = self._x()
         gs = math.hypot(x[S_VEL], x[S_VEL + 1])
         w_max = f.vehicle.rotors.w_max
         throttle = sum(x[S_ROTOR + i] ** 2 for i in range(4)) / (4 * w_max * w_max) if f.ap.armed else 0.0
@@ -302,7 +307,7 @@ class Telemetry:
         )
 
     def altitude(self) -> MAVLinkMessage:
-        up = -self.flight.x[S_POS + 2]
+        up = -self._x()[S_POS + 2]
         _, _, alt = self._global()
         return mav.MAVLink_altitude_message(int(self.flight.t * 1e6), alt, alt, up, up, up, up)
 
