@@ -18,7 +18,7 @@ def test_gps_raw_int_follows_the_receiver_and_arming_waits_for_the_estimator():
     with VehicleProcess(INSTANCE, speed=SPEED, extra=["--sensors", "default", "--seed", "3"]) as v:
         gcs = mavutil.mavlink_connection(v.url, source_system=255, source_component=190)
         try:
-            gps, texts, acks, sys_status, est_status, gpos = [], [], [], [], [], []
+            gps, texts, acks, sys_status, est_status, gpos, lpos = [], [], [], [], [], [], []
             asked = False
             armed_ok = None
             end = time.monotonic() + 30.0
@@ -38,6 +38,8 @@ def test_gps_raw_int_follows_the_receiver_and_arming_waits_for_the_estimator():
                     sys_status.append((gps[-1].time_usec if gps else 0, m))
                 elif kind == "ESTIMATOR_STATUS":
                     est_status.append(m)
+                elif kind == "LOCAL_POSITION_NED":
+                    lpos.append(gps[-1].time_usec if gps else 0)
                 elif kind == "GLOBAL_POSITION_INT":
                     gpos.append((gps[-1].time_usec if gps else 0, m))
                 elif kind == "GPS_RAW_INT":
@@ -91,6 +93,8 @@ def test_gps_raw_int_follows_the_receiver_and_arming_waits_for_the_estimator():
     assert e_late and all(m.flags & ready == ready for m in e_late)
     assert all(0.05 < m.pos_horiz_accuracy < 1.5 and m.pos_vert_accuracy < 0.2 for m in e_late)
     assert all(m.vel_ratio < 1 and m.pos_horiz_ratio < 1 for m in e_late)
+    # LOCAL_POSITION_NED only while the local position is valid (PX4: xy_valid and v_xy_valid)
+    assert lpos and all(t > 7.0e6 for t in lpos)
     # GLOBAL_POSITION_INT is the estimate: on the ground at home it sits where GNSS puts it, not at home
     g_late = [m for t, m in gpos if t > 9e6]
     fix = after[-1]

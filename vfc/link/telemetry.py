@@ -113,7 +113,9 @@ class Telemetry:
                 if now + 1e-9 >= due:
                     iv = s.interval[mid]
                     s.due[mid] = due + iv if now - due < iv else now + iv  # keep the average rate exact
-                    s.link.send(self.build(mid))
+                    msg = self.build(mid)
+                    if msg is not None:  # None: withheld now (LOCAL_POSITION_NED while the estimate is invalid)
+                        s.link.send(msg)
 
     def build(self, msg_id: int) -> MAVLinkMessage:
         msg = self._cache.get(msg_id)
@@ -124,7 +126,7 @@ class Telemetry:
     def send_now(self, msg_id: int, link: Link | None = None) -> None:
         """Send one message at once (REQUEST_MESSAGE, state changes), on one link or all."""
         msg = self.producers[msg_id]()
-        for lk in [link] if link is not None else self.ep.links:
+        for lk in ([link] if link is not None else self.ep.links) if msg is not None else ():
             lk.send(msg)
 
     def set_interval(self, link: Link, msg_id: int, interval_us: float) -> bool:
@@ -253,7 +255,10 @@ class Telemetry:
             [0.0, 0.0, 0.0, 0.0],
         )
 
-    def local_position_ned(self) -> MAVLinkMessage:
+    def local_position_ned(self) -> MAVLinkMessage | None:
+        s = self.flight.sensing
+        if s is not None and not s.ekf.local_position_valid:
+            return None  # PX4 sends it only while xy_valid and v_xy_valid
         x = self._x()
         return mav.MAVLink_local_position_ned_message(
             self.boot_ms, x[S_POS], x[S_POS + 1], x[S_POS + 2], x[S_VEL], x[S_VEL + 1], x[S_VEL + 2]
