@@ -18,7 +18,7 @@ def test_gps_raw_int_follows_the_receiver_and_arming_waits_for_the_estimator():
     with VehicleProcess(INSTANCE, speed=SPEED, extra=["--sensors", "default", "--seed", "3"]) as v:
         gcs = mavutil.mavlink_connection(v.url, source_system=255, source_component=190)
         try:
-            gps, texts, acks, sys_status, est_status, gpos, lpos = [], [], [], [], [], [], []
+            gps, texts, acks, sys_status, est_status, gpos, lpos, imu, press = [], [], [], [], [], [], [], [], []
             asked = False
             armed_ok = None
             end = time.monotonic() + 30.0
@@ -33,11 +33,17 @@ def test_gps_raw_int_follows_the_receiver_and_arming_waits_for_the_estimator():
                     if not asked:  # ESTIMATOR_STATUS at 5 Hz, SYS_STATUS at 5 Hz
                         gcs.mav.command_long_send(SYS, 1, 511, 0, 230, 200000, 0, 0, 0, 0, 0)
                         gcs.mav.command_long_send(SYS, 1, 511, 0, 1, 200000, 0, 0, 0, 0, 0)
+                        gcs.mav.command_long_send(SYS, 1, 511, 0, 105, 100000, 0, 0, 0, 0, 0)
+                        gcs.mav.command_long_send(SYS, 1, 511, 0, 29, 100000, 0, 0, 0, 0, 0)
                         asked = True
                 elif kind == "SYS_STATUS":
                     sys_status.append((gps[-1].time_usec if gps else 0, m))
                 elif kind == "ESTIMATOR_STATUS":
                     est_status.append(m)
+                elif kind == "HIGHRES_IMU":
+                    imu.append(m)
+                elif kind == "SCALED_PRESSURE":
+                    press.append(m)
                 elif kind == "LOCAL_POSITION_NED":
                     lpos.append(gps[-1].time_usec if gps else 0)
                 elif kind == "GLOBAL_POSITION_INT":
@@ -93,6 +99,23 @@ def test_gps_raw_int_follows_the_receiver_and_arming_waits_for_the_estimator():
     assert e_late and all(m.flags & ready == ready for m in e_late)
     assert all(0.05 < m.pos_horiz_accuracy < 1.5 and m.pos_vert_accuracy < 0.2 for m in e_late)
     assert all(m.vel_ratio < 1 and m.pos_horiz_ratio < 1 for m in e_late)
+    # HIGHRES_IMU (bias-corrected, abs_pressure in Pa as PX4 sends it) and SCALED_PRESSURE (hPa) at rest at home
+    from pygeomag import GeoMag
+
+    from sim.sensors.models import isa_pressure
+
+    field = GeoMag().calculate(glat=47.397742, glon=8.545594, alt=0.488, time=2026.0)
+    p_home = isa_pressure(488.0)
+    settled = [m for m in imu if m.time_usec > 2e6]
+    assert len(settled) > 20
+    for m in settled:
+        assert abs(m.zacc + 9.80665) < 0.4 and abs(m.xacc) < 0.4 and abs(m.yacc) < 0.4
+        assert max(abs(m.xgyro), abs(m.ygyro), abs(m.zgyro)) < 0.03
+        assert abs(m.xmag - field.x * 1e-5) < 0.03 and abs(m.zmag - field.z * 1e-5) < 0.04
+        assert abs(m.abs_pressure - p_home) < 8 and abs(m.pressure_alt - 488.0) < 0.7
+        assert m.fields_updated & 0x3F == 0x3F
+    assert any(m.fields_updated & 0x1C0 == 0x1C0 for m in settled)
+    assert press and all(abs(m.press_abs - p_home / 100) < 0.08 and 1000 < m.temperature < 1300 for m in press)
     # LOCAL_POSITION_NED only while the local position is valid (PX4: xy_valid and v_xy_valid)
     assert lpos and all(t > 7.0e6 for t in lpos)
     # GLOBAL_POSITION_INT is the estimate: on the ground at home it sits where GNSS puts it, not at home

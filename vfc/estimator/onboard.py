@@ -14,9 +14,10 @@ import numpy as np
 
 from sim.layout import S_POS, S_QUAT, S_RATE, S_TIME, S_VEL
 from sim.sensors import SensorConfig, Sensors
+from sim.sensors.layout import B_ALT, B_PRESS, B_TEMP, I_ACC, I_GYRO, I_T, M_FIELD
 from sim.sensors.layout import G_ALT, G_EPH, G_EPV, G_FIX, G_HDOP, G_LAT, G_LON, G_SACC, G_SATS, G_VDOP, G_VEL
 
-from .core import X_BG
+from .core import X_BA, X_BG
 from .ekf import GPS_FAIL_TEXT, Ekf
 from .params import EkfParams
 from .replay import feed
@@ -35,6 +36,10 @@ class Sensing:
         self.next_tick = 0
         self.x_prev: np.ndarray | None = None
         self.fixes: list[np.ndarray] = []  # GNSS fixes delivered since the last update
+        self.last_imu: np.ndarray | None = None
+        self.last_baro: np.ndarray | None = None
+        self.last_mag: np.ndarray | None = None
+        self._sent = {"mag": None, "baro": None}  # samples already reported in HIGHRES_IMU
         self.last_fix: np.ndarray | None = None
 
     def _reread(self, name: str) -> None:
@@ -52,7 +57,10 @@ class Sensing:
             return
         self.ekf.landed = landed
         self.fixes.clear()
-        feed(self.ekf, self.sensors, self.x_prev, x, self.fixes)
+        imu, got = feed(self.ekf, self.sensors, self.x_prev, x, self.fixes)
+        self.last_imu = imu if imu is not None else self.last_imu
+        self.last_baro = got.baro if got.baro is not None else self.last_baro
+        self.last_mag = got.mag if got.mag is not None else self.last_mag
         if self.fixes:
             self.last_fix = self.fixes[-1]
         self.x_prev = x.copy()
@@ -105,6 +113,33 @@ class Sensing:
                 min(int(round(f[G_HDOP] * 100)), 0xFFFE), min(int(round(f[G_VDOP] * 100)), 0xFFFE),
                 min(int(gs * 100), 0xFFFE), cog, int(f[G_SATS]), alt_mm, int(round(f[G_EPH] * 1000)),
                 int(round(f[G_EPV] * 1000)), int(round(f[G_SACC] * 1000)), 0, 0)
+
+    def highres_imu(self) -> tuple | None:
+        """HIGHRES_IMU fields as PX4 fills them: accel and gyro minus the EKF's biases, the compass in gauss,
+        abs_pressure in Pa (PX4's choice; common.xml says hPa), fields_updated bits 0-5 always, 6-8 for a new
+        compass sample, 9, 11, 12 for a new baro sample since the last message."""
+        imu, baro, mag = self.last_imu, self.last_baro, self.last_mag
+        if imu is None or baro is None or mag is None:
+            return None
+        ba = self.ekf.X[X_BA:X_BA + 3]
+        bits = 0x3F
+        if self._sent["mag"] is not mag:
+            bits |= 0x1C0
+        if self._sent["baro"] is not baro:
+            bits |= (1 << 9) | (1 << 11) | (1 << 12)
+        self._sent["mag"], self._sent["baro"] = mag, baro
+        acc = imu[I_ACC:I_ACC + 3] - ba
+        gyr = imu[I_GYRO:I_GYRO + 3] - self.gyro_bias
+        return (int(round(imu[I_T] * 1e6)), acc[0], acc[1], acc[2], gyr[0], gyr[1], gyr[2],
+                mag[M_FIELD], mag[M_FIELD + 1], mag[M_FIELD + 2], baro[B_PRESS], 0.0, baro[B_ALT], baro[B_TEMP],
+                bits, 0)
+
+    def scaled_pressure(self) -> tuple | None:
+        """SCALED_PRESSURE fields: press_abs hPa, temperature cdegC (PX4's sensor_baro instance 0)."""
+        b = self.last_baro
+        if b is None:
+            return None
+        return (int(b[0] * 1000) & 0xFFFFFFFF, b[B_PRESS] * 0.01, 0.0, int(round(b[B_TEMP] * 100)), 0)
 
     # MAV_SYS_STATUS_SENSOR bits (common.xml) that depend on the estimator, and ESTIMATOR_STATUS_FLAGS
     GPS, AHRS, ATTITUDE, XY_POS = 0x20, 0x200000, 0x800, 0x4000

@@ -15,9 +15,9 @@ from .core import N_E, X_BG, X_Q
 from .ekf import Ekf
 
 
-def feed(ekf: Ekf, sensors: Sensors, x_prev: np.ndarray, x: np.ndarray, fixes: list | None = None) -> None:
+def feed(ekf: Ekf, sensors: Sensors, x_prev: np.ndarray, x: np.ndarray, fixes: list | None = None):
     """One IMU tick: sample every sensor due at x's time and hand the samples to the estimator
-    (GNSS fixes are also appended to `fixes` when given)."""
+    (GNSS fixes are also appended to `fixes` when given). Returns (IMU sample, the other samples)."""
     ekf.landed = bool(x[S_LANDED])
     imu = sensors.imu(x_prev, x)
     got = sensors.poll(x)
@@ -33,6 +33,7 @@ def feed(ekf: Ekf, sensors: Sensors, x_prev: np.ndarray, x: np.ndarray, fixes: l
             fixes.append(fix)
     if imu is not None:
         ekf.imu(imu)
+    return imu, got
 
 
 def replay(truth: np.ndarray, sensors: Sensors, ekf: Ekf, every: int = 1) -> dict[str, np.ndarray]:

@@ -100,8 +100,13 @@ class Telemetry:
             mav.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: self.extended_sys_state,
         }
         if self.flight.sensing is not None:  # on simulated sensors: the estimator's own status
+            sensing = self.flight.sensing
             self.producers[mav.MAVLINK_MSG_ID_ESTIMATOR_STATUS] = lambda: mav.MAVLink_estimator_status_message(
-                *self.flight.sensing.estimator_status())
+                *sensing.estimator_status())
+            self.producers[mav.MAVLINK_MSG_ID_HIGHRES_IMU] = lambda: (
+                None if (f := sensing.highres_imu()) is None else mav.MAVLink_highres_imu_message(*f))
+            self.producers[mav.MAVLINK_MSG_ID_SCALED_PRESSURE] = lambda: (
+                None if (f := sensing.scaled_pressure()) is None else mav.MAVLink_scaled_pressure_message(*f))
         self._cache: dict[int, MAVLinkMessage] = {}
         self._cpu = (time.process_time(), time.monotonic(), 0)
 
