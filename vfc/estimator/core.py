@@ -75,24 +75,49 @@ def qnorm(q):
 
 
 @njit(cache=_CACHE)
+def _qstep(w, x, y, z, vx, vy, vz):
+    """q * exp(v) for a rotation vector v, as four floats (no allocation)."""
+    a = math.sqrt(vx * vx + vy * vy + vz * vz)
+    c = math.cos(0.5 * a)
+    k = math.sin(0.5 * a) / a if a > 1e-12 else 0.5
+    hx, hy, hz = k * vx, k * vy, k * vz
+    return (w * c - x * hx - y * hy - z * hz, w * hx + x * c + y * hz - z * hy,
+            w * hy - x * hz + y * c + z * hx, w * hz + x * hy - y * hx + z * c)
+
+
+@njit(cache=_CACHE)
+def mech3(X, gx, gy, gz, ax, ay, az, dt, g):
+    """Strapdown step of q, v, p over dt with bias-corrected IMU averages (mid-interval attitude);
+    returns the world-frame delta velocity (gravity included) as three floats. Allocation-free."""
+    tx, ty, tz = (gx - X[X_BG]) * dt, (gy - X[X_BG + 1]) * dt, (gz - X[X_BG + 2]) * dt
+    ux, uy, uz = (ax - X[X_BA]) * dt, (ay - X[X_BA + 1]) * dt, (az - X[X_BA + 2]) * dt
+    w, x, y, z = X[X_Q], X[X_Q + 1], X[X_Q + 2], X[X_Q + 3]
+    mw, mx, my, mz = _qstep(w, x, y, z, 0.5 * tx, 0.5 * ty, 0.5 * tz)
+    # R(q_mid) u
+    dx = (1 - 2 * (my * my + mz * mz)) * ux + 2 * (mx * my - mw * mz) * uy + 2 * (mx * mz + mw * my) * uz
+    dy = 2 * (mx * my + mw * mz) * ux + (1 - 2 * (mx * mx + mz * mz)) * uy + 2 * (my * mz - mw * mx) * uz
+    dz = 2 * (mx * mz - mw * my) * ux + 2 * (my * mz + mw * mx) * uy + (1 - 2 * (mx * mx + my * my)) * uz + g * dt
+    nw, nx, ny, nz = _qstep(w, x, y, z, tx, ty, tz)
+    n = math.sqrt(nw * nw + nx * nx + ny * ny + nz * nz)
+    if nw < 0:
+        n = -n
+    X[X_Q], X[X_Q + 1], X[X_Q + 2], X[X_Q + 3] = nw / n, nx / n, ny / n, nz / n
+    X[X_P] += (X[X_V] + 0.5 * dx) * dt
+    X[X_P + 1] += (X[X_V + 1] + 0.5 * dy) * dt
+    X[X_P + 2] += (X[X_V + 2] + 0.5 * dz) * dt
+    X[X_V] += dx
+    X[X_V + 1] += dy
+    X[X_V + 2] += dz
+    return dx, dy, dz
+
+
+@njit(cache=_CACHE)
 def mech(X, gyro, acc, dt, g):
-    """Strapdown step of q, v, p over dt with bias-corrected IMU averages (mid-interval attitude)."""
-    dth = np.empty(3)
-    dv = np.empty(3)
-    for i in range(3):
-        dth[i] = (gyro[i] - X[X_BG + i]) * dt
-        dv[i] = (acc[i] - X[X_BA + i]) * dt
-    q = X[X_Q:X_Q + 4].copy()
-    qm = qmul(q, qexp(0.5 * dth))
-    dvw = rot(qm) @ dv
-    dvw[2] += g * dt
-    qn = qmul(q, qexp(dth))
-    qnorm(qn)
-    X[X_Q:X_Q + 4] = qn
-    for i in range(3):
-        X[X_P + i] += (X[X_V + i] + 0.5 * dvw[i]) * dt
-        X[X_V + i] += dvw[i]
-    return dvw
+    """mech3 on arrays; returns the world-frame delta velocity as an array."""
+    dx, dy, dz = mech3(X, gyro[0], gyro[1], gyro[2], acc[0], acc[1], acc[2], dt, g)
+    out = np.empty(3)
+    out[0], out[1], out[2] = dx, dy, dz
+    return out
 
 
 @njit(cache=_CACHE)
@@ -245,8 +270,8 @@ def reintegrate(X, buf, start, n, cap, g, out):
     """The current-time output state: X (valid at the fusion horizon) run through n buffered IMU samples."""
     out[:] = X
     for k in range(n):
-        row = buf[(start + k) % cap]
-        mech(out, row[2:5], row[5:8], row[1], g)
+        r = (start + k) % cap
+        mech3(out, buf[r, 2], buf[r, 3], buf[r, 4], buf[r, 5], buf[r, 6], buf[r, 7], buf[r, 1], g)
 
 
 @njit(cache=_CACHE)
@@ -267,7 +292,7 @@ def imu_step(X, P, out, buf, idx, acc, gyro, accel, t, dt, horizon_t, meas_t, pr
         buf[h, 5 + i] = accel[i]
     idx[0] = (h + 1) % cap
     idx[1] = min(idx[1] + 1, cap)
-    mech(out, gyro, accel, dt, g)
+    mech3(out, gyro[0], gyro[1], gyro[2], accel[0], accel[1], accel[2], dt, g)
     return advance(X, P, buf, idx, acc, horizon_t, meas_t, prm, g)
 
 
@@ -278,9 +303,11 @@ def advance(X, P, buf, idx, acc, horizon_t, meas_t, prm, g):
         tail = (idx[0] - idx[1]) % cap
         if buf[tail, 0] > horizon_t:
             return 0
-        dvw = mech(X, buf[tail, 2:5], buf[tail, 5:8], buf[tail, 1], g)
-        for i in range(3):
-            acc[i] += dvw[i]
+        dx, dy, dz = mech3(X, buf[tail, 2], buf[tail, 3], buf[tail, 4], buf[tail, 5], buf[tail, 6], buf[tail, 7],
+                           buf[tail, 1], g)
+        acc[0] += dx
+        acc[1] += dy
+        acc[2] += dz
         acc[3] += buf[tail, 1]
         acc[4] = buf[tail, 0]
         idx[1] -= 1
