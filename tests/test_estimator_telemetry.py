@@ -21,8 +21,8 @@ def test_gps_raw_int_follows_the_receiver_and_arming_waits_for_the_estimator():
             gps, texts, acks, sys_status, est_status, gpos, lpos, imu, press = [], [], [], [], [], [], [], [], []
             asked = False
             armed_ok = None
-            end = time.monotonic() + 30.0
-            sent_early = sent_late = False
+            end = time.monotonic() + 60.0  # start-up (imports, compiled-code cache) included
+            sent_early, next_late = False, 9.0
             while time.monotonic() < end and (armed_ok is None or not gps or gps[-1].time_usec < 12e6):
                 m = gcs.recv_match(blocking=True, timeout=0.2)
                 if m is None:
@@ -60,9 +60,9 @@ def test_gps_raw_int_follows_the_receiver_and_arming_waits_for_the_estimator():
                 if not sent_early and 3.0 < t_sim < 6.0:
                     gcs.mav.command_long_send(SYS, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0)
                     sent_early = True
-                if not sent_late and t_sim > 9.0:
+                if armed_ok is None and t_sim > next_late:  # retried each simulated second, as a GCS does
                     gcs.mav.command_long_send(SYS, 1, 400, 1, 1, 0, 0, 0, 0, 0, 0)
-                    sent_late = True
+                    next_late = t_sim + 1.0
         finally:
             gcs.close()
     assert acks and acks[0] != 0  # refused while GNSS checks run

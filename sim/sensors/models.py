@@ -37,7 +37,7 @@ def isa_altitude(pressure):
 
 
 @njit(cache=_CACHE)
-def _rot(q):
+def rot(q):
     """R (body -> world) of a Hamilton quaternion [w, x, y, z]."""
     w, x, y, z = q[0], q[1], q[2], q[3]
     r = np.empty((3, 3))
@@ -94,7 +94,7 @@ def true_imu(q0, q1, v0, v1, dt, g):
     qm[1] = q0[0] * hx + q0[1] * c + q0[2] * hz - q0[3] * hy
     qm[2] = q0[0] * hy - q0[1] * hz + q0[2] * c + q0[3] * hx
     qm[3] = q0[0] * hz + q0[1] * hy - q0[2] * hx + q0[3] * c
-    r = _rot(qm)
+    r = rot(qm)
     fw = np.empty(3)
     for i in range(3):
         fw[i] = (v1[i] - v0[i]) / dt
@@ -181,7 +181,7 @@ def baro_sample(t, alt_amsl, drift_m, offset_pa, noise_pa, w0):
 @njit(cache=_CACHE)
 def mag_sample(t, q, earth_field, offset, noise, w):
     """Body-frame field: R^T m_earth + hard-iron offset + white noise (gauss)."""
-    r = _rot(q)
+    r = rot(q)
     m = r.T @ earth_field
     out = np.zeros(N_MAG)
     out[M_T] = t

@@ -14,6 +14,8 @@ import math
 import numpy as np
 from numba import njit
 
+from sim.sensors.models import rot  # noqa: F401  (R body->world, shared with the sensor models)
+
 _CACHE = True
 
 X_Q, X_V, X_P, X_BG, X_BA, X_BN, X_BB = 0, 4, 7, 10, 13, 16, 19
@@ -26,22 +28,6 @@ K_GYR_NOISE, K_ACC_NOISE, K_GYR_B_NOISE, K_ACC_B_NOISE = 0, 1, 2, 3
 K_GPSB_SD, K_GPSB_TAU, K_PREDICT_DT, K_G = 4, 5, 6, 7
 K_GYR_B_LIM, K_ACC_B_LIM, K_BARO_BRW = 8, 9, 10
 N_K = 11
-
-
-@njit(cache=_CACHE)
-def rot(q):
-    w, x, y, z = q[0], q[1], q[2], q[3]
-    r = np.empty((3, 3))
-    r[0, 0] = 1 - 2 * (y * y + z * z)
-    r[0, 1] = 2 * (x * y - w * z)
-    r[0, 2] = 2 * (x * z + w * y)
-    r[1, 0] = 2 * (x * y + w * z)
-    r[1, 1] = 1 - 2 * (x * x + z * z)
-    r[1, 2] = 2 * (y * z - w * x)
-    r[2, 0] = 2 * (x * z - w * y)
-    r[2, 1] = 2 * (y * z + w * x)
-    r[2, 2] = 1 - 2 * (x * x + y * y)
-    return r
 
 
 @njit(cache=_CACHE)
