@@ -97,3 +97,21 @@ def test_an_in_air_start_needs_ideal_sensing():
     with pytest.raises(FlyError, match="needs --sensors ideal"):
         prepare(fly_args("payload-setpoint.plan", vehicle="slung", load_mass=1.0, load_angles=(0.0, -3.14),
                          sensors="default"))
+
+
+def test_trace_keeps_the_truth_and_adds_the_estimate_with_its_sigma_on_sensors():
+    from vfc.flight import EST_COLUMNS, TRACE_COLUMNS
+
+    _, ideal = fly(fly_args("circle.plan"))
+    assert ideal.trace.columns == TRACE_COLUMNS
+    _, flight = fly(fly_args("circle.plan", sensors="default", seed=1))
+    assert flight.trace.columns == TRACE_COLUMNS + EST_COLUMNS
+    d = flight.trace.as_dict()
+    fusing = d["est_sd_pos_h"] < 2.0  # after GNSS fusion starts (10 m before)
+    err_h = np.hypot(d["est_x"] - d["x"], d["est_y"] - d["y"])[fusing]
+    err_z = (d["est_z"] - d["z"])[fusing]
+    # the error is of the order of the reported sigma (one seed of a 60 s-correlated error, so loose bounds;
+    # the 20-seed factor-1.5 check is in test_estimator_ekf)...
+    assert 0.2 < np.sqrt(np.mean(err_h ** 2)) / np.mean(d["est_sd_pos_h"][fusing]) < 5.0
+    # ...and the truth columns are the plant's, not the estimate (they differ by the GNSS error)
+    assert np.sqrt(np.mean(err_h ** 2)) > 0.05 and np.sqrt(np.mean(err_z ** 2)) < 0.1

@@ -29,6 +29,9 @@ TRACE_COLUMNS = ("t", "x", "y", "z", "vx", "vy", "vz", "roll", "pitch", "yaw", "
                  "w1", "w2", "w3", "w4", "power_w", "energy_j", "voltage_v", "mode", "mission_seq", "landed",
                  "armed", "sp_x", "sp_y", "sp_z", "sp_yaw")
 LOAD_COLUMNS = ("load_alpha", "load_beta", "load_x", "load_y", "load_z")
+# on simulated sensors: the estimate the autopilot flew on and its 1-sigma, beside the true columns above
+EST_COLUMNS = ("est_x", "est_y", "est_z", "est_vx", "est_vy", "est_vz", "est_roll", "est_pitch", "est_yaw",
+               "est_sd_pos_h", "est_sd_pos_v", "est_sd_vel_h", "est_sd_att")
 
 
 class Trace:
@@ -44,6 +47,7 @@ class Trace:
         self.columns = TRACE_COLUMNS + (LOAD_COLUMNS if plant.vehicle.load else ())
         self.states: list[np.ndarray] = []
         self.extra: list[tuple] = []  # (mode label, mission seq, armed, sp_x, sp_y, sp_z, sp_yaw)
+        self.est: list[tuple] | None = None  # EST_COLUMNS rows, when flying on sensors
         self._cache: dict[str, np.ndarray] | None = None
 
     def record(self, x: np.ndarray, extra: tuple) -> None:
@@ -58,6 +62,9 @@ class Trace:
         if self._cache is None:
             self._cache = _columns(self.plant, np.array(self.states).reshape(-1, len(self.plant.initial_state())),
                                    self.extra)
+            if self.est is not None:
+                est = np.array(self.est, dtype=float).reshape(-1, len(EST_COLUMNS))
+                self._cache.update({name: est[:, i] for i, name in enumerate(EST_COLUMNS)})
         return self._cache
 
     def array(self, name: str) -> np.ndarray:
@@ -155,6 +162,8 @@ class Flight:
 
             self.sensing = Sensing(sensors, home, params, sensor_seed, env.gravity, rates.rate, rates.physics)
             self.ap.commander.preflight_check = self.sensing.preflight_failure
+            self.trace.est = []
+            self.trace.columns += EST_COLUMNS
         self.ap.commander.update(self.est(), 0.0)
         # load the compiled plant now, not on the first paced tick (it takes ~0.2 s from the cache)
         rk4_run(self.x, np.zeros(4), MODE_MOTOR, self.plant.params, self.dt, 0, np.empty_like(self.x))
@@ -257,6 +266,8 @@ class Flight:
         ap = self.ap
         sp = ap.sp[0]
         self.trace.record(self.x, (ap.mode.label, ap.nav.current, int(ap.armed), sp[0], sp[1], sp[2], ap.yaw_sp))
+        if self.sensing is not None:
+            self.trace.est.append(self.sensing.trace_row())
 
     # ---- facts for reports --------------------------------------------------------
     @property

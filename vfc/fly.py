@@ -234,7 +234,8 @@ def register(sub) -> None:
     p.add_argument("--battery-soc", type=float, metavar="F", help="start with the battery at this state of charge")
     p.add_argument("--timeout", type=float, default=3600.0, metavar="S", help="stop after this much sim time")
     p.add_argument("--json", action="store_true", help="print the report as one JSON object")
-    p.add_argument("--trace", type=Path, metavar="FILE.csv", help="write the true state at 50 Hz as CSV")
+    p.add_argument("--trace", type=Path, metavar="FILE.csv",
+                   help="write the true state at 50 Hz as CSV (on sensors also est_* columns: the estimate and its 1-sigma)")
     p.add_argument("--log", type=Path, metavar="FILE.mcap",
                    help="write an MCAP flight log (true state, set-points, motors, power, load; Foxglove-readable)")
     p.add_argument("--progress", action="store_true", help="show the progress bar even when not on a terminal")

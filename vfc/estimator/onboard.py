@@ -84,6 +84,18 @@ class Sensing:
         y[S_RATE:S_RATE + 3] = e.gyro
         return y
 
+    def trace_row(self) -> tuple:
+        """The estimate and its 1-sigma for the trace's EST_COLUMNS (vfc.flight)."""
+        e = self.ekf
+        p, v, q = e.pos, e.vel, e.q
+        w, x, y, z = q
+        roll = math.atan2(2 * (y * z + w * x), 1 - 2 * (x * x + y * y))
+        pitch = -math.asin(max(-1.0, min(1.0, 2 * (x * z - w * y))))
+        yaw = math.atan2(2 * (x * y + w * z), 1 - 2 * (y * y + z * z))
+        sd = e.sigmas() if e.status.tilt_aligned else {"pos_h": math.nan, "pos_v": math.nan, "vel_h": math.nan,
+                                                       "att": math.nan}
+        return (p[0], p[1], p[2], v[0], v[1], v[2], roll, pitch, yaw, sd["pos_h"], sd["pos_v"], sd["vel_h"], sd["att"])
+
     def preflight_failure(self) -> str:
         """PX4's pre-flight message for the first estimator or GNSS check that fails, or ''."""
         st = self.ekf.status
