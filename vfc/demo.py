@@ -89,7 +89,8 @@ def _cmd(args: argparse.Namespace) -> int:
     port = _free_port()
     speed = "max" if math.isinf(args.speed) else f"{args.speed:g}"
     cmd = [sys.executable, "-m", "vfc.cli", "run", "--speed", speed, "--instance", str(args.instance),
-           "--gcs", f"127.0.0.1:{port}", "--gcs", "127.0.0.1:14550"]
+           "--gcs", f"127.0.0.1:{port}", "--gcs", "127.0.0.1:14550"] + (
+           ["--sensors", args.sensors] if args.sensors else [])
     print(f"starting the autopilot: vfc run --speed {speed} (QGroundControl on UDP 14550 sees it live)")
     url = f"udpin:127.0.0.1:{port}"
     rc = 0
@@ -111,7 +112,15 @@ def _cmd(args: argparse.Namespace) -> int:
             except GroundError:
                 pass
             print(f"flying {args.mission} ...")
-            report = fly_mission(st, plan, fly_args)
+            deadline = time.monotonic() + 60.0
+            while True:  # on sensors the vehicle refuses to arm ("Preflight Fail: ...") until its EKF is ready
+                try:
+                    report = fly_mission(st, plan, fly_args)
+                    break
+                except GroundError as exc:
+                    if "Preflight Fail" not in str(exc) or time.monotonic() > deadline:
+                        raise
+                    time.sleep(0.5)
             recorder.write_report(report)
     except GroundError as exc:
         print(f"vfc demo: {exc}", file=sys.stderr)
@@ -154,6 +163,9 @@ def register(sub) -> None:
     p.add_argument("--speed", type=parse_speed, default=5.0, metavar="X|max",
                    help="speed factor of the autopilot (default 5: ~30 s)")
     p.add_argument("--instance", type=int, default=0, help="vfc run instance (sysid 1+N, 0-200)")
+    from .estimator.onboard import add_sensor_option
+
+    add_sensor_option(p)
     p.add_argument("--output-dir", default=".", help="where demo.mcap and demo-plots/ go (default: here)")
     p.add_argument("--force", action="store_true", help="replace an existing demo.mcap (default: a free name)")
     p.add_argument("--progress", action="store_true", help="show the progress bar even when not on a terminal")

@@ -32,6 +32,9 @@ def _cmd(args: argparse.Namespace) -> int:
     from .link.connection import Link, load_signing_key, parse_address
     from .link.endpoint import Endpoint
     from .params import ParamError, ParamRegistry
+    from sim.sensors import SensorProfileError
+
+    from .estimator.onboard import choose_profile
 
     n = args.instance
     if not 0 <= n <= 200:
@@ -81,10 +84,12 @@ def _cmd(args: argparse.Namespace) -> int:
             return 2
     try:
         params.set("MAV_SYS_ID", sysid)
-    except ParamError as exc:
+        sensors = choose_profile(args.sensors, params)
+    except (ParamError, SensorProfileError) as exc:
         print(f"vfc run: {exc}", file=sys.stderr)
         return 2
-    flight = Flight(vehicle, params, args.home, trace_hz=0.0, link_clock=time.monotonic)
+    flight = Flight(vehicle, params, args.home, trace_hz=0.0, link_clock=time.monotonic, sensors=sensors,
+                    sensor_seed=args.seed)
     try:
         links = [
             Link("gcs", ("0.0.0.0", GCS_BIND_BASE + n), gcs, sysid, signing_key=key, link_id=0),
@@ -246,6 +251,10 @@ def register(sub) -> None:
         "(values updated in place: comments and lines vfc does not know are kept)",
     )
     p.add_argument("--force", action="store_true", help="replace an existing --log file")
+    from .estimator.onboard import add_sensor_option
+
+    add_sensor_option(p)
+    p.add_argument("--seed", type=int, default=0, help="seed for the sensor noise (default 0)")
     p.add_argument("--log", metavar="FILE.mcap",
                    help="MCAP flight log from the vehicle side: every datagram both ways, plus the true state, "
                         "set-points, motor speeds, power, energy and load angles at 50 Hz")

@@ -116,6 +116,14 @@ class Telemetry:
             MSG_ID_AVAILABLE_MODES: lambda index, link: ep.heartbeat.available_modes(index),
             mav.MAVLINK_MSG_ID_MESSAGE_INTERVAL: lambda msg_id, link: [self.message_interval(msg_id, link)],
         }
+        if self.flight.sensing is not None:  # on simulated sensors: the estimator's own status
+            sensing = self.flight.sensing
+            self.producers[mav.MAVLINK_MSG_ID_ESTIMATOR_STATUS] = lambda: mav.MAVLink_estimator_status_message(
+                *sensing.estimator_status())
+            self.producers[mav.MAVLINK_MSG_ID_HIGHRES_IMU] = lambda: (
+                None if (f := sensing.highres_imu()) is None else mav.MAVLink_highres_imu_message(*f))
+            self.producers[mav.MAVLINK_MSG_ID_SCALED_PRESSURE] = lambda: (
+                None if (f := sensing.scaled_pressure()) is None else mav.MAVLink_scaled_pressure_message(*f))
         self._cache: dict[int, MAVLinkMessage] = {}
         self._landed_state: int | None = None
         self._times = FlightTimes()
@@ -135,7 +143,9 @@ class Telemetry:
                 if now + 1e-9 >= due:
                     iv = s.interval[mid]
                     s.due[mid] = due + iv if now - due < iv else now + iv  # keep the average rate exact
-                    s.link.send(self.build(mid))
+                    msg = self.build(mid)
+                    if msg is not None:  # None: withheld now (LOCAL_POSITION_NED while the estimate is invalid)
+                        s.link.send(msg)
 
     def build(self, msg_id: int) -> MAVLinkMessage:
         msg = self._cache.get(msg_id)
@@ -146,7 +156,7 @@ class Telemetry:
     def send_now(self, msg_id: int, link: Link | None = None) -> None:
         """Send one message at once (REQUEST_MESSAGE, state changes), on one link or all."""
         msg = self.producers[msg_id]()
-        for lk in [link] if link is not None else self.ep.links:
+        for lk in ([link] if link is not None else self.ep.links) if msg is not None else ():
             lk.send(msg)
 
     def message_interval(self, msg_id: int, link: Link) -> MAVLinkMessage:
@@ -177,8 +187,13 @@ class Telemetry:
     def boot_ms(self) -> int:
         return int(self.flight.t * 1000) & 0xFFFFFFFF
 
+    def _x(self):
+        """The state telemetry reports: on simulated sensors the estimate (vfc.estimator.onboard), else the plant's."""
+        s = self.flight.sensing
+        return self.flight.x if s is None else s.estimated_state(self.flight.x)
+
     def _global(self) -> tuple[float, float, float]:
-        x = self.flight.x
+        x = self._x()
         return local_to_global(self.flight.home, x[S_POS], x[S_POS + 1], -x[S_POS + 2])
 
     def _heading_cdeg(self) -> int:
@@ -197,13 +212,16 @@ class Telemetry:
         b = f.plant.battery(f.x)
         volt = int(b["voltage_v"] * 1000) if math.isfinite(b["voltage_v"]) else UINT16_MAX
         remaining = int(round(b["soc"] * 100)) if math.isfinite(b["soc"]) else -1
+        enabled = present
+        if f.sensing is not None:  # bits that follow the estimator (vfc.estimator.onboard)
+            present, enabled, health = f.sensing.sys_status_bits(present, health)
         stats = [lk.stats for lk in self.ep.links]
         bad = sum(s.bad for s in stats)
         total = bad + sum(s.messages for s in stats)
         drop = int(10000 * bad / total) if total else 0
         return mav.MAVLink_sys_status_message(
             present,
-            present,
+            enabled,
             health | (present & ~SENSORS),
             self._load(),
             min(volt, UINT16_MAX - 1),
@@ -231,6 +249,8 @@ class Telemetry:
         return mav.MAVLink_system_time_message(int(time.time() * 1e6), self.boot_ms)
 
     def gps_raw_int(self) -> MAVLinkMessage:
+        if self.flight.sensing is not None:  # the simulated receiver (vfc.estimator.onboard)
+            return mav.MAVLink_gps_raw_int_message(*self.flight.sensing.gps_raw_int())
         x = self.flight.x
         lat, lon, alt = self._global()
         vn, ve = x[S_VEL], x[S_VEL + 1]
@@ -256,14 +276,14 @@ class Telemetry:
         )
 
     def attitude(self) -> MAVLinkMessage:
-        x = self.flight.x
+        x = self._x()
         roll, pitch, yaw = self.flight.plant.euler(x)
         return mav.MAVLink_attitude_message(
             self.boot_ms, roll, pitch, yaw, x[S_RATE], x[S_RATE + 1], x[S_RATE + 2]
         )
 
     def attitude_quaternion(self) -> MAVLinkMessage:
-        x = self.flight.x
+        x = self._x()
         return mav.MAVLink_attitude_quaternion_message(
             self.boot_ms,
             x[S_QUAT],
@@ -276,14 +296,17 @@ class Telemetry:
             [0.0, 0.0, 0.0, 0.0],
         )
 
-    def local_position_ned(self) -> MAVLinkMessage:
-        x = self.flight.x
+    def local_position_ned(self) -> MAVLinkMessage | None:
+        s = self.flight.sensing
+        if s is not None and not s.ekf.local_position_valid:
+            return None  # PX4 sends it only while xy_valid and v_xy_valid
+        x = self._x()
         return mav.MAVLink_local_position_ned_message(
             self.boot_ms, x[S_POS], x[S_POS + 1], x[S_POS + 2], x[S_VEL], x[S_VEL + 1], x[S_VEL + 2]
         )
 
     def global_position_int(self) -> MAVLinkMessage:
-        x = self.flight.x
+        x = self._x()
         lat, lon, alt = self._global()
 
         def cms(v: float) -> int:
@@ -303,7 +326,7 @@ class Telemetry:
 
     def nav_controller_output(self) -> MAVLinkMessage:
         f = self.flight
-        ap, x = f.ap, f.x
+        ap, x = f.ap, self._x()
         seg = ap.nav.segment
         end = seg.sample(seg.duration)[0] if math.isfinite(seg.duration) else ap.sp[0]
         dn, de = end[0] - x[S_POS], end[1] - x[S_POS + 1]
@@ -320,7 +343,7 @@ class Telemetry:
 
     def vfr_hud(self) -> MAVLinkMessage:
         f = self.flight
-        x = f.x
+        x = self._x()
         gs = math.hypot(x[S_VEL], x[S_VEL + 1])
         w_max = f.vehicle.rotors.w_max
         throttle = sum(x[S_ROTOR + i] ** 2 for i in range(4)) / (4 * w_max * w_max) if f.ap.armed else 0.0
@@ -330,7 +353,7 @@ class Telemetry:
         )
 
     def altitude(self) -> MAVLinkMessage:
-        up = -self.flight.x[S_POS + 2]
+        up = -self._x()[S_POS + 2]
         _, _, alt = self._global()
         return mav.MAVLink_altitude_message(int(self.flight.t * 1e6), alt, alt, up, up, up, up)
 

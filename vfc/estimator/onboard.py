@@ -1,0 +1,226 @@
+"""The vehicle side of sensing: the simulated sensors, the EKF, and what the autopilot reads from them.
+
+`Flight.est()` asks `Sensing.update(x, tick)` once per control tick: at the IMU rate (the
+rate loop's) it samples every sensor from the true state and runs the filter. The autopilot
+then builds its estimate from the filter's output; the true state stays with the flight for
+the trace, the logs and the reports. Parameters are re-read whenever one changes.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from sim.layout import S_POS, S_QUAT, S_RATE, S_TIME, S_VEL
+from sim.sensors import SensorConfig, Sensors
+from sim.sensors.layout import B_ALT, B_PRESS, B_TEMP, I_ACC, I_GYRO, I_T, M_FIELD
+from sim.sensors.layout import G_ALT, G_EPH, G_EPV, G_FIX, G_HDOP, G_LAT, G_LON, G_SACC, G_SATS, G_VDOP, G_VEL
+
+from .core import X_BA, X_BG
+from .ekf import GPS_FAIL_TEXT, Ekf
+from .params import EkfParams
+from .replay import feed
+
+
+class Sensing:
+    def __init__(self, cfg: SensorConfig, home, params, seed: int, gravity: float, imu_hz: float, physics_hz: float):
+        self.cfg = cfg
+        self.sensors = Sensors(cfg, home, seed=seed, gravity=gravity)
+        self.ekf = Ekf(EkfParams.from_registry(params), home, gravity)
+        self.params = params
+        params.subscribe(lambda name, value: self._reread(name))
+        self.imu_hz = imu_hz
+        self.physics_hz = physics_hz
+        self.count = 0
+        self.next_tick = 0
+        self.x_prev: np.ndarray | None = None
+        self.fixes: list[np.ndarray] = []  # GNSS fixes delivered since the last update
+        self.last_imu: np.ndarray | None = None
+        self.last_baro: np.ndarray | None = None
+        self.last_mag: np.ndarray | None = None
+        self._sent = {"mag": None, "baro": None}  # samples already reported in HIGHRES_IMU
+        self.last_fix: np.ndarray | None = None
+
+    def _reread(self, name: str) -> None:
+        if name.startswith(("EKF2_", "VFC_EKF_")):
+            self.ekf.set_params(EkfParams.from_registry(self.params))
+
+    def update(self, x: np.ndarray, tick: int, landed: bool) -> None:
+        """Sample the sensors and step the filter if an IMU sample is due at this tick."""
+        if tick < self.next_tick:
+            return
+        self.count += 1
+        self.next_tick = math.ceil(self.count * self.physics_hz / self.imu_hz - 1e-9)
+        if self.x_prev is None or x[S_TIME] <= self.x_prev[S_TIME]:
+            self.x_prev = x.copy()
+            return
+        self.ekf.landed = landed
+        self.fixes.clear()
+        imu, got = feed(self.ekf, self.sensors, self.x_prev, x, self.fixes)
+        self.last_imu = imu if imu is not None else self.last_imu
+        self.last_baro = got.baro if got.baro is not None else self.last_baro
+        self.last_mag = got.mag if got.mag is not None else self.last_mag
+        if self.fixes:
+            self.last_fix = self.fixes[-1]
+        self.x_prev = x.copy()
+
+    # ---- what the autopilot reads ------------------------------------------------------
+    def state(self) -> tuple[tuple, tuple, tuple, tuple]:
+        """(position NED, velocity NED, quaternion, bias-corrected body rates) of the output predictor."""
+        e = self.ekf
+        p, v, q = e.pos, e.vel, e.q
+        return ((p[0], p[1], p[2]), (v[0], v[1], v[2]), (q[0], q[1], q[2], q[3]),
+                (e.gyro[0], e.gyro[1], e.gyro[2]))
+
+    def estimated_state(self, x: np.ndarray) -> np.ndarray:
+        """A copy of the plant state with position, velocity, attitude and rates replaced by the estimate
+        (what telemetry reports on sensors: ATTITUDE, GLOBAL_POSITION_INT, VFR_HUD, ... from the EKF)."""
+        y = x.copy()
+        e = self.ekf
+        y[S_POS:S_POS + 3] = e.pos
+        y[S_VEL:S_VEL + 3] = e.vel
+        y[S_QUAT:S_QUAT + 4] = e.q
+        y[S_RATE:S_RATE + 3] = e.gyro
+        return y
+
+    def trace_row(self) -> tuple:
+        """The estimate and its 1-sigma for the trace's EST_COLUMNS (vfc.flight)."""
+        e = self.ekf
+        p, v, q = e.pos, e.vel, e.q
+        w, x, y, z = q
+        roll = math.atan2(2 * (y * z + w * x), 1 - 2 * (x * x + y * y))
+        pitch = -math.asin(max(-1.0, min(1.0, 2 * (x * z - w * y))))
+        yaw = math.atan2(2 * (x * y + w * z), 1 - 2 * (y * y + z * z))
+        sd = e.sigmas() if e.status.tilt_aligned else {"pos_h": math.nan, "pos_v": math.nan, "vel_h": math.nan,
+                                                       "att": math.nan}
+        return (p[0], p[1], p[2], v[0], v[1], v[2], roll, pitch, yaw, sd["pos_h"], sd["pos_v"], sd["vel_h"], sd["att"])
+
+    def preflight_failure(self) -> str:
+        """PX4's pre-flight message for the first estimator or GNSS check that fails, or ''."""
+        st = self.ekf.status
+        if not st.tilt_aligned:
+            return "Preflight Fail: ekf2 missing data"
+        if not st.yaw_aligned:
+            return "Preflight Fail: no heading reference"
+        flags = st.gps_fail_flags
+        if flags:
+            bit = (flags & -flags).bit_length() - 1
+            return f"Preflight Fail: {GPS_FAIL_TEXT[bit]}"
+        if not self.ekf.local_position_valid:
+            return "Preflight Fail: Estimator not using GPS"
+        return ""
+
+    def gps_raw_int(self) -> tuple:
+        """GPS_RAW_INT fields from the receiver's last fix, as PX4 fills them: eph/epv are HDOP/VDOP x 100,
+        the metric accuracies go in h_acc/v_acc (mm) and vel_acc (mm/s); no fix yet: fix type 0."""
+        f = self.last_fix
+        t_us = int(round(self.x_prev[S_TIME] * 1e6)) if self.x_prev is not None else 0
+        if f is None:
+            return (t_us, 0, 0, 0, 0, 0xFFFF, 0xFFFF, 0xFFFF, 0xFFFF, 0, 0, 0, 0, 0, 0, 0)
+        gs = math.hypot(f[G_VEL], f[G_VEL + 1])
+        cog = int(round(math.degrees(math.atan2(f[G_VEL + 1], f[G_VEL])) % 360 * 100)) % 36000 if gs > 0.1 else 0xFFFF
+        alt_mm = int(round(f[G_ALT] * 1000))
+        return (t_us, int(f[G_FIX]), int(round(f[G_LAT] * 1e7)), int(round(f[G_LON] * 1e7)), alt_mm,
+                min(int(round(f[G_HDOP] * 100)), 0xFFFE), min(int(round(f[G_VDOP] * 100)), 0xFFFE),
+                min(int(gs * 100), 0xFFFE), cog, int(f[G_SATS]), alt_mm, int(round(f[G_EPH] * 1000)),
+                int(round(f[G_EPV] * 1000)), int(round(f[G_SACC] * 1000)), 0, 0)
+
+    def highres_imu(self) -> tuple | None:
+        """HIGHRES_IMU fields as PX4 fills them: accel and gyro minus the EKF's biases, the compass in gauss,
+        abs_pressure in Pa (PX4's choice; common.xml says hPa), fields_updated bits 0-5 always, 6-8 for a new
+        compass sample, 9, 11, 12 for a new baro sample since the last message."""
+        imu, baro, mag = self.last_imu, self.last_baro, self.last_mag
+        if imu is None or baro is None or mag is None:
+            return None
+        ba = self.ekf.X[X_BA:X_BA + 3]
+        bits = 0x3F
+        if self._sent["mag"] is not mag:
+            bits |= 0x1C0
+        if self._sent["baro"] is not baro:
+            bits |= (1 << 9) | (1 << 11) | (1 << 12)
+        self._sent["mag"], self._sent["baro"] = mag, baro
+        acc = imu[I_ACC:I_ACC + 3] - ba
+        gyr = imu[I_GYRO:I_GYRO + 3] - self.gyro_bias
+        return (int(round(imu[I_T] * 1e6)), acc[0], acc[1], acc[2], gyr[0], gyr[1], gyr[2],
+                mag[M_FIELD], mag[M_FIELD + 1], mag[M_FIELD + 2], baro[B_PRESS], 0.0, baro[B_ALT], baro[B_TEMP],
+                bits, 0)
+
+    def scaled_pressure(self) -> tuple | None:
+        """SCALED_PRESSURE fields: press_abs hPa, temperature cdegC (PX4's sensor_baro instance 0)."""
+        b = self.last_baro
+        if b is None:
+            return None
+        return (int(b[0] * 1000) & 0xFFFFFFFF, b[B_PRESS] * 0.01, 0.0, int(round(b[B_TEMP] * 100)), 0)
+
+    # MAV_SYS_STATUS_SENSOR bits (common.xml) that depend on the estimator, and ESTIMATOR_STATUS_FLAGS
+    GPS, AHRS, ATTITUDE, XY_POS = 0x20, 0x200000, 0x800, 0x4000
+
+    def sys_status_bits(self, present: int, health: int) -> tuple[int, int, int]:
+        """(present, enabled, health) as PX4's health report sets them: the GPS bit is present only while
+        the EKF fuses GNSS; the attitude estimate is healthy once aligned; position control once the local
+        position is valid. Enabled is present or unhealthy ("required but missing")."""
+        st = self.ekf.status
+        unhealthy = 0
+        if not st.gnss_fusing:
+            present &= ~self.GPS
+            unhealthy |= self.GPS
+        if not (st.tilt_aligned and st.yaw_aligned):
+            unhealthy |= self.AHRS | self.ATTITUDE
+        if not self.ekf.local_position_valid:
+            unhealthy |= self.XY_POS
+        health &= ~unhealthy
+        return present, present | unhealthy, health
+
+    def estimator_status(self) -> tuple:
+        """ESTIMATOR_STATUS fields (time_usec, flags, vel, pos_horiz, pos_vert, mag, hagl, tas ratios,
+        pos_horiz_accuracy, pos_vert_accuracy), with the flags EKF2's get_ekf_soln_status sets."""
+        e, st = self.ekf, self.ekf.status
+        aligned = st.tilt_aligned and st.yaw_aligned
+        local = e.local_position_valid
+        rng = st.innovations.get("range")
+        agl = rng is not None and e.t_delayed - rng[0] < 1.0
+        glitch = st.vel_test_ratio > 1.0 or st.pos_test_ratio > 1.0
+        flags = ((1 if aligned else 0) | (2 if local else 0) | (4 if aligned else 0) | (8 if local else 0)
+                 | (16 if local else 0) | (32 if aligned else 0) | (64 if agl else 0) | (128 if st.at_rest else 0)
+                 | (256 if st.gnss_fusing else 0) | (512 if st.gnss_fusing else 0) | (1024 if glitch else 0))
+        sd = e.sigmas() if st.tilt_aligned else {"pos_h": 0.0, "pos_v": 0.0}
+        t_us = int(round(self.x_prev[S_TIME] * 1e6)) if self.x_prev is not None else 0
+        return (t_us, flags, st.vel_test_ratio, st.pos_test_ratio, st.hgt_test_ratio, st.hdg_test_ratio,
+                st.rng_test_ratio if agl else 0.0, 0.0, sd["pos_h"], sd["pos_v"])
+
+    @property
+    def gyro_bias(self) -> np.ndarray:
+        return self.ekf.X[X_BG:X_BG + 3]
+
+
+SENSOR_NAMES = ("ideal", "rtk", "default")  # VFC_SENSORS values 0, 1, 2
+
+
+def choose_profile(name: str | None, params, user_set=()) -> SensorConfig:
+    """The run's sensor profile: `--sensors NAME` if given (written to VFC_SENSORS), else VFC_SENSORS.
+
+    The profile's filter tuning (PROFILE_TUNING) is applied to every EKF parameter the user did
+    not set. Raises sim.sensors.SensorProfileError (one line) for an unknown name.
+    """
+    from sim.sensors import SensorProfileError, profile
+
+    from .params import PROFILE_TUNING
+
+    if name is None:
+        name = SENSOR_NAMES[int(params.get("VFC_SENSORS"))]
+    elif name not in SENSOR_NAMES:
+        raise SensorProfileError(f"unknown sensor profile {name!r} (choose from {', '.join(SENSOR_NAMES)})")
+    params.set("VFC_SENSORS", SENSOR_NAMES.index(name))
+    for pname, value in PROFILE_TUNING.get(name, {}).items():
+        if pname not in user_set:
+            params.set(pname, value)
+    return profile(name)
+
+
+def add_sensor_option(p) -> None:
+    """The --sensors option of `vfc fly`, `vfc run` and `vfc demo`."""
+    p.add_argument("--sensors", choices=SENSOR_NAMES, default=None, metavar="NAME",
+                   help="sensor profile: ideal (perfect sensing, no estimator), rtk (RTK GNSS + range finder) "
+                        "or default (u-blox GNSS, MEMS IMU, baro, compass) through the EKF "
+                        "(default: parameter VFC_SENSORS, 0 = ideal)")
