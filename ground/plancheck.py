@@ -67,7 +67,7 @@ def vehicle_check(plan: Mission, name: str) -> list[str]:
     warnings = []
     for it in plan.items:  # the first position kilometres away: the vehicle would fly there until its battery
         t = target_of(it, home)
-        if it.command < CMD_NAV_LAST and it.command != 20 and math.isfinite(t.north):
+        if it.command < CMD_NAV_LAST and it.command != CMD_NAV_RETURN_TO_LAUNCH and math.isfinite(t.north):
             dist = math.hypot(t.north, t.east)
             if dist > FAR_FIRST_WAYPOINT_M:
                 warnings.append(f"{name}: item {it.seq}: warning: first waypoint {dist / 1000:.0f} km from home "

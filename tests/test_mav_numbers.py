@@ -40,10 +40,24 @@ def test_the_patterns_catch_hand_typed_numbers():
     assert [offending(g) for g in good] == [[] for _ in good]
 
 
+# common.xml numbers that the pinned pymavlink release does not define yet: allowed only in the one line
+# that names them, and only while pymavlink lacks them (the test fails once it has them, to switch over)
+MISSING_FROM_PYMAVLINK = {
+    "UNSUPPORTED_MAV_FRAME": "vfc/link/mavlink.py",  # MAV_RESULT_COMMAND_UNSUPPORTED_MAV_FRAME
+}
+
+
 def test_no_mavlink_number_is_defined_in_the_source():
+    from pymavlink.dialects.v20 import common
+
+    for name in MISSING_FROM_PYMAVLINK:
+        full = name if name.startswith("MAV_") else f"MAV_RESULT_COMMAND_{name}"
+        assert not hasattr(common, full), f"pymavlink now defines {full}: use it instead of the literal"
     found = []
     for pkg in PACKAGES:
         for path in sorted((ROOT / pkg).rglob("*.py")):
+            rel = str(path.relative_to(ROOT))
             for line in offending(path.read_text(encoding="utf-8")):
-                found.append(f"{path.relative_to(ROOT)}: {line}")
+                if not any(line.startswith(f"{n} =") and rel == f for n, f in MISSING_FROM_PYMAVLINK.items()):
+                    found.append(f"{rel}: {line}")
     assert found == []

@@ -27,6 +27,8 @@ import time
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Callable
 
+from pymavlink.dialects.v20 import common
+
 from ground.missionfile import global_to_local
 from vfc.commander import Reply
 from vfc.modes import Mode
@@ -92,7 +94,7 @@ Result = tuple[int, str]  # MAV_RESULT, reason for a STATUSTEXT when refused
 
 REFUSED = {"retry": TEMPORARILY_REJECTED, "denied": DENIED, "failed": FAILED}
 BROADCAST_OK = {mav.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, mav.MAV_CMD_REQUEST_PROTOCOL_VERSION}
-MAV_CMD_DO_SET_STANDARD_MODE = 262  # common.xml 2023; pymavlink 2.4.50 lacks it
+MAV_CMD_DO_SET_STANDARD_MODE = common.MAV_CMD_DO_SET_STANDARD_MODE  # in common.xml, not in ardupilotmega's copy
 NAN_AS_INT = 0x7FF80000  # a float NaN's upper bits sent as an int: PX4 refuses x = y = this with DENIED
 
 
