@@ -15,6 +15,7 @@ import signal
 import socket
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 MISSION = Path(__file__).resolve().parent.parent / "missions" / "l-flight.plan"
@@ -40,7 +41,8 @@ def _cmd(args: argparse.Namespace) -> int:
     plot_dir = out / "demo-plots"
     port = _free_port()
     cmd = [sys.executable, "-m", "vfc.cli", "run", "--speed", str(args.speed), "--instance", str(args.instance),
-           "--gcs", f"127.0.0.1:{port}", "--gcs", "127.0.0.1:14550"]
+           "--gcs", f"127.0.0.1:{port}", "--gcs", "127.0.0.1:14550"] + (
+           ["--sensors", args.sensors] if args.sensors else [])
     print(f"starting the autopilot: vfc run --speed {args.speed} (QGroundControl on UDP 14550 sees it live)")
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                             env=dict(os.environ, PYTHONUNBUFFERED="1"))
@@ -60,7 +62,15 @@ def _cmd(args: argparse.Namespace) -> int:
             except GroundError:
                 pass
             print(f"flying {args.mission} ...")
-            report = fly_mission(st, plan, fly_args)
+            deadline = time.monotonic() + 60.0
+            while True:  # on sensors the vehicle refuses to arm ("Preflight Fail: ...") until its EKF is ready
+                try:
+                    report = fly_mission(st, plan, fly_args)
+                    break
+                except GroundError as exc:
+                    if "Preflight Fail" not in str(exc) or time.monotonic() > deadline:
+                        raise
+                    time.sleep(0.5)
             recorder.write_report(report)
     except GroundError as exc:
         print(f"vfc demo: {exc}", file=sys.stderr)
@@ -90,6 +100,9 @@ def register(sub) -> None:
     p.add_argument("--mission", type=Path, default=MISSION, help="mission file (default missions/l-flight.plan)")
     p.add_argument("--speed", type=float, default=5.0, help="speed factor of the autopilot (default 5: ~30 s)")
     p.add_argument("--instance", type=int, default=0, help="vfc run instance (sysid 1+N)")
+    from .estimator.onboard import add_sensor_option
+
+    add_sensor_option(p)
     p.add_argument("--output-dir", default=".", help="where demo.mcap and demo-plots/ go (default: here)")
     p.set_defaults(func=_cmd)
 
