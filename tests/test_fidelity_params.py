@@ -42,7 +42,8 @@ def test_every_parameter_is_read_by_the_code_that_acts_on_it():
     # the control and trajectory parameters (this issue's) are read by the control or navigation code
     for d in PARAMS:
         if d.name.startswith(("MPC_", "MC_", "VFC_")):
-            assert any(w.startswith(("vfc/autopilot.py", "vfc/navigator.py", "vfc/commander.py", "vfc/control/"))
+            assert any(w.startswith(("vfc/autopilot.py", "vfc/navigator.py", "vfc/commander.py", "vfc/control/",
+                                     "vfc/failures.py"))
                        for w in table[d.name]), d.name
     assert "BAT1_R_INTERNAL" not in table  # removed: nothing estimated a per-cell resistance
 

@@ -337,6 +337,47 @@ class Commander:
                      SEV_EMERGENCY)
             self.disarm(force=True, reason="Disarmed by failsafe")
 
+    # ---- failures (vfc.failures detects them; the reactions are PX4's) ------------------
+    def on_motor_failure(self, motor: int) -> None:
+        """FD_ACT_EN's detector found a stopped motor: announce it, then COM_ACT_FAIL_ACT
+        (0 warning, 1 hold, 2 land, 3 return, 4 terminate). CA_FAILURE_MODE 1 would drop the motor
+        from the allocation; a quadrotor has no allocation left that controls roll, pitch and yaw."""
+        t = self._now()
+        self.say(t, f"Motor failure detected: motor {motor}", SEV_EMERGENCY)
+        if self.params.get("CA_FAILURE_MODE") == 1:
+            self.say(t, "Motor failure: a quadrotor cannot fly without it, control will be lost", SEV_CRITICAL)
+        if not self.armed or self.landed:
+            return
+        action = self.params.get("COM_ACT_FAIL_ACT")
+        self.failsafe = "motor failure" if action else self.failsafe
+        if action == 1:
+            self.set_mode(Mode.HOLD, "Failsafe: motor failure, holding")
+        elif action == 2:
+            self.set_mode(Mode.LAND, "Failsafe: motor failure, landing")
+        elif action == 3:
+            self.set_mode(Mode.RETURN, "Failsafe: motor failure, returning")
+        elif action == 4:
+            self.say(t, "Failsafe: motor failure, terminating", SEV_EMERGENCY)
+            self.disarm(force=True, reason="Disarmed by failsafe")
+
+    def on_position_lost(self) -> str:
+        """The estimator's local position became invalid (dead reckoning past EKF2_NOAID_TOUT or
+        eph beyond COM_POS_FS_EPH): PX4's mode fallback. Position mode falls back to Altitude; an
+        auto mode (Hold, Mission, Return, Land all need a position) descends blind."""
+        t = self._now()
+        self.say(t, "Local position estimate invalid", SEV_CRITICAL)
+        if not self.armed or self.landed:
+            return "warning only (not flying)"
+        self.failsafe = "position lost"
+        if self.mode is Mode.POSITION:
+            self.set_mode(Mode.ALTITUDE, "Failsafe activated: no position, Altitude")
+            return "Altitude mode"
+        if self.mode is Mode.ALTITUDE:
+            return "stays in Altitude"
+        self.say(t, "Failsafe activated", SEV_CRITICAL)
+        self.set_mode(Mode.LAND, "Failsafe: blind land")
+        return "blind land"
+
     # ---- the periodic update (navigator rate) -----------------------------------------
     def update(self, est: Est, link_now: float) -> None:
         self.est = est

@@ -23,6 +23,7 @@ from sim.layout import P_ECAP, P_HAS_BATT, S_POWER, S_VOLT
 from .autopilot import Autopilot, LoopRates
 from .clock import Pacer, Scheduler, Task
 from .modes import Mode
+from .failures import Failures
 from .navigator import Est, Event
 
 TRACE_COLUMNS = ("t", "x", "y", "z", "vx", "vy", "vz", "roll", "pitch", "yaw", "p", "q", "r",
@@ -132,12 +133,14 @@ class Flight:
         self.x = self.plant.initial_state()
         self.e_cap = float(self.plant.params[P_ECAP]) if vehicle.battery else 0.0
         self.trace = Trace(self.plant)
+        self.failures = Failures(self)  # injected faults, scripted faults and the failure detectors
         self._est: Est | None = None
         self._est_tick = -1
         dt_nav, dt_pos = 1.0 / rates.navigator, 1.0 / rates.position
         dt_rate = 1.0 / rates.rate
         tasks = [
             Task("navigator", rates.navigator, lambda t: self.ap.navigator_task(self.est(), self._link_now())),
+            Task("failures", rates.navigator, lambda t: self.failures.tick()),
             Task("position", rates.position, lambda t: self.ap.position_task(self.est(), dt_pos)),
             Task("attitude", rates.attitude, lambda t: self.ap.attitude_task(self.est())),
             Task("rate", rates.rate, lambda t: self.ap.rate_task(self.est(), dt_rate)),
@@ -180,9 +183,10 @@ class Flight:
         w, qx, qy, qz = q
         yaw = math.atan2(2 * (qx * qy + w * qz), 1 - 2 * (qy * qy + qz * qz))
         soc = x[S_ENERGY] / self.e_cap if self.e_cap > 0 else 1.0
+        soc, volt = self.failures.battery_reading(soc, x[S_VOLT])
         load_v = (x[S_LOAD_V], x[S_LOAD_V + 1], x[S_LOAD_V + 2]) if self.vehicle.load else None
         self._est = Est(t=x[S_TIME], pos=pos, vel=vel, q=q, rates=rates, yaw=yaw, soc=soc,
-                        on_ground=bool(x[S_LANDED]), load_rel_vel=load_v, voltage=x[S_VOLT])
+                        on_ground=bool(x[S_LANDED]), load_rel_vel=load_v, voltage=volt)
         self._est_tick = self.scheduler.tick
         return self._est
 
@@ -232,6 +236,7 @@ class Flight:
         nav_task = sch.tasks[0]
         last_nav = nav_task.count
         prm, dt, ap = self.plant.params, self.dt, self.ap
+        motor_mask = self.failures.motor_mask
         u = np.zeros(4)
         buf = np.empty_like(self.x)
         while True:
@@ -239,6 +244,7 @@ class Flight:
             steps = k - sch.tick
             if steps > 0:
                 u[:] = ap.motor
+                u *= motor_mask  # a stopped motor (failure injection) gets no command
                 status = rk4_run(self.x, u, MODE_MOTOR, prm, dt, steps, buf)
                 if status != 0:
                     raise PlantInputError(f"plant step failed (status {status}) at t = {self.t:.3f} s")

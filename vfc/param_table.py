@@ -387,3 +387,25 @@ SENSING_PARAMS: tuple[ParamDef, ...] = (
 )
 # fmt: on
 PARAMS = PARAMS + SENSING_PARAMS
+
+# --- Failure injection (issue 9): PX4's gate, failure detector and failsafe parameters, and the
+# sizes of the faults vfc injects (VFC_FAIL_*: PX4's SYS_FAIL_GPS_WRG/SYS_FAIL_BAT_LVL profiles differ). ---
+# fmt: off
+FAILURE_PARAMS: tuple[ParamDef, ...] = (
+    _int("SYS_FAILURE_EN", 0, 0, 1, "",  # vfc: takes effect at once (PX4: reboot required)
+         "Enable failure injection (MAV_CMD_INJECT_FAILURE); while 0 every request is DENIED",
+         {0: "Disabled", 1: "Enabled"}),
+    _int("FD_ACT_EN", 0, 0, 1, "", "Enable the actuator (motor) failure detector", {0: "Disabled", 1: "Enabled"}),
+    _int("CA_FAILURE_MODE", 0, 0, 1, "", "What the control allocation does with a failed motor",
+         {0: "Ignore", 1: "Remove first failed motor from effectiveness"}),
+    _int("COM_ACT_FAIL_ACT", 0, 0, 4, "", "Failsafe action when a motor failure is detected",
+         {0: "Warning only", 1: "Hold", 2: "Land", 3: "Return", 4: "Terminate"}),
+    _real("COM_POS_FS_EPH", 5.0, -1.0, 400.0, "m",
+          "Horizontal position error above which the position is invalid (x2.5 to invalidate)"),
+    _real("VFC_FAIL_GPS_JMP", 20.0, 0.0, 1000.0, "m", "GNSS 'wrong' failure: northward jump of the reported fix"),
+    _real("VFC_FAIL_GPS_DRF", 0.2, 0.0, 10.0, "m/s", "GNSS 'wrong' failure: northward drift after the jump"),
+    _real("VFC_FAIL_BAT_REM", 0.06, 0.0, 1.0, "norm",
+          "Battery 'wrong' failure: the remaining charge the monitor reports (below BAT_CRIT_THR)"),
+)
+# fmt: on
+PARAMS = PARAMS + FAILURE_PARAMS

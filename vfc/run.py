@@ -36,8 +36,8 @@ def _cmd(args: argparse.Namespace) -> int:
     from .estimator.onboard import choose_profile
 
     n = args.instance
-    if not 0 <= n <= 200:
-        print(f"vfc run: --instance {n} must be 0-200", file=sys.stderr)
+    if not 0 <= n <= 249:  # sysid 1 + n within MAV_SYS_ID's 1-250
+        print(f"vfc run: --instance {n} must be 0-249", file=sys.stderr)
         return 2
     sysid = 1 + n
     try:

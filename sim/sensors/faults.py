@@ -1,7 +1,9 @@
 """The fault table: the one place a sensor's output can be switched off, frozen or offset.
 
-A later issue drives it from MAV_CMD_INJECT_FAILURE, `--fail` and sweeps; here it is the
-hook every sample passes through, so that work only writes entries.
+MAV_CMD_INJECT_FAILURE, `vfc fly --fail` and sweeps drive it (vfc.failures writes the
+entries); here it is the hook every sample passes through. A fault can also sit on a part
+of a sample (SUBSENSORS: the IMU's gyro and accelerometer halves), and an offset can grow
+at a constant rate from a start time (GNSS "wrong": a jump that then drifts).
 """
 
 from __future__ import annotations
@@ -10,13 +12,19 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .layout import I_ACC, I_GYRO
+
 KINDS = ("off", "stuck", "offset")
+# parts of one sensor's sample that can fail on their own: name -> (sensor, value slots)
+SUBSENSORS = {"gyro": ("imu", (I_GYRO, I_GYRO + 3)), "accel": ("imu", (I_ACC, I_ACC + 3))}
 
 
 @dataclass
 class Fault:
     kind: str                       # "off": no samples; "stuck": the last good value; "offset": value + offset
     offset: tuple[float, ...] = ()  # added to the sample's value slots, in order (for "offset")
+    rate: tuple[float, ...] = ()    # the offset grows by this per second of sample time after t0 ("offset")
+    t0: float = 0.0
 
     def __post_init__(self) -> None:
         if self.kind not in KINDS:
@@ -29,6 +37,7 @@ class FaultTable:
         self.last: dict[str, np.ndarray] = {}
 
     def set(self, sensor: str, fault: Fault | None) -> None:
+        """Set or clear (None) the fault of a sensor or of a part of one (a SUBSENSORS name)."""
         if fault is None:
             self.faults.pop(sensor, None)
         else:
@@ -36,19 +45,31 @@ class FaultTable:
 
     def apply(self, sensor: str, sample: np.ndarray, values: tuple[int, int]) -> np.ndarray | None:
         """The sample as the faulty sensor would deliver it (slot 0, the time, is never touched)."""
-        fault = self.faults.get(sensor)
+        out: np.ndarray | None = self._one(sensor, sample, sample, values)
+        for part, (owner, slots) in SUBSENSORS.items():
+            if owner == sensor and out is not None:
+                out = self._one(part, sample, out, slots)
+        return out
+
+    def _one(self, key: str, raw: np.ndarray, sample: np.ndarray, values: tuple[int, int]) -> np.ndarray | None:
+        fault = self.faults.get(key)
         if fault is None:
-            self.last[sensor] = sample
+            self.last[key] = raw
             return sample
         if fault.kind == "off":
             return None
         lo, hi = values
         out = sample.copy()
         if fault.kind == "stuck":
-            if sensor in self.last:
-                out[lo:hi] = self.last[sensor][lo:hi]
+            if key in self.last:
+                out[lo:hi] = self.last[key][lo:hi]
         else:
-            off = np.zeros(hi - lo)
-            off[:len(fault.offset)] = fault.offset[:hi - lo]
+            n = hi - lo
+            off = np.zeros(n)
+            off[:len(fault.offset)] = fault.offset[:n]
+            if fault.rate:
+                grow = np.zeros(n)
+                grow[:len(fault.rate)] = fault.rate[:n]
+                off += grow * max(0.0, float(sample[0]) - fault.t0)
             out[lo:hi] += off
         return out

@@ -93,6 +93,8 @@ Result = tuple[int, str]  # MAV_RESULT, reason for a STATUSTEXT when refused
 REFUSED = {"retry": TEMPORARILY_REJECTED, "denied": DENIED, "failed": FAILED}
 BROADCAST_OK = {mav.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, mav.MAV_CMD_REQUEST_PROTOCOL_VERSION}
 MAV_CMD_DO_SET_STANDARD_MODE = 262  # common.xml 2023; pymavlink 2.4.50 lacks it
+MAV_CMD_INJECT_FAILURE = 420
+FAILURE_RESULT = {"accepted": ACCEPTED, "denied": DENIED, "unsupported": UNSUPPORTED}
 NAN_AS_INT = 0x7FF80000  # a float NaN's upper bits sent as an int: PX4 refuses x = y = this with DENIED
 
 
@@ -131,6 +133,7 @@ class CommandService:
             ),
             mav.MAV_CMD_GET_HOME_POSITION: lambda c, lk: self._request(mav.MAVLINK_MSG_ID_HOME_POSITION, lk),
             mav.MAV_CMD_GET_MESSAGE_INTERVAL: self.get_message_interval,
+            MAV_CMD_INJECT_FAILURE: self.inject_failure,
         }
         self.idempotent = {
             mav.MAV_CMD_REQUEST_MESSAGE,
@@ -357,6 +360,19 @@ class CommandService:
             mav.MAV_SEVERITY_WARNING if failure else mav.MAV_SEVERITY_INFO,
         )
         return ACCEPTED, ""
+
+    # ---- failure injection -------------------------------------------------------------------
+    def inject_failure(self, c: Command, link: Link) -> Result:
+        """MAV_CMD_INJECT_FAILURE: param1 FAILURE_UNIT, param2 FAILURE_TYPE, param3 instance (0 = all);
+        param3 NaN: param4 is an instance bitmask (one bit, or 0 = all). vfc.failures answers."""
+        inst = c.p(3)
+        if math.isnan(inst):
+            mask = 0 if math.isnan(c.p(4)) else c.p(4)
+            if not (math.isfinite(mask) and mask >= 0 and float(mask).is_integer() and int(mask) & (int(mask) - 1) == 0):
+                return DENIED, "Failure injection: the instance bitmask must have at most one bit set"
+            inst = float(int(mask).bit_length())
+        answer = self.flight.failures.inject(c.p(1), c.p(2), inst)
+        return FAILURE_RESULT[answer.result], answer.text
 
     # ---- messages on request ----------------------------------------------------------------
     def set_message_interval(self, c: Command, link: Link) -> Result:
