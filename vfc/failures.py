@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from sim.layout import S_ROTOR, S_TIME
+from sim.layout import S_CRASHED, S_ROTOR, S_TIME, S_TOUCHDOWN_V
 from sim.sensors import Fault
 from sim.sensors.suite import EARTH_RADIUS_M
 
@@ -38,6 +38,7 @@ APPLIED: dict[int, frozenset[int]] = {
 SENSOR_KEY = {0: "gyro", 1: "accel", 2: "mag", 3: "baro", 4: "gnss", 7: "rng"}  # fault-table names
 ESC_TIMEOUT_S = 0.3  # PX4 FailureDetector: an ESC reporting no rotation for this long is a failed motor
 MOTOR_ACTIVE = 0.3   # the detector judges a motor only while commanded above this fraction of its top speed
+HARD_LANDING_MS = 1.0  # touchdown faster than this (PX4's default land speed is 0.7 m/s) is a hard landing
 GLITCH_RATIO = 1.0   # a GNSS position test ratio above 1: the gate rejected the fix
 
 
@@ -121,6 +122,7 @@ class Failures:
         self._was_valid = False
         self._gnss_fusing = False
         self._glitch = False
+        self.impact_speed: float | None = None
 
     # ---- the catalogue ------------------------------------------------------------------
     def check(self, unit: int, ftype: int, instance: int) -> Answer:
@@ -219,6 +221,7 @@ class Failures:
                 self.inject(s.unit, 0, s.instance, source="script")
                 s.done = True
         self._motor_detector(t)
+        self._crash_detector(t)
         if f.sensing is not None:
             self._estimator_health(t)
 
@@ -226,6 +229,23 @@ class Failures:
         """Attach a reaction to the latest fault (the report lists each fault with what followed)."""
         if self.injected:
             self.injected[-1].reaction.append(f"{self.flight.t:.2f} s: {text}")
+
+    def _crash_detector(self, t: float) -> None:
+        """The plant reports an impact above the crash speed: the commander records the crash and stops
+        the motors (a wrecked airframe on its side is not flown on; PX4 locks down after an attitude
+        failure on the ground)."""
+        f = self.flight
+        c = f.ap.commander
+        if self.impact_speed is not None or not f.x[S_CRASHED]:
+            return
+        self.impact_speed = float(f.x[S_TOUCHDOWN_V])
+        if not c.crashed:
+            c.crashed = True
+            c.crash_reason = f"impact at {self.impact_speed:.1f} m/s"
+        c.say(t, f"Crash detected: {c.crash_reason}", 0)
+        self._note(f"crash: {c.crash_reason}")
+        if c.armed:
+            c.disarm(force=True, reason="Disarmed: crash")
 
     def _motor_detector(self, t: float) -> None:
         """FD_ACT_EN: a motor commanded to spin whose ESC reports it below half its command is failed
@@ -285,7 +305,34 @@ class Failures:
                 reaction = c.on_position_lost()
                 self._note(f"position invalid (eph {eph:.1f} m): {reaction}")
 
+    def outcome(self) -> dict:
+        """How the flight ended, from the plant (the truth): crashed, landed hard, landed, or flying."""
+        f = self.flight
+        v = f.touchdown_speed if self.impact_speed is None else self.impact_speed
+        if f.crashed:
+            what = "crashed"
+        elif f.ap.commander.landed and f.ap.commander.took_off:
+            what = "landed hard" if v > HARD_LANDING_MS else "landed"
+        else:
+            what = "in the air" if not f.ap.commander.landed else "on the ground"
+        return {"result": what, "touchdown_speed_ms": round(v, 3), "crash_reason": f.ap.commander.crash_reason}
+
     def summary(self) -> list[dict]:
         """Each fault with its time and what followed, for the report."""
         return [{"t": round(r.t, 3), "unit": r.unit, "type": r.type, "instance": r.instance, "source": r.source,
                  "reaction": r.reaction} for r in self.injected]
+
+
+def format_failures(report: dict) -> list[str]:
+    """The report's failure lines: each fault with its time and the reactions, then the outcome."""
+    if "failures" not in report:
+        return []
+    lines = ["Failures:"]
+    for r in report["failures"]:
+        inst = f" {r['instance']}" if r["instance"] else ""
+        lines.append(f"  {r['t']:8.2f} s  {r['unit']}{inst} {r['type']} ({r['source']})")
+        lines.extend(f"             -> {text}" for text in r["reaction"])
+    o = report["outcome"]
+    extra = f", {o['crash_reason']}" if o["crash_reason"] else ""
+    lines.append(f"  outcome: {o['result']} (touchdown {o['touchdown_speed_ms']:.2f} m/s{extra})")
+    return lines

@@ -23,6 +23,7 @@ from sim.layout import S_ENERGY
 from . import mission as mi
 from .clock import Pacer
 from .estimator.onboard import add_sensor_option, choose_profile
+from .failures import format_failures, parse_fail
 from .flight import Flight
 from .modes import Mode
 from .params import ParamError, ParamRegistry
@@ -55,6 +56,13 @@ def parse_floats(n: int):
             raise argparse.ArgumentTypeError(f"expected {n} comma-separated finite numbers, got {text!r}")
         return values
     return parse
+
+
+def parse_fail_arg(text: str):
+    try:
+        return parse_fail(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 def parse_param(text: str) -> tuple[str, float]:
@@ -94,7 +102,14 @@ def prepare(args: argparse.Namespace) -> tuple[Flight, object]:
     except (ParamError, SensorProfileError) as exc:
         raise FlyError(str(exc)) from None
     env = Environment(wind=args.wind or (0.0, 0.0, 0.0), gust_std=args.gust, seed=args.seed)
+    if getattr(args, "fail", None):
+        params.set("SYS_FAILURE_EN", 1)  # the operator scripted the faults: the MAVLink gate does not apply
     flight = Flight(vehicle, params, home, env, sensors=sensors, sensor_seed=args.seed)
+    for spec in getattr(args, "fail", None) or []:
+        answer = flight.failures.check(spec.unit, spec.type, spec.instance)
+        if answer.result != "accepted":
+            raise FlyError(f"--fail {spec.label}: {answer.text}")
+        flight.failures.scripted.append(replace(spec))
     c = flight.ap.commander
     airborne = args.load_angles is not None
     if flight.sensing is not None:
@@ -180,6 +195,9 @@ def fly(args: argparse.Namespace) -> tuple[dict, Flight]:
     wall = time.perf_counter() - t0
     progress.close()
     report = evaluate(flight, args.mission, plan.items, wall)
+    if flight.failures.injected or getattr(args, "fail", None):
+        report["failures"] = flight.failures.summary()
+        report["outcome"] = flight.failures.outcome()
     if log is not None:
         log.close(report)
         report["log"] = str(args.log)
@@ -201,6 +219,8 @@ def _cmd(args: argparse.Namespace) -> int:
         print(json.dumps(report))
     else:
         print(format_report(report))
+        for line in format_failures(report):
+            print(line)
         if args.trace:
             print(f"trace written to {args.trace}")
         if args.log:
@@ -237,5 +257,9 @@ def register(sub) -> None:
     p.add_argument("--trace", type=Path, metavar="FILE.csv", help="write the true state at 50 Hz as CSV")
     p.add_argument("--log", type=Path, metavar="FILE.mcap",
                    help="write an MCAP flight log (true state, set-points, motors, power, load; Foxglove-readable)")
+    p.add_argument("--fail", type=parse_fail_arg, action="append", metavar="UNIT:TYPE[:N]@T[-T2]",
+                   help="inject a failure T s into the flight (or @item=N when mission item N is reached), "
+                        "cleared at T2 if given; e.g. gps:off@30, motor:off:1@item=3 (repeatable; the pairs "
+                        "are MAV_CMD_INJECT_FAILURE's, see docs/failures.md)")
     p.add_argument("--progress", action="store_true", help="show the progress bar even when not on a terminal")
     p.set_defaults(func=_cmd)
