@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from sim.layout import S_CRASHED, S_ROTOR, S_TIME, S_TOUCHDOWN_V
+from sim.layout import S_CRASHED, S_POS, S_ROTOR, S_TIME, S_TOUCHDOWN_V
 from sim.sensors import Fault
 from sim.sensors.suite import EARTH_RADIUS_M
 
@@ -303,7 +303,15 @@ class Failures:
                 self._note("position valid again")
             else:
                 reaction = c.on_position_lost()
-                self._note(f"position invalid (eph {eph:.1f} m): {reaction}")
+                self._note(f"position invalid (eph {eph:.1f} m, drift {self.drift():.2f} m): {reaction}")
+
+    def drift(self) -> float:
+        """Horizontal distance between the estimate and the truth now, m (ground truth for the report)."""
+        f = self.flight
+        if f.sensing is None:
+            return 0.0
+        p = f.sensing.ekf.pos
+        return math.hypot(p[0] - f.x[S_POS], p[1] - f.x[S_POS + 1])
 
     def outcome(self) -> dict:
         """How the flight ended, from the plant (the truth): crashed, landed hard, landed, or flying."""
