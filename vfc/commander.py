@@ -62,6 +62,7 @@ class Commander:
         self.est: Est | None = None
         self.link_now = 0.0  # the link clock (wall time in `vfc run`) at the last update
         self.preflight_check = None  # () -> PX4 "Preflight Fail: ..." text or "" (the estimator's checks)
+        self.position_valid = True  # the estimator's horizontal position/velocity (vfc.failures judges it)
 
     # ---- helpers --------------------------------------------------------------------
     def say(self, t: float, text: str, severity: int = SEV_INFO) -> None:
@@ -416,7 +417,10 @@ class Commander:
 
     def _land_detector(self, est: Est) -> None:
         """Landed when the ground-contact switch is on and the vehicle is still for 0.3 s."""
-        still = est.on_ground and abs(est.vel[2]) < 0.05 and math.hypot(est.vel[0], est.vel[1]) < 0.2
+        # PX4's land detector judges horizontal movement only while the horizontal velocity is valid
+        # (dead reckoning past EKF2_NOAID_TOUT: a blind landing must still be detected)
+        moving_xy = self.position_valid and math.hypot(est.vel[0], est.vel[1]) >= 0.2
+        still = est.on_ground and abs(est.vel[2]) < 0.05 and not moving_xy
         if self.landed:
             if not est.on_ground and -est.pos[2] > 0.05:
                 self.landed = False

@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from sim.layout import S_CRASHED, S_POS, S_ROTOR, S_TIME, S_TOUCHDOWN_V
+from sim.layout import S_CRASHED, S_POS, S_QUAT, S_ROTOR, S_TIME, S_TOUCHDOWN_V
 from sim.sensors import Fault
 from sim.sensors.suite import EARTH_RADIUS_M
 
@@ -298,6 +298,7 @@ class Failures:
         self._glitch = glitch
         if self._was_valid and valid != self.position_valid:
             self.position_valid = valid
+            c.position_valid = valid
             if valid:
                 c.say(t, "Position estimate valid again", 6)
                 self._note("position valid again")
@@ -323,7 +324,14 @@ class Failures:
             what = "landed hard" if v > HARD_LANDING_MS else "landed"
         else:
             what = "in the air" if not f.ap.commander.landed else "on the ground"
-        return {"result": what, "touchdown_speed_ms": round(v, 3), "crash_reason": f.ap.commander.crash_reason}
+        out = {"result": what, "touchdown_speed_ms": round(v, 3), "crash_reason": f.ap.commander.crash_reason}
+        if f.sensing is not None:  # what the estimator believes against the truth, at the end
+            q = f.x[S_QUAT:S_QUAT + 4]
+            true_yaw = math.atan2(2 * (q[1] * q[2] + q[0] * q[3]), 1 - 2 * (q[2] ** 2 + q[3] ** 2))
+            err = (f.est().yaw - true_yaw + math.pi) % (2 * math.pi) - math.pi
+            out["position_error_m"] = round(self.drift(), 3)
+            out["heading_error_deg"] = round(math.degrees(err), 2)
+        return out
 
     def summary(self) -> list[dict]:
         """Each fault with its time and what followed, for the report."""
@@ -342,5 +350,7 @@ def format_failures(report: dict) -> list[str]:
         lines.extend(f"             -> {text}" for text in r["reaction"])
     o = report["outcome"]
     extra = f", {o['crash_reason']}" if o["crash_reason"] else ""
+    if "position_error_m" in o:
+        extra += f"; estimate vs truth at the end: {o['position_error_m']:.2f} m, heading {o['heading_error_deg']:+.1f} deg"
     lines.append(f"  outcome: {o['result']} (touchdown {o['touchdown_speed_ms']:.2f} m/s{extra})")
     return lines

@@ -1,0 +1,110 @@
+"""Issue 9, acceptance 3, 4 and 5: GNSS, barometer, compass, gyro and accelerometer faults with `--sensors default`.
+
+Headless flights (`vfc fly` in process) with `--fail` scripts; every figure is measured on the true state.
+- GNSS OFF at the far end of the L mission's first leg, 20 seeds: the vehicle keeps its set-point within 2 m
+  while the EKF dead-reckons, the position is declared invalid EKF2_NOAID_TOUT after the last fused fix, the
+  position-loss failsafe lands it blind, with no crash.
+- GNSS WRONG (a 20 m jump, then 0.2 m/s drift) mid-circle for 10 s: the gates reject it (the true track moves
+  less than 1 m against the same flight without the fault), a glitch STATUSTEXT appears, the mission completes.
+- Baro OFF in a 10 m hover: the height is held within 0.5 m on GNSS height. Compass OFF: the L mission
+  completes, the heading error is reported. Gyro OFF, accelerometer OFF: the estimator stops, the vehicle
+  falls and the crash is recorded, with a finite state and a bounded run.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from conftest import fly_args, verdicts
+from fidelity_flights import LAND, LOITER, TKO, mission, nav, write
+from vfc.failures import parse_fail
+from vfc.fly import fly
+
+SEEDS = range(20)
+NOAID = 5.0  # EKF2_NOAID_TOUT's default, s
+
+
+def _at(reactions: list[str], what: str) -> float:
+    return next(float(r.split(" s:")[0]) for r in reactions if what in r)
+
+
+def _fly(mission_path, spec: str, seed: int = 0, **kw):
+    return fly(fly_args(mission_path, sensors="default", seed=seed, fail=[parse_fail(spec)] if spec else None, **kw))
+
+
+def test_gnss_off_dead_reckons_then_lands_blind_on_every_seed():
+    rows = []
+    for seed in SEEDS:
+        report, flight = _fly("l-flight.plan", "gps:off@item=2", seed)
+        (fault,) = report["failures"]
+        stopped = _at(fault["reaction"], "GNSS data fusion stopped")
+        lost = _at(fault["reaction"], "position invalid")
+        assert "blind land" in next(r for r in fault["reaction"] if "position invalid" in r)
+        tr = flight.trace.as_dict()
+        window = (tr["t"] >= fault["t"]) & (tr["t"] <= lost)
+        err = np.hypot(tr["x"][window] - tr["sp_x"][window], tr["y"][window] - tr["sp_y"][window])
+        texts = [e.text for e in flight.ap.events if e.kind == "status"]
+        rows.append((seed, stopped - fault["t"], lost - fault["t"], float(err.max()), report["outcome"]))
+        assert "Failsafe: blind land" in texts and "GNSS data fusion stopped" in texts
+        assert NOAID - 0.5 <= lost - fault["t"] <= NOAID + 1.0, rows[-1]
+        assert err.max() <= 2.0, rows[-1]
+        assert not report["crashed"] and report["outcome"]["result"] == "landed", rows[-1]
+        assert not flight.ap.armed
+    for seed, detect, lost, err, outcome in rows:
+        print(f"seed {seed:2d}: fusion stopped after {detect:.2f} s, position invalid after {lost:.2f} s, "
+              f"worst set-point error {err:.2f} m, landed {outcome['position_error_m']:.2f} m from its estimate")
+
+
+def test_gnss_wrong_is_rejected_by_the_gates_and_the_mission_goes_on():
+    clean, fc = _fly("circle.plan", "")
+    report, fw = _fly("circle.plan", "gps:wrong@20-30")
+    wrong, ok = report["failures"]
+    assert (wrong["type"], ok["type"]) == ("wrong", "ok")
+    assert any("GPS glitch" in r for r in wrong["reaction"])
+    assert any(e.text.startswith("GPS glitch") for e in fw.ap.events if e.kind == "status")
+    a, b = fc.trace.as_dict(), fw.trace.as_dict()
+    n = min(len(a["t"]), len(b["t"]))
+    moved = np.hypot(a["x"][:n] - b["x"][:n], a["y"][:n] - b["y"][:n])
+    print(f"true track moved {moved.max():.3f} m at most")
+    assert moved.max() < 1.0
+    assert verdicts(report)["mission completed"]["pass"] and not report["crashed"]
+    assert not any("position invalid" in r for r in wrong["reaction"] + ok["reaction"])
+
+
+@pytest.fixture(scope="module")
+def hover10(tmp_path_factory):
+    plan = mission(nav(TKO, 0, 0, 10), nav(LOITER, 0, 0, 10, p1=40), nav(LAND, 0, 0, 0))
+    return write(plan, tmp_path_factory.mktemp("hover"), "hover10")
+
+
+def test_baro_off_holds_height_on_gnss(hover10):
+    report, flight = _fly(hover10, "baro:off@item=1")
+    (fault,) = report["failures"]
+    tr = flight.trace.as_dict()
+    window = (tr["t"] >= fault["t"] + 2.0) & (tr["t"] <= fault["t"] + 35.0)
+    height_err = np.abs(tr["z"][window] - tr["sp_z"][window])
+    print(f"baro off: height error on GNSS at most {height_err.max():.3f} m")
+    assert height_err.max() <= 0.5
+    assert not report["crashed"] and report["outcome"]["result"] == "landed"
+
+
+def test_compass_off_completes_the_mission_and_reports_the_heading_error():
+    report, flight = _fly("l-flight.plan", "mag:off@5")
+    assert verdicts(report)["mission completed"]["pass"] and not report["crashed"]
+    heading = report["outcome"]["heading_error_deg"]
+    print(f"compass off: heading error at the end {heading:+.2f} deg")
+    assert math.isfinite(heading) and abs(heading) < 30.0
+
+
+@pytest.mark.parametrize("unit", ["gyro", "accel"])
+def test_imu_loss_crashes_and_is_recorded(hover10, unit):
+    report, flight = _fly(hover10, f"{unit}:off@item=1", timeout=200.0)
+    (fault,) = report["failures"]
+    assert report["crashed"] and report["outcome"]["result"] == "crashed", report["outcome"]
+    assert not verdicts(report)["no crash"]["pass"]
+    assert flight.t < fault["t"] + 60.0  # the run ended with the crash, not at the timeout
+    assert np.all(np.isfinite(flight.x)) and np.all(np.isfinite(flight.trace.array("z")))
+    assert any(e.text.startswith("Crash detected") for e in flight.ap.events if e.kind == "status")
