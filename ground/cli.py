@@ -16,7 +16,7 @@ from pathlib import Path
 
 from . import missionfile as mf, plancheck
 from .follow import Follower
-from .station import GroundError, LinkTimeout, Station, mav
+from .station import GroundError, LinkTimeout, Station, VehicleRefused, mav
 from .verdicts import evaluate, format_report
 
 DEFAULT_URL = "udpin:0.0.0.0:14550"
@@ -227,6 +227,38 @@ def cmd_param(args) -> int:
     return 0
 
 
+def _failure_enum(kind: str, text: str) -> int:
+    """A FAILURE_UNIT / FAILURE_TYPE by number or by name: gps, sensor_gps, FAILURE_UNIT_SENSOR_GPS, motor, off."""
+    names = {}
+    for value, entry in mav.enums[kind].items():
+        if entry.name.endswith("ENUM_END"):
+            continue
+        full = entry.name[len(kind) + 1:].lower()
+        names.update({full: value, full.split("_", 1)[-1]: value, entry.name.lower(): value})
+    key = text.strip().lower()
+    if key.isdigit():
+        return int(key)
+    if key not in names:
+        raise UsageError(f"unknown {kind.lower().replace('_', ' ')} {text!r} (choose from "
+                         f"{', '.join(sorted(k for k in names if not k.startswith('failure_')))} or a number)")
+    return names[key]
+
+
+def cmd_failure(args) -> int:
+    unit, ftype = _failure_enum("FAILURE_UNIT", args.unit), _failure_enum("FAILURE_TYPE", args.type)
+    what = f"{args.unit} {args.type}" + (f" (instance {args.instance})" if args.instance else "")
+    with _station(args) as st:
+        st.wait_vehicle(args.timeout, args.sysid)
+        if args.enable:
+            st.param_set("SYS_FAILURE_EN", 1, args.sysid)
+        try:
+            st.command(mav.MAV_CMD_INJECT_FAILURE, (unit, ftype, args.instance), args.sysid)
+        except VehicleRefused as exc:
+            raise VehicleRefused(f"{what}: refused ({exc})") from None
+        print(f"{what}: accepted, the vehicle applies it")
+    return 0
+
+
 def cmd_fly(args) -> int:
     plan = _load_plan(args.file)
     recorder = _recorder(args.log, args.url, args.file)
@@ -360,6 +392,17 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--max-time", type=float, default=900.0, help="give up after this many wall seconds")
     s.add_argument("--progress", action="store_true", help="show the progress bar even when not on a terminal")
     s.set_defaults(func=cmd_fly)
+    s = sub.add_parser("failure", parents=[common], help="inject a failure (MAV_CMD_INJECT_FAILURE): UNIT TYPE",
+                       description="Ask the vehicle to fail a unit (gyro, accel, mag, baro, gps, distance_sensor, "
+                                   "battery, motor, ... or a FAILURE_UNIT number) in a way (ok, off, stuck, wrong, "
+                                   "... or a FAILURE_TYPE number); 'ok' restores it. Prints the vehicle's answer; "
+                                   "exit 3 when it refuses (DENIED: SYS_FAILURE_EN is 0, use --enable; "
+                                   "UNSUPPORTED: it cannot apply that pair).")
+    s.add_argument("unit", help="FAILURE_UNIT name or number (gps, motor, ...)")
+    s.add_argument("type", help="FAILURE_TYPE name or number (ok, off, stuck, wrong, ...)")
+    s.add_argument("--instance", type=int, default=0, help="instance, 1-based (default 0: all)")
+    s.add_argument("--enable", action="store_true", help="set SYS_FAILURE_EN to 1 first")
+    s.set_defaults(func=cmd_failure)
     from logs.cli import register as register_logs
 
     register_logs(sub, record=cmd_log, parents=[common])

@@ -306,6 +306,16 @@ class Failures:
                 reaction = c.on_position_lost()
                 self._note(f"position invalid (eph {eph:.1f} m, drift {self.drift():.2f} m): {reaction}")
 
+    def unhealthy(self) -> set[str]:
+        """The units the health report shows failed: an active sensor or battery fault, a detected motor
+        failure, and GNSS while the estimator is not fusing it or the position is invalid."""
+        out = {UNITS[u] for (u, _), t in self.active.items() if u in SENSOR_KEY or u == 100}
+        if self.motor_failed:
+            out.add("motor")
+        if self._was_valid and (not self._gnss_fusing or not self.position_valid):
+            out.add("gps")
+        return out
+
     def drift(self) -> float:
         """Horizontal distance between the estimate and the truth now, m (ground truth for the report)."""
         f = self.flight

@@ -422,3 +422,20 @@ def _near_int32_max(v: float) -> bool:
 def _sender(msg: MAVLinkMessage) -> tuple[int, int]:
     h = msg.get_header()
     return h.srcSystem, h.srcComponent
+
+
+# SYS_STATUS sensor bits of the units a failure makes unhealthy (vfc.failures.Failures.unhealthy names them)
+UNHEALTHY_BITS = {
+    "gyro": mav.MAV_SYS_STATUS_SENSOR_3D_GYRO, "accel": mav.MAV_SYS_STATUS_SENSOR_3D_ACCEL,
+    "mag": mav.MAV_SYS_STATUS_SENSOR_3D_MAG, "baro": mav.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE,
+    "gps": mav.MAV_SYS_STATUS_SENSOR_GPS, "distance_sensor": mav.MAV_SYS_STATUS_SENSOR_LASER_POSITION,
+    "motor": mav.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS, "battery": mav.MAV_SYS_STATUS_SENSOR_BATTERY,
+}
+
+
+def failure_health_mask(failures) -> int:
+    """The SYS_STATUS health bits to clear for the vehicle's failed units (PX4's health report)."""
+    mask = 0
+    for unit in failures.unhealthy():
+        mask |= UNHEALTHY_BITS.get(unit, 0)
+    return mask

@@ -16,6 +16,7 @@ from ground.missionfile import local_to_global
 from sim.layout import S_ENERGY, S_POS, S_QUAT, S_RATE, S_ROTOR, S_VEL
 from vfc.modes import Mode
 
+from .command import failure_health_mask
 from .connection import Link
 from .mavlink import (
     INT16_MAX,
@@ -193,6 +194,7 @@ class Telemetry:
             health &= ~mav.MAV_SYS_STATUS_PREARM_CHECK
         if c.battery_level >= 2:
             health &= ~mav.MAV_SYS_STATUS_SENSOR_BATTERY
+        health &= ~failure_health_mask(f.failures)  # issue 9: failed units (vfc.link.command)
         present = SENSORS | (mav.MAV_SYS_STATUS_GEOFENCE if self.ep.mission.fence else 0)
         b = f.plant.battery(f.x)
         volt = int(b["voltage_v"] * 1000) if math.isfinite(b["voltage_v"]) else UINT16_MAX
