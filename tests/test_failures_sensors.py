@@ -108,3 +108,39 @@ def test_imu_loss_crashes_and_is_recorded(hover10, unit):
     assert flight.t < fault["t"] + 60.0  # the run ended with the crash, not at the timeout
     assert np.all(np.isfinite(flight.x)) and np.all(np.isfinite(flight.trace.array("z")))
     assert any(e.text.startswith("Crash detected") for e in flight.ap.events if e.kind == "status")
+
+
+ACCEL_STUCK_GAP = ("vfc/estimator has no EKF2-style reset to GNSS after its fusion has been rejected for "
+                   "a timeout: 3 s on a frozen accelerometer sample leave a 1.7 m height error the filter's "
+                   "covariance calls impossible, so the GNSS height stays gated out")
+
+
+@pytest.mark.parametrize("unit,ftype", [(0, 1), (0, 2), (1, 1),
+                                        pytest.param(1, 2, marks=pytest.mark.xfail(strict=True, reason=ACCEL_STUCK_GAP)),
+                                        (2, 1), (2, 2), (3, 1), (3, 2), (4, 1), (4, 2), (4, 4), (7, 1), (7, 2)])
+def test_ok_restores_the_unit_and_the_estimator_reconverges(unit, ftype):
+    """On the ground, aligned (`--sensors rtk`: every sensor), a fault for 3 s, then OK: every test ratio
+    the estimator reports is below 1 again within 10 s."""
+    from sim import load_vehicle
+    from vfc.estimator.onboard import choose_profile
+    from vfc.flight import Flight
+    from vfc.params import ParamRegistry
+
+    params = ParamRegistry()
+    params.set("SYS_FAILURE_EN", 1)
+    flight = Flight(load_vehicle("f450"), params, sensors=choose_profile("rtk", params), sensor_seed=3)
+    flight.run(until=lambda f: not f.sensing.preflight_failure(), t_max=60.0)
+    st = flight.sensing.ekf.status
+    assert flight.failures.inject(unit, ftype, 0).result == "accepted"
+    flight.run(t_max=flight.t + 3.0)
+    assert flight.failures.inject(unit, 0, 0).result == "accepted"
+    t_ok = flight.t
+
+    def converged(f) -> bool:
+        ratios = (st.vel_test_ratio, st.pos_test_ratio, st.hgt_test_ratio, st.hdg_test_ratio, st.rng_test_ratio)
+        return max(ratios) < 1.0 and f.sensing.ekf.t - t_ok > 1.0
+
+    flight.run(until=converged, t_max=t_ok + 10.0)
+    assert converged(flight), (unit, ftype, st)
+    assert np.all(np.isfinite(flight.sensing.ekf.P))
+    assert not flight.failures.active
