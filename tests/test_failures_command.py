@@ -110,3 +110,59 @@ def test_sensor_faults_need_simulated_sensors():
         vehicle.stop()
         gcs.close()
     assert vehicle.proc.returncode == 0 and "Traceback" not in vehicle.stderr
+
+
+def test_gyro_off_in_flight_crashes_and_the_link_reports_it():
+    """Acceptance 5's network half: gyro OFF at 5 m over MAVLink; the crash is announced, HEARTBEAT's
+    system_status turns EMERGENCY, and the vehicle keeps answering (heartbeats and a command)."""
+    gcs = Gcs()
+    vehicle = Vehicle(226, gcs.port, speed="2", extra=("--sensors", "default"))
+    s = vehicle.sysid
+    try:
+        gcs.wait_vehicle(s)
+        set_param(gcs, s, "SYS_FAILURE_EN", 1, "INT32")
+        for _ in range(60):  # the estimator aligns and GNSS passes its checks first (TEMPORARILY_REJECTED/FAILED)
+            if gcs.command(s, mav.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, float("nan"), float("nan"), float("nan"),
+                           488.0 + 5.0)[0].result == mav.MAV_RESULT_ACCEPTED:
+                break
+            gcs.pump(0.5)
+        gcs.wait("GLOBAL_POSITION_INT", lambda m: m.relative_alt > 4000, 30.0, sysid=s)
+        since = gcs.mark()
+        assert gcs.command(s, INJECT, 0, 1, 0)[0].result == mav.MAV_RESULT_ACCEPTED
+        gcs.wait("STATUSTEXT", lambda m: m.text.startswith("Crash detected"), 20.0, since, s)
+        gcs.wait("HEARTBEAT", lambda m: m.get_srcComponent() == 1 and m.system_status == mav.MAV_STATE_EMERGENCY,
+                 5.0, since, s)
+        later = gcs.mark()
+        gcs.pump(2.0)
+        beats = [m for m in gcs.messages("HEARTBEAT", later, s) if m.get_srcComponent() == 1]
+        assert len(beats) >= 3 and all(b.system_status == mav.MAV_STATE_EMERGENCY for b in beats)
+        assert gcs.command(s, INJECT, 0, 0, 0)[0].result == mav.MAV_RESULT_ACCEPTED
+    finally:
+        vehicle.stop()
+        gcs.close()
+    assert vehicle.proc.returncode == 0 and "Traceback" not in vehicle.stderr
+
+
+def test_gnss_off_shows_in_gps_raw_int_and_sys_status():
+    """GNSS OFF on the ground: GPS_RAW_INT drops to no fix and SYS_STATUS's GPS health bit clears; OK restores."""
+    gcs = Gcs()
+    vehicle = Vehicle(227, gcs.port, speed="2", extra=("--sensors", "default"))
+    s = vehicle.sysid
+    gps = mav.MAV_SYS_STATUS_SENSOR_GPS
+    try:
+        gcs.wait_vehicle(s)
+        gcs.wait("GPS_RAW_INT", lambda m: m.fix_type >= 3, 30.0, sysid=s)
+        gcs.wait("SYS_STATUS", lambda m: m.onboard_control_sensors_health & gps, 30.0, sysid=s)
+        set_param(gcs, s, "SYS_FAILURE_EN", 1, "INT32")
+        since = gcs.mark()
+        assert gcs.command(s, INJECT, 4, 1, 0)[0].result == mav.MAV_RESULT_ACCEPTED
+        gcs.wait("GPS_RAW_INT", lambda m: m.fix_type == 0 and m.satellites_visible == 0, 10.0, since, s)
+        gcs.wait("SYS_STATUS", lambda m: not m.onboard_control_sensors_health & gps, 10.0, since, s)
+        since = gcs.mark()
+        assert gcs.command(s, INJECT, 4, 0, 0)[0].result == mav.MAV_RESULT_ACCEPTED
+        gcs.wait("GPS_RAW_INT", lambda m: m.fix_type >= 3, 10.0, since, s)
+        gcs.wait("SYS_STATUS", lambda m: m.onboard_control_sensors_health & gps, 10.0, since, s)
+    finally:
+        vehicle.stop()
+        gcs.close()
+    assert vehicle.proc.returncode == 0 and "Traceback" not in vehicle.stderr

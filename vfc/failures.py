@@ -20,6 +20,7 @@ import numpy as np
 
 from sim.layout import S_CRASHED, S_POS, S_QUAT, S_ROTOR, S_TIME, S_TOUCHDOWN_V
 from sim.sensors import Fault
+from sim.sensors.layout import G_TARR
 from sim.sensors.suite import EARTH_RADIUS_M
 
 # FAILURE_UNIT and FAILURE_TYPE (mavlink common.xml)
@@ -39,7 +40,8 @@ SENSOR_KEY = {0: "gyro", 1: "accel", 2: "mag", 3: "baro", 4: "gnss", 7: "rng"}  
 ESC_TIMEOUT_S = 0.3  # PX4 FailureDetector: an ESC reporting no rotation for this long is a failed motor
 MOTOR_ACTIVE = 0.3   # the detector judges a motor only while commanded above this fraction of its top speed
 HARD_LANDING_MS = 1.0  # touchdown faster than this (PX4's default land speed is 0.7 m/s) is a hard landing
-GLITCH_RATIO = 1.0   # a GNSS position test ratio above 1: the gate rejected the fix
+GLITCH_RATIO = 1.0
+GNSS_TIMEOUT_S = 1.0  # no fix for this long: the receiver counts as lost   # a GNSS position test ratio above 1: the gate rejected the fix
 
 
 @dataclass
@@ -275,6 +277,9 @@ class Failures:
         f = self.flight
         c = f.ap.commander
         ekf = f.sensing.ekf
+        last = f.sensing.last_fix
+        if last is not None and t - last[G_TARR] > GNSS_TIMEOUT_S:
+            f.sensing.last_fix = None  # a silent receiver: GPS_RAW_INT reports no GPS, as PX4's does
         st = ekf.status
         eph = ekf.sigmas()["pos_h"] if st.tilt_aligned else math.inf
         limit = self.params.get("COM_POS_FS_EPH")
