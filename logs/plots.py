@@ -79,11 +79,15 @@ def plot_data(r: LogReader) -> dict[str, Series]:
     """Every figure's arrays: {figure: {series: array, ..., "source": text}}; time in s from the log start."""
     t0 = r.start_ns
     names = {m: r.vehicle_topic(m) for m in _MESSAGES}
-    internal = [t for t in (topics.TRUE_STATE, topics.POWER, topics.LOAD) if t in r.topics]
+    internal = [t for t in (topics.TRUE_STATE, topics.POWER, topics.LOAD, topics.FAILURES) if t in r.topics]
     got = r.json_topics([t for t in names.values() if t] + internal)
     msg = {m: got.get(t, []) if t else [] for m, t in names.items()}
     truth, power, load = (got.get(t, []) for t in (topics.TRUE_STATE, topics.POWER, topics.LOAD))
     out: dict[str, Series] = {}
+    faults = got.get(topics.FAILURES, [])
+    out["failures"] = {"t": _times(faults, t0), "label": [
+        f"{v['unit']}{' ' + str(v['instance']) if v['instance'] else ''} {v['type']}" for _, v in faults],
+        "source": topics.FAILURES}
 
     # position and attitude: the true state if the vehicle side logged it, else telemetry
     if truth:
@@ -193,6 +197,15 @@ def _save(fig: Any, path: Path, source: str) -> Path:
     return path
 
 
+def _mark_failures(axs, marks: Series) -> None:
+    """Injected faults as labelled vertical lines on a time-axis figure."""
+    for i, (t, label) in enumerate(zip(marks["t"], marks["label"])):
+        for ax in axs:
+            ax.axvline(t, color="tab:red", ls=":", lw=1.2)
+        axs[0].annotate(label, (t, 1.0), xycoords=("data", "axes fraction"), rotation=90, va="top", ha="right",
+                        fontsize=8, color="tab:red")
+
+
 def write_plots(path: str | Path, out_dir: str | Path) -> list[Path]:
     """Draw every figure the log has data for into out_dir; returns the PNG paths."""
     out_dir = Path(out_dir)
@@ -207,6 +220,7 @@ def write_plots(path: str | Path, out_dir: str | Path) -> list[Path]:
         fig, (ax,) = _figure(f"Altitude — {name}")
         ax.plot(d["t"], d["alt_m"], color="tab:blue")
         ax.set(xlabel="time [s]", ylabel="altitude above home [m]")
+        _mark_failures([ax], data["failures"])
         files.append(_save(fig, out_dir / "altitude.png", d["source"]))
 
     d = data["track"]
@@ -235,6 +249,7 @@ def write_plots(path: str | Path, out_dir: str | Path) -> list[Path]:
             ax.plot(d["t"], d[key], color=c)
             ax.set_ylabel(f"{label} [deg]")
         axs[-1].set_xlabel("time [s]")
+        _mark_failures(axs, data["failures"])
         files.append(_save(fig, out_dir / "euler.png", d["source"]))
 
     d = data["velocity"]
@@ -248,6 +263,7 @@ def write_plots(path: str | Path, out_dir: str | Path) -> list[Path]:
         a2.plot(d["t"], d["speed"], "--", label="3D speed", color="0.3")
         a2.set(xlabel="time [s]", ylabel="speed [m/s]")
         a2.legend(loc="upper right")
+        _mark_failures([a1, a2], data["failures"])
         files.append(_save(fig, out_dir / "velocity.png", d["source"]))
 
     d = data["power"]

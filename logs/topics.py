@@ -23,6 +23,7 @@ SETPOINT = "/vfc/setpoint"  # x, y, z, vx, vy, vz, yaw
 MOTORS = "/vfc/motors"  # omega: list of rotor speeds (rad/s)
 POWER = "/vfc/power"  # power_w, energy_used_j, energy_left_j, capacity_j, voltage_v, current_a
 LOAD = "/vfc/load"  # alpha, beta (rad), swing_deg
+FAILURES = "/vfc/failures"  # one message per injected fault: unit, type, instance, source (plots mark them)
 
 PREFIX = "/mavlink/"
 

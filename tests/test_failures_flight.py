@@ -79,3 +79,27 @@ def test_battery_wrong_triggers_the_critical_battery_return_and_off_reports_no_b
     texts = [e.text for e in flight.ap.events if e.kind == "status"]
     assert not any("battery" in t.lower() and "Failure injected" not in t for t in texts), texts
     assert verdicts(report)["mission completed"]["pass"] and not report["crashed"]
+
+
+def test_faults_are_events_on_their_own_log_channel_and_marked_in_the_plots(tmp_path):
+    from logs import topics
+    from logs.plots import plot_data, write_plots
+    from logs.reader import LogReader
+
+    log = tmp_path / "faults.mcap"
+    report, flight = fly(fly_args("l-flight.plan", fail=[parse_fail("battery:off@3-4"), parse_fail(MOTOR)],
+                                  param=[("FD_ACT_EN", 1.0)], log=log))
+    with LogReader(log) as r:
+        got = r.json_topics([topics.FAILURES])[topics.FAILURES]
+        marks = plot_data(r)["failures"]
+        t0 = r.start_ns
+    faults = report["failures"]
+    assert [(v["unit"], v["type"], v["instance"]) for _, v in got] == [(f["unit"], f["type"], f["instance"])
+                                                                      for f in faults]
+    assert [v["type"] for _, v in got] == ["off", "ok", "off"]
+    # the mark sits at the fault's vehicle time (log time is simulated time from the flight's start)
+    assert np.allclose(marks["t"] - marks["t"][0], [f["t"] - faults[0]["t"] for f in faults], atol=1e-6)
+    assert marks["label"] == ["battery off", "battery ok", "motor 1 off"]
+    assert all(t > 0 for t, _ in got) and t0 > 0
+    files = write_plots(log, tmp_path / "plots")
+    assert any(p.name == "altitude.png" for p in files)

@@ -34,6 +34,7 @@ class FlightLog:
                                    for d, (_, value) in zip(flight.params.defs(), flight.params)}, self.now_ns())
         if mission_file:
             self.rec.attach_mission(Path(mission_file).read_text(), Path(mission_file).name, self.now_ns())
+        self._faults = 0  # injected faults already written to topics.FAILURES
         flight.add_task("flightlog", INTERNAL_HZ, self._sample)
 
     def now_ns(self) -> int:
@@ -49,6 +50,10 @@ class FlightLog:
         t_ns = self.now_ns()
         roll, pitch, yaw = f.plant.euler(x)
         rec = self.rec
+        for fault in f.failures.injected[self._faults:]:
+            rec.write_internal(topics.FAILURES, self.t0_ns + int(fault.t * 1e9), {
+                "unit": fault.unit, "type": fault.type, "instance": fault.instance, "source": fault.source})
+        self._faults = len(f.failures.injected)
         rec.write_internal(topics.TRUE_STATE, t_ns, {
             "x": x[S_POS], "y": x[S_POS + 1], "z": x[S_POS + 2], "vx": x[S_VEL], "vy": x[S_VEL + 1],
             "vz": x[S_VEL + 2], "roll": roll, "pitch": pitch, "yaw": yaw, "p": x[S_RATE], "q": x[S_RATE + 1],
