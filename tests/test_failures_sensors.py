@@ -144,3 +144,19 @@ def test_ok_restores_the_unit_and_the_estimator_reconverges(unit, ftype):
     assert converged(flight), (unit, ftype, st)
     assert np.all(np.isfinite(flight.sensing.ekf.P))
     assert not flight.failures.active
+
+
+def test_scripted_gnss_off_repeats_for_a_seed_and_matches_the_command_path():
+    from vfc.fly import prepare
+
+    a, fa = _fly("l-flight.plan", "gps:off@30", seed=7)
+    b, fb = _fly("l-flight.plan", "gps:off@30", seed=7)
+    assert a["failures"] == b["failures"] and a["outcome"] == b["outcome"]
+    assert np.array_equal(fa.trace.array("x"), fb.trace.array("x"))
+    flight, _ = prepare(fly_args("l-flight.plan", sensors="default", seed=7, param=[("SYS_FAILURE_EN", 1.0)]))
+    flight.run(until=lambda f: f.t >= 30.0, t_max=60.0)
+    assert flight.failures.inject(4, 1, 0).result == "accepted"
+    flight.run(until=lambda f: not f.ap.armed, t_max=flight.t + 60.0)
+    (cmd,) = flight.failures.summary()
+    (scr,) = a["failures"]
+    assert cmd["t"] == scr["t"] and cmd["reaction"] == scr["reaction"], (cmd, scr)
