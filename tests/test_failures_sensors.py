@@ -160,3 +160,46 @@ def test_scripted_gnss_off_repeats_for_a_seed_and_matches_the_command_path():
     (cmd,) = flight.failures.summary()
     (scr,) = a["failures"]
     assert cmd["t"] == scr["t"] and cmd["reaction"] == scr["reaction"], (cmd, scr)
+
+
+def test_imu_drift_grows_the_bias_linearly_and_the_estimator_follows_it():
+    """Gyro DRIFT (beyond PX4): every IMU sample's rates are off by VFC_FAIL_GYR_DRF x (t - t0) on each axis,
+    exactly (same seed with and without the fault); at rest the EKF's gyro bias estimate moves towards it,
+    lagging the ramp (its bias model is a random walk: EKF2_GYR_B_NOISE)."""
+    from sim import load_vehicle
+    from sim.sensors.layout import I_GYRO, I_T
+    from vfc.estimator.onboard import choose_profile
+    from vfc.flight import Flight
+    from vfc.params import ParamRegistry
+
+    def grounded(drift: bool):
+        params = ParamRegistry()
+        params.set("SYS_FAILURE_EN", 1)
+        f = Flight(load_vehicle("f450"), params, sensors=choose_profile("default", params), sensor_seed=5)
+        f.run(until=lambda fl: not fl.sensing.preflight_failure(), t_max=60.0)
+        f.run(t_max=f.t + 1.0)
+        samples = []
+        real_imu = f.sensing.sensors.imu
+
+        def tap(x0, x1):
+            s = real_imu(x0, x1)
+            samples.append(s.copy())
+            return s
+
+        f.sensing.sensors.imu = tap
+        t0 = f.t
+        if drift:
+            assert f.failures.inject(0, 8, 0).result == "accepted"
+        f.run(t_max=t0 + 20.0)
+        return f, np.array(samples), t0
+
+    clean, a, _ = grounded(False)
+    drifting, b, t0 = grounded(True)
+    rate = drifting.params.get("VFC_FAIL_GYR_DRF")
+    expect = rate * np.clip(b[:, I_T] - t0, 0.0, None)
+    for axis in range(3):
+        assert np.allclose(b[:, I_GYRO + axis] - a[:, I_GYRO + axis], expect, atol=1e-12)
+    injected = rate * 20.0
+    est = drifting.sensing.gyro_bias - clean.sensing.gyro_bias
+    print(f"gyro drift: injected bias {injected:.4f} rad/s, estimated {est}")
+    assert np.all((est > 0.0) & (est < injected)), est
