@@ -140,10 +140,10 @@ class Flight:
         dt_rate = 1.0 / rates.rate
         tasks = [
             Task("navigator", rates.navigator, lambda t: self.ap.navigator_task(self.est(), self._link_now())),
-            Task("failures", rates.navigator, lambda t: self.failures.tick()),
             Task("position", rates.position, lambda t: self.ap.position_task(self.est(), dt_pos)),
             Task("attitude", rates.attitude, lambda t: self.ap.attitude_task(self.est())),
             Task("rate", rates.rate, lambda t: self.ap.rate_task(self.est(), dt_rate)),
+            Task("failures", rates.navigator, lambda t: self.failures.tick()),  # scripts and detectors
         ]
         if trace_hz > 0:
             tasks.append(Task("trace", trace_hz, lambda t: self._record()))
