@@ -203,3 +203,36 @@ def test_imu_drift_grows_the_bias_linearly_and_the_estimator_follows_it():
     est = drifting.sensing.gyro_bias - clean.sensing.gyro_bias
     print(f"gyro drift: injected bias {injected:.4f} rad/s, estimated {est}")
     assert np.all((est > 0.0) & (est < injected)), est
+
+
+def test_gnss_slow_and_intermittent_degrade_without_losing_the_position():
+    """Beyond PX4: GNSS SLOW (1 Hz fixes) and INTERMITTENT (2 s on, 2 s off) for 30 s of the circle: the
+    fixes the estimator gets follow the pattern, the position stays valid (the gaps are shorter than
+    EKF2_NOAID_TOUT), fusion stopped/started is announced for the gaps, and the mission completes."""
+    from vfc.fly import prepare
+
+    for spec, expect in (("gps:slow@10-40", "slow"), ("gps:intermittent@10-40", "intermittent")):
+        flight, _ = prepare(fly_args("circle.plan", sensors="default", seed=2, fail=[parse_fail(spec)]))
+        arrivals = []
+        real = flight.sensing.ekf.gnss
+
+        def tap(s, now, real=real, arrivals=arrivals):
+            arrivals.append(now)
+            return real(s, now)
+
+        flight.sensing.ekf.gnss = tap
+        flight.run(until=lambda f: f.ap.nav.mission_finished and not f.ap.armed, t_max=200.0)
+        t = np.array(arrivals)
+        window = t[(t > 11.0) & (t < 39.0)]
+        gaps = np.diff(window)
+        reactions = flight.failures.summary()[0]["reaction"]
+        assert not any("position invalid" in r for r in reactions), reactions
+        assert flight.ap.nav.mission_finished and not flight.crashed
+        if expect == "slow":
+            assert np.all(np.abs(gaps - 1.0) < 0.06), gaps  # one fix a second (the receiver's 5 Hz grid)
+            assert not any("stopped" in r for r in reactions)
+        else:
+            assert 1.9 < gaps.max() < 2.3 and np.median(gaps) < 0.25, gaps
+            assert sum("GNSS data fusion stopped" in r for r in reactions) >= 5
+            assert sum("GNSS data fusion started" in r for r in reactions) >= 5
+        print(f"{spec}: {len(window)} fixes in 28 s, longest gap {gaps.max():.2f} s")

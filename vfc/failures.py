@@ -33,7 +33,7 @@ UNIT_OF = {v: k for k, v in UNITS.items()} | {"gnss": 4, "rangefinder": 7, "rang
 TYPE_OF = {v: k for k, v in TYPES.items()}
 # the pairs vfc applies (type 0, OK, clears any of these units); the README lists the same table
 APPLIED: dict[int, frozenset[int]] = {
-    0: frozenset({1, 2, 8}), 1: frozenset({1, 2, 8}), 2: frozenset({1, 2}), 3: frozenset({1, 2}), 4: frozenset({1, 2, 4}),
+    0: frozenset({1, 2, 8}), 1: frozenset({1, 2, 8}), 2: frozenset({1, 2}), 3: frozenset({1, 2}), 4: frozenset({1, 2, 4, 5, 7}),
     7: frozenset({1, 2}), 100: frozenset({1, 4}), 101: frozenset({1}),
 }
 SENSOR_KEY = {0: "gyro", 1: "accel", 2: "mag", 3: "baro", 4: "gnss", 7: "rng"}  # fault-table names
@@ -192,6 +192,10 @@ class Failures:
         if ftype == 8:  # IMU drift: a bias growing at VFC_FAIL_GYR_DRF / VFC_FAIL_ACC_DRF on every axis
             rate = self.params.get("VFC_FAIL_GYR_DRF" if unit == 0 else "VFC_FAIL_ACC_DRF")
             return Fault("offset", (0.0, 0.0, 0.0), (rate, rate, rate), t)
+        if ftype == 5:  # GNSS slow: fixes at VFC_FAIL_GPS_HZ
+            return Fault("slow", period=1.0 / self.params.get("VFC_FAIL_GPS_HZ"))
+        if ftype == 7:  # GNSS intermittent: VFC_FAIL_GPS_GAP s of fixes, then as long without
+            return Fault("intermittent", t0=t, period=self.params.get("VFC_FAIL_GPS_GAP"))
         # GNSS wrong: the fix jumps VFC_FAIL_GPS_JMP metres north, then drifts VFC_FAIL_GPS_DRF m/s north
         deg = math.degrees(1.0 / EARTH_RADIUS_M)
         return Fault("offset", (self.params.get("VFC_FAIL_GPS_JMP") * deg,),

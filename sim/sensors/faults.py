@@ -14,17 +14,20 @@ import numpy as np
 
 from .layout import I_ACC, I_GYRO
 
-KINDS = ("off", "stuck", "offset")
+KINDS = ("off", "stuck", "offset", "slow", "intermittent")
 # parts of one sensor's sample that can fail on their own: name -> (sensor, value slots)
 SUBSENSORS = {"gyro": ("imu", (I_GYRO, I_GYRO + 3)), "accel": ("imu", (I_ACC, I_ACC + 3))}
 
 
 @dataclass
 class Fault:
-    kind: str                       # "off": no samples; "stuck": the last good value; "offset": value + offset
+    kind: str                       # "off": no samples; "stuck": the last good value; "offset": value + offset;
+                                    # "slow": at most one sample per `period`; "intermittent": `period` s of
+                                    # samples, then `period` s of none, from t0
     offset: tuple[float, ...] = ()  # added to the sample's value slots, in order (for "offset")
     rate: tuple[float, ...] = ()    # the offset grows by this per second of sample time after t0 ("offset")
     t0: float = 0.0
+    period: float = 1.0             # s ("slow", "intermittent")
 
     def __post_init__(self) -> None:
         if self.kind not in KINDS:
@@ -58,6 +61,15 @@ class FaultTable:
             return sample
         if fault.kind == "off":
             return None
+        t = float(raw[0])
+        if fault.kind == "slow":
+            kept = self.last.get(key + ":slow")
+            if kept is not None and t - kept[0] < fault.period - 1e-9:
+                return None
+            self.last[key + ":slow"] = raw
+            return sample
+        if fault.kind == "intermittent":
+            return sample if int((t - fault.t0) // fault.period) % 2 == 0 else None
         lo, hi = values
         out = sample.copy()
         if fault.kind == "stuck":
