@@ -62,6 +62,7 @@ class Commander:
         self.est: Est | None = None
         self.link_now = 0.0  # the link clock (wall time in `vfc run`) at the last update
         self.preflight_check = None  # () -> PX4 "Preflight Fail: ..." text or "" (the estimator's checks)
+        self.position_valid = True  # the estimator's horizontal position/velocity (vfc.failures judges it)
 
     # ---- helpers --------------------------------------------------------------------
     def say(self, t: float, text: str, severity: int = SEV_INFO) -> None:
@@ -352,6 +353,47 @@ class Commander:
                      SEV_EMERGENCY)
             self.disarm(force=True, reason="Disarmed by failsafe")
 
+    # ---- failures (vfc.failures detects them; the reactions are PX4's) ------------------
+    def on_motor_failure(self, motor: int) -> None:
+        """FD_ACT_EN's detector found a stopped motor: announce it, then COM_ACT_FAIL_ACT
+        (0 warning, 1 hold, 2 land, 3 return, 4 terminate). CA_FAILURE_MODE 1 would drop the motor
+        from the allocation; a quadrotor has no allocation left that controls roll, pitch and yaw."""
+        t = self._now()
+        self.say(t, f"Motor failure detected: motor {motor}", SEV_EMERGENCY)
+        if self.params.get("CA_FAILURE_MODE") == 1:
+            self.say(t, "Motor failure: a quadrotor cannot fly without it, control will be lost", SEV_CRITICAL)
+        if not self.armed or self.landed:
+            return
+        action = self.params.get("COM_ACT_FAIL_ACT")
+        self.failsafe = "motor failure" if action else self.failsafe
+        if action == 1:
+            self.set_mode(Mode.HOLD, "Failsafe: motor failure, holding")
+        elif action == 2:
+            self.set_mode(Mode.LAND, "Failsafe: motor failure, landing")
+        elif action == 3:
+            self.set_mode(Mode.RETURN, "Failsafe: motor failure, returning")
+        elif action == 4:
+            self.say(t, "Failsafe: motor failure, terminating", SEV_EMERGENCY)
+            self.disarm(force=True, reason="Disarmed by failsafe")
+
+    def on_position_lost(self) -> str:
+        """The estimator's local position became invalid (dead reckoning past EKF2_NOAID_TOUT or
+        eph beyond COM_POS_FS_EPH): PX4's mode fallback. Position mode falls back to Altitude; an
+        auto mode (Hold, Mission, Return, Land all need a position) descends blind."""
+        t = self._now()
+        self.say(t, "Local position estimate invalid", SEV_CRITICAL)
+        if not self.armed or self.landed:
+            return "warning only (not flying)"
+        self.failsafe = "position lost"
+        if self.mode is Mode.POSITION:
+            self.set_mode(Mode.ALTITUDE, "Failsafe activated: no position, Altitude")
+            return "Altitude mode"
+        if self.mode is Mode.ALTITUDE:
+            return "stays in Altitude"
+        self.say(t, "Failsafe activated", SEV_CRITICAL)
+        self.set_mode(Mode.LAND, "Failsafe: blind land")
+        return "blind land"
+
     # ---- the periodic update (navigator rate) -----------------------------------------
     def update(self, est: Est, link_now: float) -> None:
         self.est = est
@@ -390,7 +432,10 @@ class Commander:
 
     def _land_detector(self, est: Est) -> None:
         """Landed when the ground-contact switch is on and the vehicle is still for 0.3 s."""
-        still = est.on_ground and abs(est.vel[2]) < 0.05 and math.hypot(est.vel[0], est.vel[1]) < 0.2
+        # PX4's land detector judges horizontal movement only while the horizontal velocity is valid
+        # (dead reckoning past EKF2_NOAID_TOUT: a blind landing must still be detected)
+        moving_xy = self.position_valid and math.hypot(est.vel[0], est.vel[1]) >= 0.2
+        still = est.on_ground and abs(est.vel[2]) < 0.05 and not moving_xy
         if self.landed:
             if not est.on_ground and -est.pos[2] > 0.05:
                 self.landed = False

@@ -29,6 +29,7 @@ from sim.sensors import SensorProfileError
 from . import mission as mi
 from .clock import Pacer
 from .estimator.onboard import add_sensor_option, choose_profile
+from .failures import format_failures, parse_fail
 from .flight import Flight
 from .modes import Mode
 from .params import ParamError, ParamRegistry
@@ -65,6 +66,13 @@ def parse_floats(n: int):
             raise argparse.ArgumentTypeError(f"expected {n} comma-separated finite numbers, got {text!r}")
         return values
     return parse
+
+
+def parse_fail_arg(text: str):
+    try:
+        return parse_fail(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 def parse_param(text: str) -> tuple[str, float]:
@@ -136,7 +144,14 @@ def prepare(args: argparse.Namespace) -> tuple[Flight, object]:
     except (ParamError, SensorProfileError) as exc:
         raise FlyError(str(exc)) from None
     env = Environment(wind=args.wind or (0.0, 0.0, 0.0), gust_std=args.gust, seed=args.seed)
+    if getattr(args, "fail", None):
+        params.set("SYS_FAILURE_EN", 1)  # the operator scripted the faults: the MAVLink gate does not apply
     flight = Flight(vehicle, params, home, env, sensors=sensors, sensor_seed=args.seed)
+    for spec in getattr(args, "fail", None) or []:
+        answer = flight.failures.check(spec.unit, spec.type, spec.instance)
+        if answer.result != "accepted":
+            raise FlyError(f"--fail {spec.label}: {answer.text}")
+        flight.failures.scripted.append(replace(spec))
     c = flight.ap.commander
     airborne = args.load_angles is not None
     if flight.sensing is not None:
@@ -280,6 +295,9 @@ def fly(args: argparse.Namespace) -> tuple[dict, Flight]:
     report = evaluate(flight, args.mission, plan.items, wall, plan.judged_by)
     if stop.at is not None:
         report["interrupted_at_s"] = round(float(stop.at), 3)
+    if flight.failures.injected or getattr(args, "fail", None):
+        report["failures"] = flight.failures.summary()
+        report["outcome"] = flight.failures.outcome()
     if pacer is not None:
         report["loop_timing"] = pacer.stats()
     errors = []
@@ -313,6 +331,8 @@ def _cmd(args: argparse.Namespace) -> int:
         print(json.dumps(report))
     else:
         print(format_report(report))
+        for line in format_failures(report):
+            print(line)
         if report.get("trace"):
             print(f"trace written to {args.trace}")
         if report.get("log"):
@@ -360,6 +380,10 @@ def register(sub) -> None:
                    help="write the true state at 50 Hz as CSV (on sensors also est_* columns: the estimate and its 1-sigma)")
     p.add_argument("--log", type=Path, metavar="FILE.mcap",
                    help="write an MCAP flight log (true state, set-points, motors, power, load; Foxglove-readable)")
+    p.add_argument("--fail", type=parse_fail_arg, action="append", metavar="UNIT:TYPE[:N]@T[-T2]",
+                   help="inject a failure T s into the flight (or @item=N when mission item N is reached), "
+                        "cleared at T2 if given; e.g. gps:off@30, motor:off:1@item=3 (repeatable; the pairs "
+                        "are MAV_CMD_INJECT_FAILURE's, see docs/failures.md)")
     p.add_argument("--progress", action="store_true", help="show the progress bar even when not on a terminal")
     p.add_argument("--requirements", metavar="NAME",
                    help="judge the flight by this requirement set (default: the plan's vfc block; sets: "
