@@ -41,3 +41,11 @@ def flown():
         return cache[key]
 
     return get
+
+
+@pytest.fixture(scope="session", autouse=True)
+def compiled_code_cached():
+    """Compile the plant, sensors and estimator once (or load them from numba's cache) before any test starts
+    a `vfc run` subprocess: on a fresh clone the compile takes about 30 s, which a subprocess would spend
+    inside its first paced tick and miss the test's heartbeat deadline."""
+    fly(fly_args("hover.plan", sensors="default", timeout=1.0))

@@ -70,8 +70,8 @@ def _cmd(args: argparse.Namespace) -> int:
         print(f"vfc demo: {text}", file=sys.stderr)
         return EXIT_USAGE
 
-    if not 0 <= args.instance <= 200:
-        return fail(f"--instance {args.instance} must be 0-200")
+    if not 0 <= args.instance <= 249:
+        return fail(f"--instance {args.instance} must be 0-249")
     try:
         plan = _load_plan(str(args.mission), args.requirements)
         out = check_output_dir(args.output_dir, "--output-dir")
@@ -162,7 +162,7 @@ def register(sub) -> None:
     p.add_argument("--requirements", metavar="NAME", help="judge by this requirement set (default: the plan's)")
     p.add_argument("--speed", type=parse_speed, default=5.0, metavar="X|max",
                    help="speed factor of the autopilot (default 5: ~30 s)")
-    p.add_argument("--instance", type=int, default=0, help="vfc run instance (sysid 1+N, 0-200)")
+    p.add_argument("--instance", type=int, default=0, help="vfc run instance (sysid 1+N, 0-249)")
     from .estimator.onboard import add_sensor_option
 
     add_sensor_option(p)
