@@ -90,7 +90,9 @@ def test_mission_check_warns_about_a_first_waypoint_thousands_of_km_away(tmp_pat
     warn = cap.err.strip().splitlines()
     assert len(warn) == 1 and "item 2: warning: first waypoint" in warn[0] and "km from home" in warn[0]
     km = float(warn[0].split("first waypoint ")[1].split(" km")[0])
-    assert 13_000 < km < 14_500  # 4,731 km north and 12,912 km east on the flat-earth projection
+    # PX4's azimuthal equidistant projection keeps the distance from home: the great circle over the pole,
+    # (90 - 47.4 + 0.1) deg of arc on the 6,371 km sphere = 4,748 km
+    assert 4_700 < km < 4_800
     assert cap.out.strip().endswith("ok (the vfc vehicle's validation accepts it)")
 
 

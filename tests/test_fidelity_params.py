@@ -28,9 +28,15 @@ QGC_SETUP_ONLY = {
 }
 
 
+# modules that mirror registry parameters as dataclass fields of the same name, read with params.get(f.name)
+FIELD_READERS = {path for path, text in SOURCES.items() if "params.get(f.name)" in text}
+
+
 def readers(name: str) -> list[str]:
     pat = re.compile(r'["\']' + re.escape(name) + r'["\']')
-    return sorted(path for path, text in SOURCES.items() if pat.search(text))
+    field = re.compile(r"^\s*" + re.escape(name) + r"\s*:", re.M)
+    return sorted(path for path, text in SOURCES.items()
+                  if pat.search(text) or (path in FIELD_READERS and field.search(text)))
 
 
 def test_every_parameter_is_read_by_the_code_that_acts_on_it():
@@ -43,7 +49,7 @@ def test_every_parameter_is_read_by_the_code_that_acts_on_it():
     for d in PARAMS:
         if d.name.startswith(("MPC_", "MC_", "VFC_")):
             assert any(w.startswith(("vfc/autopilot.py", "vfc/navigator.py", "vfc/commander.py", "vfc/control/",
-                                     "vfc/failures.py"))
+                                     "vfc/failures.py", "vfc/estimator/"))
                        for w in table[d.name]), d.name
     assert "BAT1_R_INTERNAL" not in table  # removed: nothing estimated a per-cell resistance
 
