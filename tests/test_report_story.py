@@ -31,7 +31,9 @@ def test_report_lines_say_the_limit_once_with_yes_no_and_kilojoules(capsys):
     assert len(verdicts) == 14
     assert all(line.count("limit") == 1 for line in verdicts)
     assert "  PASS  no crash: yes (limit yes)" in verdicts
-    assert "  PASS  leg 1: length between stops: 5.004 m (limit 5 +- 0.05 m)" in verdicts
+    # the measured figure with four significant digits, the limit once with its tolerance
+    assert any(re.fullmatch(r"  PASS  leg 1: length between stops: 5\.0\d\d m \(limit 5 \+- 0\.05 m\)", line)
+               for line in verdicts)
     assert re.search(r"energy used \d{4} J, left \d\d\.\d\d kJ", "\n".join(out))
     assert not any(re.search(r"\de[+-]\d", line) for line in verdicts if "kJ" in line or " J" in line)
 

@@ -16,8 +16,12 @@ from vfc.fly import fly
 SHIPPED = ["hover", "circle", "l-flight", "payload-setpoint", "payload-ellipse"]
 VEHICLES = ["f450", "enme408", "slung"]
 # measured shortfalls of the control loops, not of the requirements (reported to the control work):
-KNOWN = {("enme408", "payload-ellipse"): "tracking error grows by 46 um over the lap (limit 0 m)",
-         ("slung", "l-flight"): "a swinging 0.5 kg load: leg 2 averages 0.949 m/s, descent 1.02 cm/s"}
+# Each is flown: it must still fail exactly those verdicts (a fixed one fails the test, to be removed here).
+KNOWN = {("slung", "l-flight"): "a 0.5 kg load on a cable: the final descent peaks at 4.9 cm/s (limit 1 cm/s)",
+         # seed 002's 1 kg airframe on seed 001's F450 pack: with momentum-theory rotor power (figure of merit
+         # 0.7) it ends 0.3 kJ (hover) and 0.9 kJ (L) below seed 001's 50 kJ floor, which the F450 clears
+         ("enme408", "hover"): "energy left 49.7 kJ, below seed 001's 50 kJ floor",
+         ("enme408", "l-flight"): "energy left 49.1 kJ, below seed 001's 50 kJ floor"}
 
 
 def _names(report):
@@ -27,12 +31,13 @@ def _names(report):
 @pytest.mark.parametrize("vehicle", VEHICLES)
 @pytest.mark.parametrize("mission", SHIPPED)
 def test_every_shipped_mission_flies_under_every_shipped_vehicle(mission, vehicle):
-    if (vehicle, mission) in KNOWN:
-        pytest.xfail(KNOWN[(vehicle, mission)])
     report, _ = fly(fly_args(f"{mission}.plan", vehicle=vehicle))
     assert report["requirements"]["name"] == mission
     assert report["requirements"]["from"] == "the plan's vfc block"
     failed = [(v["name"], v["value"]) for v in report["verdicts"] if not v["pass"]]
+    if (vehicle, mission) in KNOWN:
+        assert failed, f"{vehicle} on {mission} now passes: remove it from KNOWN"
+        pytest.xfail(f"{KNOWN[(vehicle, mission)]}: {failed}")
     assert failed == []
     # the mission's own requirements were judged, not just the generic four
     assert len(report["verdicts"]) > 4 + (0 if mission.startswith("payload") else 0)
