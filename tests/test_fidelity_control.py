@@ -115,7 +115,7 @@ def test_shipped_f450_holds_position_up_to_the_wind_at_its_tilt_limit():
 
 def test_rate_integrators_stop_in_a_direction_the_mixer_saturates_and_use_the_measured_interval():
     from vfc.control.mixer import MixerConfig, mix_saturation
-    from vfc.control.rate import RateGains, RateState, torque_command
+    from vfc.control.rate import NO_RATE, ZERO3, RateGains, torque_command
 
     v = load_vehicle("f450")
     cfg = MixerConfig.from_allocation(v.allocation(), v.rotors.w_min, v.rotors.w_max)
@@ -127,16 +127,15 @@ def test_rate_integrators_stop_in_a_direction_the_mixer_saturates_and_use_the_me
     _, sat = mix_saturation(hover, (-5.0, 0.0, 0.0), cfg)
     assert sat[0] == -1
     g = RateGains(p=(0.1,) * 3, i=(0.2,) * 3, d=(0.0,) * 3, int_lim=(1.0,) * 3)
-    free, held = RateState.zero(), RateState.zero()
+    free = held = ZERO3  # the integrators
     for _ in range(10):
-        torque_command((0.0, 0.0, 1.0), (0.0, 0.0, 0.0), g, free, 0.0025)
-        torque_command((0.0, 0.0, 1.0), (0.0, 0.0, 0.0), g, held, 0.0025, saturation=(0, 0, 1))
-    assert free.integ[2] > 0.0 and held.integ[2] == 0.0
+        _, free = torque_command((0.0, 0.0, 1.0), ZERO3, NO_RATE, free, g, 0.0025)
+        _, held = torque_command((0.0, 0.0, 1.0), ZERO3, NO_RATE, held, g, 0.0025, saturation=(0, 0, 1))
+    assert free[2] > 0.0 and held[2] == 0.0
     # the integral follows the interval the loop really ran at (2 and 3 ms for 400 Hz on a 1 kHz tick)
-    a, b = RateState.zero(), RateState.zero()
-    torque_command((0.0, 0.0, 1.0), (0.0, 0.0, 0.0), g, a, 0.002)
-    torque_command((0.0, 0.0, 1.0), (0.0, 0.0, 0.0), g, b, 0.003)
-    assert b.integ[2] == pytest.approx(1.5 * a.integ[2])
+    _, a = torque_command((0.0, 0.0, 1.0), ZERO3, NO_RATE, ZERO3, g, 0.002)
+    _, b = torque_command((0.0, 0.0, 1.0), ZERO3, NO_RATE, ZERO3, g, 0.003)
+    assert b[2] == pytest.approx(1.5 * a[2])
     f = Flight(v, ParamRegistry())
     f.start_airborne(5)
     seen = []

@@ -14,18 +14,21 @@ from dataclasses import dataclass
 from sim.vehicle import RHO_DEFAULT, isa_density
 
 from .commander import Commander
-from .control.attitude import AttitudeGains, rate_setpoint
-from .control.mixer import MixerConfig, mix_saturation
+from .control.attitude import AttitudeGains
+from .control.inner import (
+    L_MOTOR, L_QSP, L_RATE_FF, L_RATE_SP, L_SAT, L_THRUST, L_TORQUE, L_YAW_FF, attitude_step, new_state, rate_step,
+    reset_rate,
+)
+from .control.mixer import MixerConfig
 from .control.position import (
     PositionGains, PositionState, attitude_from_thrust, collective_thrust, position_control, rate_feedforward,
     thrust_setpoint,
 )
-from .control.rate import RateGains, RateState, torque_command
+from .control.rate import RateGains
 from .modes import Mode
 from .navigator import Est, Event, Navigator
 
 IDLE_FRACTION = 0.25  # armed on the ground: rotors idle at this fraction of hover speed
-VOLTAGE_MARGIN = 0.98  # the mixer plans below Kv x V: the voltage sags further as the command rises
 
 
 @dataclass(frozen=True)
@@ -66,21 +69,14 @@ class Autopilot:
         self.drag_xy = (vehicle.linear_drag + 4.0 * w_h * r.rotor_drag) / m_total
         self.drag_z = vehicle.linear_drag / m_total
         self.nav.drag_xy = self.drag_xy
-        self.kv = vehicle.kv  # motor top speed per battery volt: the mixer's ceiling follows the pack
+        self.kv = float(vehicle.kv)  # motor top speed per battery volt: the mixer's ceiling follows the pack
         self._airframe_hover_thrust(params)
-        self._last_rate_t: float | None = None
         self._last_f: tuple[float, float, float] | None = None
-        self.idle = max(r.w_min, IDLE_FRACTION * vehicle.hover_speed)
+        self.idle = float(max(r.w_min, IDLE_FRACTION * vehicle.hover_speed))
         self.pos_state = PositionState()
-        self.rate_state = RateState.zero()
-        self.thrust = 0.0
-        self.q_sp = (1.0, 0.0, 0.0, 0.0)
-        self.yaw_rate_ff = 0.0
-        self.rate_ff = (0.0, 0.0)
-        self.rate_sp = (0.0, 0.0, 0.0)
-        self.torque = (0.0, 0.0, 0.0)
-        self.motor = (0.0, 0.0, 0.0, 0.0)
-        self.saturation = (0, 0, 0)
+        # the attitude and rate loops' state (set-points in, rotor commands out): one float array,
+        # which their compiled steps update in place (vfc.control.inner)
+        self.loop = new_state()
         self.sp = ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
         self.yaw_sp = 0.0
         self.idling = True
@@ -88,7 +84,8 @@ class Autopilot:
         params.subscribe(lambda name, value: self._read_gains())
 
     def _read_gains(self) -> None:
-        p = self.params.get
+        def p(name: str) -> float:
+            return float(self.params.get(name))
         self.pos_gains = PositionGains(
             xy_p=p("MPC_XY_P"), z_p=p("MPC_Z_P"), sigma=p("VFC_POS_TANH_S"),
             xy_vel_p=p("MPC_XY_VEL_P_ACC"), xy_vel_i=p("MPC_XY_VEL_I_ACC"), xy_vel_d=p("MPC_XY_VEL_D_ACC"),
@@ -102,7 +99,7 @@ class Autopilot:
             roll_p=p("MC_ROLL_P"), pitch_p=p("MC_PITCH_P"), yaw_p=p("MC_YAW_P"),
             rate_max=(math.radians(p("MC_ROLLRATE_MAX")), math.radians(p("MC_PITCHRATE_MAX")),
                       math.radians(p("MC_YAWRATE_MAX"))), yaw_weight=p("MC_YAW_WEIGHT"))
-        self.rate_gains = RateGains(
+        self.rate_gains = RateGains(  # floats throughout: the compiled loop is typed once
             p=(p("MC_ROLLRATE_P"), p("MC_PITCHRATE_P"), p("MC_YAWRATE_P")),
             i=(p("MC_ROLLRATE_I"), p("MC_PITCHRATE_I"), p("MC_YAWRATE_I")),
             d=(p("MC_ROLLRATE_D"), p("MC_PITCHRATE_D"), p("MC_YAWRATE_D")),
@@ -125,6 +122,55 @@ class Autopilot:
     def armed(self) -> bool:
         return self.commander.armed
 
+    # the inner loops' set-points and outputs, as tuples (telemetry, logs, tests)
+    @property
+    def q_sp(self) -> tuple[float, float, float, float]:
+        return tuple(self.loop[L_QSP:L_QSP + 4].tolist())
+
+    @q_sp.setter
+    def q_sp(self, q) -> None:
+        self.loop[L_QSP:L_QSP + 4] = q
+
+    @property
+    def rate_ff(self) -> tuple[float, float]:
+        return tuple(self.loop[L_RATE_FF:L_RATE_FF + 2].tolist())
+
+    @rate_ff.setter
+    def rate_ff(self, v) -> None:
+        self.loop[L_RATE_FF:L_RATE_FF + 2] = v
+
+    @property
+    def yaw_rate_ff(self) -> float:
+        return float(self.loop[L_YAW_FF])
+
+    @yaw_rate_ff.setter
+    def yaw_rate_ff(self, v: float) -> None:
+        self.loop[L_YAW_FF] = v
+
+    @property
+    def thrust(self) -> float:
+        return float(self.loop[L_THRUST])
+
+    @thrust.setter
+    def thrust(self, v: float) -> None:
+        self.loop[L_THRUST] = v
+
+    @property
+    def rate_sp(self) -> tuple[float, float, float]:
+        return tuple(self.loop[L_RATE_SP:L_RATE_SP + 3].tolist())
+
+    @property
+    def torque(self) -> tuple[float, float, float]:
+        return tuple(self.loop[L_TORQUE:L_TORQUE + 3].tolist())
+
+    @property
+    def motor(self) -> tuple[float, float, float, float]:
+        return tuple(self.loop[L_MOTOR:L_MOTOR + 4].tolist())
+
+    @property
+    def saturation(self) -> tuple[int, int, int]:
+        return tuple(int(v) for v in self.loop[L_SAT:L_SAT + 3])
+
     # ---- tasks ------------------------------------------------------------------------
     def navigator_task(self, est: Est, link_now: float | None = None) -> None:
         self.commander.update(est, est.t if link_now is None else link_now)
@@ -133,7 +179,7 @@ class Autopilot:
         c = self.commander
         if not c.armed:
             self.pos_state.reset()
-            self.rate_state.reset()
+            reset_rate(self.loop)
             self._last_f = None
             self.thrust = 0.0
             self.idling = True
@@ -146,7 +192,7 @@ class Autopilot:
             # armed and on the ground with nothing asking to climb: idle, reset the loops
             self.idling = True
             self.pos_state.reset()
-            self.rate_state.reset()
+            reset_rate(self.loop)
             self._last_f = None
             self.thrust = 0.0
             self.q_sp = est.q
@@ -171,25 +217,10 @@ class Autopilot:
         self.thrust = collective_thrust(f, est.q)
 
     def attitude_task(self, est: Est) -> None:
-        if self.idling:
-            self.rate_sp = (0.0, 0.0, 0.0)
-            return
-        self.rate_sp = rate_setpoint(est.q, self.q_sp, self.yaw_rate_ff, self.att_gains, self.rate_ff)
+        attitude_step(self.loop, est.q, self.idling, self.att_gains)
 
     def rate_task(self, est: Est, dt: float) -> tuple[float, float, float, float]:
         c = self.commander
-        # the PID runs on the measured interval (2 or 3 ms for 400 Hz on a 1 kHz tick), not the nominal dt
-        if self._last_rate_t is not None and est.t > self._last_rate_t:
-            dt = est.t - self._last_rate_t
-        self._last_rate_t = est.t
-        if not c.armed:
-            self.motor = (0.0, 0.0, 0.0, 0.0)
-            return self.motor
-        if self.idling:
-            self.motor = (self.idle,) * 4
-            return self.motor
-        self.torque = torque_command(self.rate_sp, est.rates, self.rate_gains, self.rate_state, dt,
-                                     integrate=not c.landed, saturation=self.saturation)
-        w_top = self.kv * est.voltage * VOLTAGE_MARGIN if self.kv > 0.0 and est.voltage == est.voltage else None
-        self.motor, self.saturation = mix_saturation(self.thrust, self.torque, self.mixer, w_top)
+        rate_step(self.loop, est.rates, est.t, est.voltage, dt, c.armed, self.idling, c.landed, self.idle, self.kv,
+                  self.rate_gains, self.mixer)
         return self.motor

@@ -21,6 +21,7 @@ from sim.layout import (
 from sim.layout import P_ECAP, P_HAS_BATT, S_POWER, S_VOLT
 
 from .autopilot import Autopilot, LoopRates
+from .control.inner import run_between
 from .clock import Pacer, Scheduler, Task
 from .modes import Mode
 from .navigator import Est, Event
@@ -134,11 +135,14 @@ class Flight:
         self._est_tick = -1
         dt_nav, dt_pos = 1.0 / rates.navigator, 1.0 / rates.position
         dt_rate = 1.0 / rates.rate
+        # the attitude and rate tasks: run by these functions on Python ticks, and compiled in between
+        self._inner_fns = (lambda t: self.ap.attitude_task(self.est()),
+                           lambda t: self.ap.rate_task(self.est(), dt_rate))
         tasks = [
             Task("navigator", rates.navigator, lambda t: self.ap.navigator_task(self.est(), self._link_now())),
             Task("position", rates.position, lambda t: self.ap.position_task(self.est(), dt_pos)),
-            Task("attitude", rates.attitude, lambda t: self.ap.attitude_task(self.est())),
-            Task("rate", rates.rate, lambda t: self.ap.rate_task(self.est(), dt_rate)),
+            Task("attitude", rates.attitude, self._inner_fns[0]),
+            Task("rate", rates.rate, self._inner_fns[1]),
         ]
         if trace_hz > 0:
             tasks.append(Task("trace", trace_hz, lambda t: self._record()))
@@ -210,9 +214,21 @@ class Flight:
     def t(self) -> float:
         return float(self.x[S_TIME])
 
+    def _compiled_inner(self) -> bool:
+        """True when the attitude and rate tasks may run compiled between Python ticks: they are this
+        flight's own (nobody replaced them) and the autopilot sees the plant's true state (perfect
+        sensing: nothing but the plant changes the estimate between ticks)."""
+        tasks = self.scheduler.tasks
+        return (getattr(self, "sensing", None) is None and tasks[2].fn is self._inner_fns[0]
+                and tasks[3].fn is self._inner_fns[1])
+
     def run(self, until: Callable[["Flight"], bool] | None = None, t_max: float = math.inf,
             progress: Callable[[float], None] | None = None, pacer: Pacer | None = None) -> None:
-        """Fly until `until(flight)` is true (checked at the navigator rate) or sim time t_max."""
+        """Fly until `until(flight)` is true (checked at the navigator rate) or sim time t_max.
+
+        Every tick where a Python task is due (navigator, position, trace, the MAVLink layer's)
+        runs through the scheduler; the ticks in between, where only the attitude and rate loops
+        are due, run compiled with the physics in `run_between` (the same steps, the same order)."""
         sch = self.scheduler
         if pacer is not None:
             self.pacer = pacer
@@ -220,17 +236,36 @@ class Flight:
         nav_task = sch.tasks[0]
         last_nav = nav_task.count
         prm, dt, ap = self.plant.params, self.dt, self.ap
+        att, rate = sch.tasks[2], sch.tasks[3]
+        compiled = self._compiled_inner()
+        n_tasks, outer = -1, sch.tasks
+        counts = np.zeros((2, 2), dtype=np.int64)  # [count, next_tick] of the attitude and rate tasks
         u = np.zeros(4)
         buf = np.empty_like(self.x)
         while True:
-            k = sch.next_tick()
-            steps = k - sch.tick
-            if steps > 0:
-                u[:] = ap.motor
-                status = rk4_run(self.x, u, MODE_MOTOR, prm, dt, steps, buf)
-                if status != 0:
-                    raise PlantInputError(f"plant step failed (status {status}) at t = {self.t:.3f} s")
-                self.x, buf = buf, self.x
+            if len(sch.tasks) != n_tasks:  # (a task may add one)
+                n_tasks = len(sch.tasks)
+                outer = [t for t in sch.tasks if not (compiled and (t is att or t is rate))]
+            k = min(t.next_tick for t in outer)
+            if compiled:
+                c = ap.commander
+                counts[0] = att.count, att.next_tick
+                counts[1] = rate.count, rate.next_tick
+                status = run_between(self.x, buf, prm, dt, sch.tick, k, sch.physics_hz, counts[0], att.rate_hz,
+                                     counts[1], rate.rate_hz, ap.loop, c.armed, ap.idling, c.landed, ap.idle, ap.kv,
+                                     ap.att_gains, ap.rate_gains, ap.mixer)
+                att.count, att.next_tick = int(counts[0, 0]), int(counts[0, 1])
+                rate.count, rate.next_tick = int(counts[1, 0]), int(counts[1, 1])
+            else:
+                status = 0
+                steps = k - sch.tick
+                if steps > 0:
+                    u[:] = ap.motor
+                    status = rk4_run(self.x, u, MODE_MOTOR, prm, dt, steps, buf)
+                    if status == 0:
+                        self.x, buf = buf, self.x
+            if status != 0:
+                raise PlantInputError(f"plant step failed (status {status}) at t = {self.t:.3f} s")
             sch.tick = k
             if pacer is not None:
                 pacer.wait(k * dt)

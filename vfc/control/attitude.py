@@ -8,11 +8,12 @@ loop (omega_cmd = k (angle_cmd - angle)) is the small-angle form of this.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
+
+from numba import njit
 
 
-@dataclass(frozen=True)
-class AttitudeGains:
+class AttitudeGains(NamedTuple):  # a NamedTuple: the compiled loop takes it as it is
     roll_p: float  # MC_ROLL_P, 1/s
     pitch_p: float  # MC_PITCH_P
     yaw_p: float  # MC_YAW_P
@@ -20,6 +21,7 @@ class AttitudeGains:
     yaw_weight: float = 0.4
 
 
+@njit(cache=True)
 def qmul(a, b):
     aw, ax, ay, az = a
     bw, bx, by, bz = b
@@ -29,35 +31,40 @@ def qmul(a, b):
             aw * bz + ax * by - ay * bx + az * bw)
 
 
+@njit(cache=True)
 def qconj(q):
     return (q[0], -q[1], -q[2], -q[3])
 
 
+@njit(cache=True)
 def _body_z(q):
     w, x, y, z = q
     return (2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y))
 
 
+@njit(cache=True)
 def _shortest_rotation(a, b):
-    """Quaternion rotating unit vector a onto unit vector b."""
+    """(found, quaternion rotating unit vector a onto unit vector b); not found when opposite."""
     cx = a[1] * b[2] - a[2] * b[1]
     cy = a[2] * b[0] - a[0] * b[2]
     cz = a[0] * b[1] - a[1] * b[0]
     d = a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
     if d < -0.99999:  # opposite: any perpendicular axis
-        return None
+        return False, (1.0, 0.0, 0.0, 0.0)
     w = 1.0 + d
     n = math.sqrt(w * w + cx * cx + cy * cy + cz * cz)
-    return (w / n, cx / n, cy / n, cz / n)
+    return True, (w / n, cx / n, cy / n, cz / n)
 
 
+@njit(cache=True)
 def rate_setpoint(q, q_sp, yaw_rate_ff: float, g: AttitudeGains,
                   rate_ff=(0.0, 0.0)) -> tuple[float, float, float]:
-    """Body rates (rad/s) that turn q towards q_sp, plus the yaw-rate and tilt-rate feed-forward."""
+    """Body rates (rad/s) that turn q towards q_sp, plus the yaw-rate and tilt-rate feed-forward.
+    q, q_sp: float 4-tuples (compiled: run at 250 Hz)."""
     ez = _body_z(q)
     ez_d = _body_z(q_sp)
-    red = _shortest_rotation(ez, ez_d)
-    if red is None:
+    found, red = _shortest_rotation(ez, ez_d)
+    if not found:
         qd = q_sp
     else:
         qd_red = qmul(red, q)

@@ -2,60 +2,56 @@
 
 Output u in [-1, 1] per axis is a fraction of the airframe's maximum torque
 (the mixer scales it); P on the error, I with a clamp (MC_*_INT_LIM), D on the
-measured rate's derivative (no set-point kick).
+measured rate's derivative (no set-point kick). Compiled: it runs at 400 Hz.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
+
+from numba import njit
 
 
-@dataclass(frozen=True)
-class RateGains:
+class RateGains(NamedTuple):  # a NamedTuple: the compiled loop takes it as it is
     p: tuple[float, float, float]  # MC_ROLLRATE_P, MC_PITCHRATE_P, MC_YAWRATE_P
     i: tuple[float, float, float]
     d: tuple[float, float, float]
     int_lim: tuple[float, float, float]
 
 
-@dataclass
-class RateState:
-    integ: list[float]
-    last_rate: tuple[float, float, float] | None = None
-
-    @classmethod
-    def zero(cls) -> "RateState":
-        return cls([0.0, 0.0, 0.0])
-
-    def reset(self) -> None:
-        self.integ = [0.0, 0.0, 0.0]
-        self.last_rate = None
-
-
 I_FADE_RATE = math.radians(400.0)  # PX4: the integrator gain fades to 0 at a 400 deg/s rate error
+NO_RATE = (math.nan, math.nan, math.nan)  # no previous measurement yet: no D term
+ZERO3 = (0.0, 0.0, 0.0)
 
 
-def torque_command(rate_sp, rate, g: RateGains, st: RateState, dt: float,
-                   integrate: bool = True, saturation=(0, 0, 0)) -> tuple[float, float, float]:
-    """Normalized torques; dt is the measured time since the last call (the 400 Hz loop on a
-    1 kHz tick runs at 2 and 3 ms). saturation: the mixer's last +1/-1/0 per axis; the
-    integrator does not grow into a saturated direction, and fades at large errors (PX4)."""
-    out = [0.0, 0.0, 0.0]
-    last = st.last_rate
-    integ = st.integ
-    for i in range(3):
-        e = rate_sp[i] - rate[i]
-        d = (rate[i] - last[i]) / dt if (last is not None and dt > 0.0) else 0.0
-        if integrate and dt > 0.0:
-            ei = e
-            if (saturation[i] > 0 and ei > 0.0) or (saturation[i] < 0 and ei < 0.0):
-                ei = 0.0
-            fade = ei / I_FADE_RATE
-            v = integ[i] + g.i[i] * max(0.0, 1.0 - fade * fade) * ei * dt
-            lim = g.int_lim[i]
-            integ[i] = -lim if v < -lim else (lim if v > lim else v)
-        u = g.p[i] * e + integ[i] - g.d[i] * d
-        out[i] = -1.0 if u < -1.0 else (1.0 if u > 1.0 else u)
-    st.last_rate = rate
-    return out[0], out[1], out[2]
+@njit(cache=True)
+def _axis(sp, rate, last, integ, kp, ki, kd, lim, dt, integrate, sat):
+    """One axis: (u, new integrator)."""
+    e = sp - rate
+    d = (rate - last) / dt if (last == last and dt > 0.0) else 0.0
+    if integrate and dt > 0.0:
+        ei = e
+        if (sat > 0 and ei > 0.0) or (sat < 0 and ei < 0.0):
+            ei = 0.0
+        fade = ei / I_FADE_RATE
+        v = integ + ki * max(0.0, 1.0 - fade * fade) * ei * dt
+        integ = -lim if v < -lim else (lim if v > lim else v)
+    u = kp * e + integ - kd * d
+    return (-1.0 if u < -1.0 else (1.0 if u > 1.0 else u)), integ
+
+
+@njit(cache=True)
+def torque_command(rate_sp, rate, last_rate, integ, g: RateGains, dt: float,
+                   integrate: bool = True, saturation=(0, 0, 0)):
+    """(normalized torques, new integrators). last_rate: the rates of the last call (NO_RATE at
+    the first); dt is the measured time since then (the 400 Hz loop on a 1 kHz tick runs at 2
+    and 3 ms). saturation: the mixer's last +1/-1/0 per axis; the integrator does not grow into
+    a saturated direction, and fades at large errors (PX4)."""
+    u0, i0 = _axis(rate_sp[0], rate[0], last_rate[0], integ[0], g.p[0], g.i[0], g.d[0], g.int_lim[0], dt,
+                   integrate, saturation[0])
+    u1, i1 = _axis(rate_sp[1], rate[1], last_rate[1], integ[1], g.p[1], g.i[1], g.d[1], g.int_lim[1], dt,
+                   integrate, saturation[1])
+    u2, i2 = _axis(rate_sp[2], rate[2], last_rate[2], integ[2], g.p[2], g.i[2], g.d[2], g.int_lim[2], dt,
+                   integrate, saturation[2])
+    return (u0, u1, u2), (i0, i1, i2)

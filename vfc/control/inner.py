@@ -1,0 +1,132 @@
+"""The inner loops as compiled tasks: attitude (250 Hz) -> rate (400 Hz) -> mixer.
+
+Their state lives in one float array (layout below) so that the same two steps
+serve both callers: the scheduler's Python tasks (one tick at a time), and
+`run_between`, which flies the plant and these two loops, compiled, from one
+Python tick to the next (nothing outside them can change in between: the
+navigator, the position loop and the MAVLink layer run only on Python ticks).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from sim.core import rk4_run
+from sim.layout import MODE_MOTOR, S_QUAT, S_RATE, S_TIME, S_VOLT
+
+from .attitude import AttitudeGains, rate_setpoint
+from .mixer import MixerConfig, mix_saturation
+from .rate import RateGains, torque_command
+
+# the inner-loop state vector
+L_QSP = 0  # 0..3 attitude set-point quaternion (from the position loop)
+L_RATE_FF = 4  # 4..5 tilt-rate feed-forward, rad/s
+L_YAW_FF = 6  # yaw-rate feed-forward, rad/s
+L_THRUST = 7  # collective thrust set-point, N
+L_RATE_SP = 8  # 8..10 body-rate set-point, rad/s
+L_INTEG = 11  # 11..13 rate integrators
+L_LAST_RATE = 14  # 14..16 rates at the last rate tick (NaN: none yet, no D term)
+L_LAST_T = 17  # time of the last rate tick, s (NaN: none yet)
+L_SAT = 18  # 18..20 mixer saturation flags of the last tick (+1, -1, 0)
+L_TORQUE = 21  # 21..23 normalized torque command
+L_MOTOR = 24  # 24..27 rotor speed commands, rad/s
+N_LOOP = 28
+
+VOLTAGE_MARGIN = 0.98  # the mixer plans below Kv x V: the voltage sags further as the command rises
+
+
+def new_state() -> np.ndarray:
+    s = np.zeros(N_LOOP)
+    s[L_QSP] = 1.0
+    reset_rate(s)
+    s[L_LAST_T] = math.nan
+    return s
+
+
+def reset_rate(s: np.ndarray) -> None:
+    """Clear the rate loop's memory (integrators, last rate), as on the ground."""
+    s[L_INTEG:L_INTEG + 3] = 0.0
+    s[L_LAST_RATE:L_LAST_RATE + 3] = math.nan
+
+
+@njit(cache=True)
+def _t3(s, i):
+    return (s[i], s[i + 1], s[i + 2])
+
+
+@njit(cache=True)
+def attitude_step(s, q, idling: bool, g: AttitudeGains) -> None:
+    """The 250 Hz task: body-rate set-point from the attitude (q, a float 4-tuple)."""
+    if idling:
+        s[L_RATE_SP] = s[L_RATE_SP + 1] = s[L_RATE_SP + 2] = 0.0
+        return
+    q_sp = (s[L_QSP], s[L_QSP + 1], s[L_QSP + 2], s[L_QSP + 3])
+    r = rate_setpoint(q, q_sp, s[L_YAW_FF], g, (s[L_RATE_FF], s[L_RATE_FF + 1]))
+    s[L_RATE_SP], s[L_RATE_SP + 1], s[L_RATE_SP + 2] = r[0], r[1], r[2]
+
+
+@njit(cache=True)
+def rate_step(s, rates, t: float, voltage: float, dt: float, armed: bool, idling: bool, landed: bool,
+              idle: float, kv: float, g: RateGains, mixer: MixerConfig) -> None:
+    """The 400 Hz task: torque from the rate error, rotor speeds from the mixer, into s[L_MOTOR:].
+    The PID runs on the measured interval (2 or 3 ms for 400 Hz on a 1 kHz tick), not the nominal dt."""
+    last_t = s[L_LAST_T]
+    if last_t == last_t and t > last_t:
+        dt = t - last_t
+    s[L_LAST_T] = t
+    if not armed:
+        s[L_MOTOR] = s[L_MOTOR + 1] = s[L_MOTOR + 2] = s[L_MOTOR + 3] = 0.0
+        return
+    if idling:
+        s[L_MOTOR] = s[L_MOTOR + 1] = s[L_MOTOR + 2] = s[L_MOTOR + 3] = idle
+        return
+    sat = (int(s[L_SAT]), int(s[L_SAT + 1]), int(s[L_SAT + 2]))
+    u, integ = torque_command(_t3(s, L_RATE_SP), rates, _t3(s, L_LAST_RATE), _t3(s, L_INTEG), g, dt,
+                              not landed, sat)
+    s[L_INTEG], s[L_INTEG + 1], s[L_INTEG + 2] = integ[0], integ[1], integ[2]
+    s[L_LAST_RATE], s[L_LAST_RATE + 1], s[L_LAST_RATE + 2] = rates[0], rates[1], rates[2]
+    s[L_TORQUE], s[L_TORQUE + 1], s[L_TORQUE + 2] = u[0], u[1], u[2]
+    w_top = kv * voltage * VOLTAGE_MARGIN if kv > 0.0 else math.inf  # NaN voltage: no limit either
+    w, sat = mix_saturation(s[L_THRUST], u, mixer, w_top)
+    s[L_MOTOR], s[L_MOTOR + 1], s[L_MOTOR + 2], s[L_MOTOR + 3] = w[0], w[1], w[2], w[3]
+    s[L_SAT], s[L_SAT + 1], s[L_SAT + 2] = sat[0], sat[1], sat[2]
+
+
+@njit(cache=True)
+def _due(count, physics_hz, rate_hz):
+    """The tick a task of rate_hz runs for the count-th time (vfc.clock.Scheduler's rule)."""
+    return math.ceil(count * physics_hz / rate_hz - 1e-9)
+
+
+@njit(cache=True)
+def run_between(x, buf, prm, dt, tick, end, physics_hz, att, att_hz, rate, rate_hz, s, armed, idling, landed,
+                idle, kv, att_gains, rate_gains, mixer):
+    """Fly from tick `tick` (its tasks done) to tick `end` (physics only: its tasks are the caller's):
+    RK4 batches with the rotor commands held, the attitude and rate tasks on every tick they are due
+    in between, in that order. att and rate: int arrays [count, next_tick] of those tasks, updated in place;
+    x is advanced in place (buf is scratch). Returns the plant's status (0: fine)."""
+    u = np.empty(4)
+    while True:
+        k = min(att[1], rate[1], end)
+        if k > tick:
+            for i in range(4):
+                u[i] = s[L_MOTOR + i]
+            status = rk4_run(x, u, MODE_MOTOR, prm, dt, k - tick, buf)
+            x[:] = buf
+            if status != 0:
+                return status
+            tick = k
+        if k >= end:
+            return 0
+        if att[1] == k:
+            attitude_step(s, (x[S_QUAT], x[S_QUAT + 1], x[S_QUAT + 2], x[S_QUAT + 3]), idling, att_gains)
+            att[0] += 1
+            att[1] = _due(att[0], physics_hz, att_hz)
+        if rate[1] == k:
+            rate_step(s, (x[S_RATE], x[S_RATE + 1], x[S_RATE + 2]), x[S_TIME], x[S_VOLT], 1.0 / rate_hz,
+                      armed, idling, landed, idle, kv, rate_gains, mixer)
+            rate[0] += 1
+            rate[1] = _due(rate[0], physics_hz, rate_hz)
