@@ -109,3 +109,31 @@ def test_a_parameter_set_changes_the_live_gains():
     params.set("MC_ROLLRATE_P", 0.2)
     assert flight.ap.pos_gains.xy_p == pytest.approx(1.5)
     assert flight.ap.rate_gains.p[0] == pytest.approx(0.2)
+
+
+def test_the_compiled_inner_loops_fly_exactly_as_the_scheduler_ticks_them_one_by_one():
+    """Flight.run flies the attitude and rate loops compiled between Python ticks; with those two tasks
+    replaced by plain Python calls it ticks them one by one: the L mission's take-off, first leg and
+    turn must come out the same to the last bit (same laws, same order, same physics batches)."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).parent))
+    from conftest import fly_args
+
+    from vfc.fly import prepare
+
+    fast, _ = prepare(fly_args("l-flight.plan"))
+    slow, _ = prepare(fly_args("l-flight.plan"))
+    sch = slow.scheduler
+    sch.tasks[2].fn = lambda t: slow.ap.attitude_task(slow.est())
+    sch.tasks[3].fn = lambda t: slow.ap.rate_task(slow.est(), 1.0 / 400)
+    assert fast._compiled_inner() and not slow._compiled_inner()
+    for f in (fast, slow):
+        f.run(t_max=40.0)
+    assert fast.scheduler.achieved_rates() == slow.scheduler.achieved_rates()
+    assert fast.ap.motor == slow.ap.motor and fast.ap.nav.current == slow.ap.nav.current >= 2
+    np.testing.assert_array_equal(fast.x, slow.x)
+    for col in ("x", "y", "z", "roll", "pitch", "yaw", "w1", "w4", "energy_j"):
+        np.testing.assert_array_equal(fast.trace.array(col), slow.trace.array(col))
+    assert np.ptp(fast.trace.array("x")) > 4.0  # it flew the leg, not only a hover
