@@ -16,8 +16,8 @@ from sim.vehicle import RHO_DEFAULT, isa_density
 from .commander import Commander
 from .control.attitude import AttitudeGains
 from .control.inner import (
-    L_MOTOR, L_QSP, L_RATE_FF, L_RATE_SP, L_SAT, L_THRUST, L_TORQUE, L_YAW_FF, attitude_step, new_state, rate_step,
-    reset_rate,
+    L_MOTOR, L_QSP, L_RATE_FF, L_RATE_SP, L_SAT, L_THRUST, L_TORQUE, L_YAW_FF, attitude_step, new_state, pack_gains,
+    rate_step, reset_rate,
 )
 from .control.mixer import MixerConfig
 from .control.position import (
@@ -104,6 +104,7 @@ class Autopilot:
             i=(p("MC_ROLLRATE_I"), p("MC_PITCHRATE_I"), p("MC_YAWRATE_I")),
             d=(p("MC_ROLLRATE_D"), p("MC_PITCHRATE_D"), p("MC_YAWRATE_D")),
             int_lim=(p("MC_RR_INT_LIM"), p("MC_PR_INT_LIM"), p("MC_YR_INT_LIM")))
+        self.loop_gains = pack_gains(self.att_gains, self.rate_gains, self.mixer, self.idle, self.kv)
 
     def _airframe_hover_thrust(self, params) -> None:
         """Set MPC_THR_HOVER to this airframe's figure (mass incl. load over full thrust), as a PX4
@@ -217,10 +218,9 @@ class Autopilot:
         self.thrust = collective_thrust(f, est.q)
 
     def attitude_task(self, est: Est) -> None:
-        attitude_step(self.loop, est.q, self.idling, self.att_gains)
+        attitude_step(self.loop, est.q, self.idling, self.loop_gains)
 
     def rate_task(self, est: Est, dt: float) -> tuple[float, float, float, float]:
         c = self.commander
-        rate_step(self.loop, est.rates, est.t, est.voltage, dt, c.armed, self.idling, c.landed, self.idle, self.kv,
-                  self.rate_gains, self.mixer)
+        rate_step(self.loop, est.rates, est.t, est.voltage, dt, c.armed, self.idling, c.landed, self.loop_gains)
         return self.motor

@@ -252,8 +252,7 @@ class Flight:
                 counts[0] = att.count, att.next_tick
                 counts[1] = rate.count, rate.next_tick
                 status = run_between(self.x, buf, prm, dt, sch.tick, k, sch.physics_hz, counts[0], att.rate_hz,
-                                     counts[1], rate.rate_hz, ap.loop, c.armed, ap.idling, c.landed, ap.idle, ap.kv,
-                                     ap.att_gains, ap.rate_gains, ap.mixer)
+                                     counts[1], rate.rate_hz, ap.loop, c.armed, ap.idling, c.landed, ap.loop_gains)
                 att.count, att.next_tick = int(counts[0, 0]), int(counts[0, 1])
                 rate.count, rate.next_tick = int(counts[1, 0]), int(counts[1, 1])
             else:

@@ -1,6 +1,8 @@
 """The inner loops as compiled tasks: attitude (250 Hz) -> rate (400 Hz) -> mixer.
 
-Their state lives in one float array (layout below) so that the same two steps
+Their state lives in one float array and their gains in another (layouts below:
+an array crosses into compiled code in well under a microsecond, a NamedTuple of
+tuples in several), so that the same two steps
 serve both callers: the scheduler's Python tasks (one tick at a time), and
 `run_between`, which flies the plant and these two loops, compiled, from one
 Python tick to the next (nothing outside them can change in between: the
@@ -35,6 +37,16 @@ L_TORQUE = 21  # 21..23 normalized torque command
 L_MOTOR = 24  # 24..27 rotor speed commands, rad/s
 N_LOOP = 28
 
+# the gains vector (packed by `pack_gains` when a parameter changes)
+G_ATT = 0  # 0..6 AttitudeGains: roll_p, pitch_p, yaw_p, rate_max (3), yaw_weight
+G_RATE = 7  # 7..18 RateGains: p (3), i (3), d (3), int_lim (3)
+G_AINV = 19  # 19..34 MixerConfig.a_inv, row-major
+G_W2 = 35  # 35..36 MixerConfig w2_min, w2_max
+G_TMAX = 37  # 37..39 MixerConfig.torque_max
+G_IDLE = 40  # rotor speed when armed on the ground, rad/s
+G_KV = 41  # motor top speed per battery volt, rad/s/V (0: no voltage limit)
+N_GAINS = 42
+
 VOLTAGE_MARGIN = 0.98  # the mixer plans below Kv x V: the voltage sags further as the command rises
 
 
@@ -52,27 +64,59 @@ def reset_rate(s: np.ndarray) -> None:
     s[L_LAST_RATE:L_LAST_RATE + 3] = math.nan
 
 
+def pack_gains(att: AttitudeGains, rate: RateGains, mixer: MixerConfig, idle: float, kv: float) -> np.ndarray:
+    g = np.empty(N_GAINS)
+    g[G_ATT:G_RATE] = (att.roll_p, att.pitch_p, att.yaw_p, *att.rate_max, att.yaw_weight)
+    g[G_RATE:G_AINV] = (*rate.p, *rate.i, *rate.d, *rate.int_lim)
+    g[G_AINV:G_W2] = np.array(mixer.a_inv, dtype=float).ravel()
+    g[G_W2:G_TMAX] = (mixer.w2_min, mixer.w2_max)
+    g[G_TMAX:G_IDLE] = mixer.torque_max
+    g[G_IDLE], g[G_KV] = idle, kv
+    return g
+
+
 @njit(cache=True)
 def _t3(s, i):
     return (s[i], s[i + 1], s[i + 2])
 
 
 @njit(cache=True)
-def attitude_step(s, q, idling: bool, g: AttitudeGains) -> None:
-    """The 250 Hz task: body-rate set-point from the attitude (q, a float 4-tuple)."""
+def _t4(s, i):
+    return (s[i], s[i + 1], s[i + 2], s[i + 3])
+
+
+@njit(cache=True)
+def att_gains(g) -> AttitudeGains:
+    return AttitudeGains(g[G_ATT], g[G_ATT + 1], g[G_ATT + 2], _t3(g, G_ATT + 3), g[G_ATT + 6])
+
+
+@njit(cache=True)
+def rate_gains(g) -> RateGains:
+    return RateGains(_t3(g, G_RATE), _t3(g, G_RATE + 3), _t3(g, G_RATE + 6), _t3(g, G_RATE + 9))
+
+
+@njit(cache=True)
+def mixer_config(g) -> MixerConfig:
+    a = (_t4(g, G_AINV), _t4(g, G_AINV + 4), _t4(g, G_AINV + 8), _t4(g, G_AINV + 12))
+    return MixerConfig(a, g[G_W2], g[G_W2 + 1], _t3(g, G_TMAX))
+
+
+@njit(cache=True)
+def attitude_step(s, q, idling: bool, g) -> None:
+    """The 250 Hz task: body-rate set-point from the attitude (q, a float 4-tuple); g: the gains vector."""
     if idling:
         s[L_RATE_SP] = s[L_RATE_SP + 1] = s[L_RATE_SP + 2] = 0.0
         return
     q_sp = (s[L_QSP], s[L_QSP + 1], s[L_QSP + 2], s[L_QSP + 3])
-    r = rate_setpoint(q, q_sp, s[L_YAW_FF], g, (s[L_RATE_FF], s[L_RATE_FF + 1]))
+    r = rate_setpoint(q, q_sp, s[L_YAW_FF], att_gains(g), (s[L_RATE_FF], s[L_RATE_FF + 1]))
     s[L_RATE_SP], s[L_RATE_SP + 1], s[L_RATE_SP + 2] = r[0], r[1], r[2]
 
 
 @njit(cache=True)
-def rate_step(s, rates, t: float, voltage: float, dt: float, armed: bool, idling: bool, landed: bool,
-              idle: float, kv: float, g: RateGains, mixer: MixerConfig) -> None:
+def rate_step(s, rates, t: float, voltage: float, dt: float, armed: bool, idling: bool, landed: bool, g) -> None:
     """The 400 Hz task: torque from the rate error, rotor speeds from the mixer, into s[L_MOTOR:].
-    The PID runs on the measured interval (2 or 3 ms for 400 Hz on a 1 kHz tick), not the nominal dt."""
+    The PID runs on the measured interval (2 or 3 ms for 400 Hz on a 1 kHz tick), not the nominal dt.
+    g: the gains vector."""
     last_t = s[L_LAST_T]
     if last_t == last_t and t > last_t:
         dt = t - last_t
@@ -81,16 +125,17 @@ def rate_step(s, rates, t: float, voltage: float, dt: float, armed: bool, idling
         s[L_MOTOR] = s[L_MOTOR + 1] = s[L_MOTOR + 2] = s[L_MOTOR + 3] = 0.0
         return
     if idling:
-        s[L_MOTOR] = s[L_MOTOR + 1] = s[L_MOTOR + 2] = s[L_MOTOR + 3] = idle
+        s[L_MOTOR] = s[L_MOTOR + 1] = s[L_MOTOR + 2] = s[L_MOTOR + 3] = g[G_IDLE]
         return
     sat = (int(s[L_SAT]), int(s[L_SAT + 1]), int(s[L_SAT + 2]))
-    u, integ = torque_command(_t3(s, L_RATE_SP), rates, _t3(s, L_LAST_RATE), _t3(s, L_INTEG), g, dt,
+    u, integ = torque_command(_t3(s, L_RATE_SP), rates, _t3(s, L_LAST_RATE), _t3(s, L_INTEG), rate_gains(g), dt,
                               not landed, sat)
     s[L_INTEG], s[L_INTEG + 1], s[L_INTEG + 2] = integ[0], integ[1], integ[2]
     s[L_LAST_RATE], s[L_LAST_RATE + 1], s[L_LAST_RATE + 2] = rates[0], rates[1], rates[2]
     s[L_TORQUE], s[L_TORQUE + 1], s[L_TORQUE + 2] = u[0], u[1], u[2]
+    kv = g[G_KV]
     w_top = kv * voltage * VOLTAGE_MARGIN if kv > 0.0 else math.inf  # NaN voltage: no limit either
-    w, sat = mix_saturation(s[L_THRUST], u, mixer, w_top)
+    w, sat = mix_saturation(s[L_THRUST], u, mixer_config(g), w_top)
     s[L_MOTOR], s[L_MOTOR + 1], s[L_MOTOR + 2], s[L_MOTOR + 3] = w[0], w[1], w[2], w[3]
     s[L_SAT], s[L_SAT + 1], s[L_SAT + 2] = sat[0], sat[1], sat[2]
 
@@ -102,12 +147,11 @@ def _due(count, physics_hz, rate_hz):
 
 
 @njit(cache=True)
-def run_between(x, buf, prm, dt, tick, end, physics_hz, att, att_hz, rate, rate_hz, s, armed, idling, landed,
-                idle, kv, att_gains, rate_gains, mixer):
+def run_between(x, buf, prm, dt, tick, end, physics_hz, att, att_hz, rate, rate_hz, s, armed, idling, landed, g):
     """Fly from tick `tick` (its tasks done) to tick `end` (physics only: its tasks are the caller's):
     RK4 batches with the rotor commands held, the attitude and rate tasks on every tick they are due
     in between, in that order. att and rate: int arrays [count, next_tick] of those tasks, updated in place;
-    x is advanced in place (buf is scratch). Returns the plant's status (0: fine)."""
+    s, g: the loops' state and gains vectors; x is advanced in place (buf is scratch). Returns the plant's status (0: fine)."""
     u = np.empty(4)
     while True:
         k = min(att[1], rate[1], end)
@@ -122,11 +166,10 @@ def run_between(x, buf, prm, dt, tick, end, physics_hz, att, att_hz, rate, rate_
         if k >= end:
             return 0
         if att[1] == k:
-            attitude_step(s, (x[S_QUAT], x[S_QUAT + 1], x[S_QUAT + 2], x[S_QUAT + 3]), idling, att_gains)
+            attitude_step(s, _t4(x, S_QUAT), idling, g)
             att[0] += 1
             att[1] = _due(att[0], physics_hz, att_hz)
         if rate[1] == k:
-            rate_step(s, (x[S_RATE], x[S_RATE + 1], x[S_RATE + 2]), x[S_TIME], x[S_VOLT], 1.0 / rate_hz,
-                      armed, idling, landed, idle, kv, rate_gains, mixer)
+            rate_step(s, _t3(x, S_RATE), x[S_TIME], x[S_VOLT], 1.0 / rate_hz, armed, idling, landed, g)
             rate[0] += 1
             rate[1] = _due(rate[0], physics_hz, rate_hz)
