@@ -11,14 +11,19 @@ navigator, the position loop and the MAVLink layer run only on Python ticks).
 
 from __future__ import annotations
 
+import hashlib
 import math
+from pathlib import Path
 
 import numpy as np
 from numba import njit
 
+import sim.core
+import sim.layout
 from sim.core import rk4_run
 from sim.layout import MODE_MOTOR, S_QUAT, S_RATE, S_TIME, S_VOLT
 
+from . import attitude, mixer, rate
 from .attitude import AttitudeGains, rate_setpoint
 from .mixer import MixerConfig, mix_saturation
 from .rate import RateGains, torque_command
@@ -173,3 +178,25 @@ def run_between(x, buf, prm, dt, tick, end, physics_hz, att, att_hz, rate, rate_
             rate_step(s, _t3(x, S_RATE), x[S_TIME], x[S_VOLT], 1.0 / rate_hz, armed, idling, landed, g)
             rate[0] += 1
             rate[1] = _due(rate[0], physics_hz, rate_hz)
+
+
+def _drop_stale_cache() -> None:
+    """numba keys a cached function on its own file only, but these loops compile the laws of
+    attitude/rate/mixer and the plant of sim.core into their own machine code: when any of those
+    files changes, drop this module's cache so that it is compiled afresh (once)."""
+    digest = hashlib.sha1()
+    for module in (sim.core, sim.layout, attitude, mixer, rate):
+        digest.update(Path(module.__file__).read_bytes())
+    compiled = [f for f in globals().values() if getattr(getattr(f, "py_func", None), "__module__", None) == __name__]
+    try:
+        stamp = Path(run_between._cache._cache_path) / "inner.depends"
+        if stamp.exists() and stamp.read_text() == digest.hexdigest():
+            return
+        for f in compiled:
+            f._cache.flush()
+        stamp.write_text(digest.hexdigest())
+    except OSError:  # a read-only cache: numba then keeps nothing either
+        pass
+
+
+_drop_stale_cache()
