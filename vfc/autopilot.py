@@ -203,15 +203,17 @@ class Autopilot:
         self.idling = False
         f = position_control(sp, est.pos, est.vel, self.pos_gains, self.pos_state, dt,
                              integrate=not on_ground, load_rel_vel=est.load_rel_vel)
-        self.q_sp = attitude_from_thrust(f, yaw)
+        q_sp = attitude_from_thrust(f, yaw)
+        self.q_sp = q_sp
         self.yaw_rate_ff = yaw_rate
         # tilt-rate feed-forward from the commanded thrust vector itself (its change since the last
         # position tick): it turns the attitude as fast as the tilt- and thrust-limited set-point turns,
         # never faster, so it cannot push past MPC_TILTMAX_AIR (a feed-forward of the trajectory's jerk
         # would, whenever the feedback or a limit makes the command differ from the trajectory)
-        if self._last_f is not None and dt > 0.0 and not self.pos_state.saturated:
-            f_dot = tuple((f[i] - self._last_f[i]) / dt for i in range(3))
-            self.rate_ff = rate_feedforward(f, f_dot, self.q_sp)
+        last = self._last_f
+        if last is not None and dt > 0.0 and not self.pos_state.saturated:
+            f_dot = ((f[0] - last[0]) / dt, (f[1] - last[1]) / dt, (f[2] - last[2]) / dt)
+            self.rate_ff = rate_feedforward(f, f_dot, q_sp)
         else:
             self.rate_ff = (0.0, 0.0)
         self._last_f = f
