@@ -14,6 +14,15 @@ import time
 from dataclasses import dataclass, field
 from typing import Callable
 
+from numba import njit
+
+
+@njit(cache=True)
+def due_tick(count: int, physics_hz: float, rate_hz: float) -> int:
+    """The physics tick on which a task of rate_hz runs for the count-th time (counting from 0): the
+    first at or after count / rate_hz. Compiled: the inner loops' compiled stretch keeps this schedule too."""
+    return math.ceil(count * physics_hz / rate_hz - 1e-9)
+
 
 @dataclass
 class Task:
@@ -34,7 +43,7 @@ class Scheduler:
             t.next_tick = 0
 
     def _due(self, task: Task) -> int:
-        return math.ceil(task.count * self.physics_hz / task.rate_hz - 1e-9)
+        return due_tick(task.count, float(self.physics_hz), float(task.rate_hz))
 
     def next_tick(self) -> int:
         return min(t.next_tick for t in self.tasks)

@@ -23,6 +23,8 @@ import sim.layout
 from sim.core import rk4_run
 from sim.layout import MODE_MOTOR, S_QUAT, S_RATE, S_TIME, S_VOLT
 
+from .. import clock
+from ..clock import due_tick
 from . import attitude, mixer, rate
 from .attitude import AttitudeGains, rate_setpoint
 from .mixer import MixerConfig, mix_saturation
@@ -118,7 +120,8 @@ def attitude_step(s, q, idling: bool, g) -> None:
 
 
 @njit(cache=True)
-def rate_step(s, rates, t: float, voltage: float, dt: float, armed: bool, idling: bool, landed: bool, g) -> None:
+def rate_step(s, rates, t: float, voltage: float, dt: float, armed: bool, idling: bool, landed: bool,
+              g) -> None:
     """The 400 Hz task: torque from the rate error, rotor speeds from the mixer, into s[L_MOTOR:].
     The PID runs on the measured interval (2 or 3 ms for 400 Hz on a 1 kHz tick), not the nominal dt.
     g: the gains vector."""
@@ -146,17 +149,13 @@ def rate_step(s, rates, t: float, voltage: float, dt: float, armed: bool, idling
 
 
 @njit(cache=True)
-def _due(count, physics_hz, rate_hz):
-    """The tick a task of rate_hz runs for the count-th time (vfc.clock.Scheduler's rule)."""
-    return math.ceil(count * physics_hz / rate_hz - 1e-9)
-
-
-@njit(cache=True)
-def run_between(x, buf, prm, dt, tick, end, physics_hz, att, att_hz, rate, rate_hz, s, armed, idling, landed, g):
+def run_between(x, buf, prm, dt, tick, end, physics_hz, att, att_hz, rate, rate_hz, s, armed, idling, landed,
+                g):
     """Fly from tick `tick` (its tasks done) to tick `end` (physics only: its tasks are the caller's):
     RK4 batches with the rotor commands held, the attitude and rate tasks on every tick they are due
     in between, in that order. att and rate: int arrays [count, next_tick] of those tasks, updated in place;
-    s, g: the loops' state and gains vectors; x is advanced in place (buf is scratch). Returns the plant's status (0: fine)."""
+    s, g: the loops' state and gains vectors; x is advanced in place (buf is scratch).
+    Returns the plant's status (0: fine)."""
     u = np.empty(4)
     while True:
         k = min(att[1], rate[1], end)
@@ -173,21 +172,22 @@ def run_between(x, buf, prm, dt, tick, end, physics_hz, att, att_hz, rate, rate_
         if att[1] == k:
             attitude_step(s, _t4(x, S_QUAT), idling, g)
             att[0] += 1
-            att[1] = _due(att[0], physics_hz, att_hz)
+            att[1] = due_tick(att[0], physics_hz, att_hz)
         if rate[1] == k:
             rate_step(s, _t3(x, S_RATE), x[S_TIME], x[S_VOLT], 1.0 / rate_hz, armed, idling, landed, g)
             rate[0] += 1
-            rate[1] = _due(rate[0], physics_hz, rate_hz)
+            rate[1] = due_tick(rate[0], physics_hz, rate_hz)
 
 
 def _drop_stale_cache() -> None:
     """numba keys a cached function on its own file only, but these loops compile the laws of
-    attitude/rate/mixer and the plant of sim.core into their own machine code: when any of those
+    attitude/rate/mixer, the schedule of vfc.clock and the plant of sim.core into their own machine code: when any of those
     files changes, drop this module's cache so that it is compiled afresh (once)."""
     digest = hashlib.sha1()
-    for module in (sim.core, sim.layout, attitude, mixer, rate):
+    for module in (sim.core, sim.layout, clock, attitude, mixer, rate):
         digest.update(Path(module.__file__).read_bytes())
-    compiled = [f for f in globals().values() if getattr(getattr(f, "py_func", None), "__module__", None) == __name__]
+    compiled = [f for f in globals().values()
+                if getattr(getattr(f, "py_func", None), "__module__", None) == __name__]
     try:
         stamp = Path(run_between._cache._cache_path) / "inner.depends"
         if stamp.exists() and stamp.read_text() == digest.hexdigest():
