@@ -237,6 +237,7 @@ class Flight:
         last_nav = nav_task.count
         prm, dt, ap = self.plant.params, self.dt, self.ap
         att, rate = sch.tasks[2], sch.tasks[3]
+        hz, att_hz, rate_hz = float(sch.physics_hz), float(att.rate_hz), float(rate.rate_hz)  # one compiled type
         compiled = self._compiled_inner()
         n_tasks, outer = -1, sch.tasks
         counts = np.zeros((2, 2), dtype=np.int64)  # [count, next_tick] of the attitude and rate tasks
@@ -251,8 +252,8 @@ class Flight:
                 c = ap.commander
                 counts[0] = att.count, att.next_tick
                 counts[1] = rate.count, rate.next_tick
-                status = run_between(self.x, buf, prm, dt, sch.tick, k, sch.physics_hz, counts[0], att.rate_hz,
-                                     counts[1], rate.rate_hz, ap.loop, c.armed, ap.idling, c.landed, ap.loop_gains)
+                status = run_between(self.x, buf, prm, dt, sch.tick, k, hz, counts[0], att_hz, counts[1], rate_hz,
+                                     ap.loop, c.armed, ap.idling, c.landed, ap.loop_gains)
                 att.count, att.next_tick = int(counts[0, 0]), int(counts[0, 1])
                 rate.count, rate.next_tick = int(counts[1, 0]), int(counts[1, 1])
             else:
