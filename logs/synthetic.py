@@ -182,11 +182,13 @@ def flight(duration_s: float = 60.0, t0_ns: int = 1_700_000_000_000_000_000) -> 
             for t, _, d, packer, msg in out]
 
 
-def record(path: str, duration_s: float = 60.0, t0_ns: int = 1_700_000_000_000_000_000) -> list[Datagram]:
-    """Record the fake flight into an MCAP log (with the plan attached) and return its datagrams."""
-    from .writer import Recorder
+def record(path: str, duration_s: float = 60.0, t0_ns: int = 1_700_000_000_000_000_000,
+           chunk_size: int | None = None) -> list[Datagram]:
+    """Record the fake flight into an MCAP log (with the plan attached) and return its datagrams. `chunk_size`
+    (bytes, default the Recorder's) sets the finished file's chunks: tests of damage need many of them."""
+    from .writer import DEFAULT_CHUNK_SIZE, Recorder
     datagrams = flight(duration_s, t0_ns)
-    with Recorder(path, link="synthetic") as rec:
+    with Recorder(path, link="synthetic", chunk_size=chunk_size or DEFAULT_CHUNK_SIZE) as rec:
         rec.attach_mission(plan_text(), t_ns=t0_ns)
         for d in datagrams:
             rec.record_datagram(d.data, d.direction, d.t_ns)

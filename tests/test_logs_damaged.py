@@ -14,12 +14,15 @@ from logs.reader import LogReader
 from vehicle_proc import free_udp_port
 
 DURATION_S = 240.0
+# Small chunks, so that damage hits a few of many. A closing Recorder re-chunks a live file into chunk_size chunks,
+# so this (not the wall-time pace of the recording) fixes how many there are: about 3 MiB in 256 KiB chunks.
+CHUNK_SIZE = 256 * 1024
 
 
 @pytest.fixture(scope="module")
 def intact(tmp_path_factory):
     path = tmp_path_factory.mktemp("damaged") / "intact.mcap"
-    synthetic.record(str(path), DURATION_S)
+    synthetic.record(str(path), DURATION_S, chunk_size=CHUNK_SIZE)
     with LogReader(path) as r:
         frames = len(r.frames())
         assert r.verify() == [] and r.damage_summary == "" and len(r._chunks) >= 10
