@@ -2,6 +2,7 @@
 the cases the README names, and prints the mass x angle x damping table; seed 002's Monte Carlo error matches
 w_pos + w_vel t within the Monte Carlo standard error."""
 
+import csv
 import json
 import math
 import subprocess
@@ -12,7 +13,9 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
+from ground.verdicts import all_passed
 from vfc import openloop
+from vfc.sweep.run import late_swing_in_air
 from vfc.sweep.spec import load_study
 from vfc.sweep.summary import openloop_stats
 
@@ -42,11 +45,14 @@ def direct_fly(*argv) -> subprocess.Popen:
     return subprocess.Popen([BIN / "vfc", "fly", *map(str, argv), "--json"], stdout=subprocess.PIPE, text=True)
 
 
-def late_swing(report) -> float:
-    return float(np.mean([a for t, a in report["load_swing_deg"] if t >= 10.0]))
+def read_trace(path: Path) -> dict[str, np.ndarray]:
+    """The numeric columns of a `vfc fly --trace` CSV (floats written with repr: exact)."""
+    with open(path) as fh:
+        rows = list(csv.DictReader(fh))
+    return {c: np.array([float(r[c]) for r in rows]) for c in ("t", "x", "y", "z", "load_x", "load_y", "load_z")}
 
 
-def test_seed000_study_reproduces_a_direct_vfc_fly_for_the_cells_the_readme_names(seed000):
+def test_seed000_study_reproduces_a_direct_vfc_fly_for_the_cells_the_readme_names(seed000, tmp_path):
     _, cases, rows = seed000
     study = load_study(STUDIES / "seed000-payload.toml")
     assert len(rows) == len(study.runs) == 5 * 7 * 2 + 4
@@ -60,8 +66,9 @@ def test_seed000_study_reproduces_a_direct_vfc_fly_for_the_cells_the_readme_name
         "ellipse 0.5 kg, alpha0 = beta0 = 1.2": (ellipse, "1.2,1.2", 0.5, 0.0),
         "ellipse 0.5 kg, alpha0 = beta0 = 1.2, damped": (ellipse, "1.2,1.2", 0.5, 3.0),
     }
+    traces = {c: tmp_path / f"{i}.csv" for i, c in enumerate(named)}
     procs = {c: direct_fly(m, "--vehicle", "slung", "--load-mass", mass, "--load-angles", ang, "--param",
-                           f"VFC_SLUNG_DAMP={d}", "--seed", cases[c]["seed"])
+                           f"VFC_SLUNG_DAMP={d}", "--seed", cases[c]["seed"], "--trace", traces[c])
              for c, (m, ang, mass, d) in named.items()}
     reports = {}
     for c, p in procs.items():
@@ -69,9 +76,11 @@ def test_seed000_study_reproduces_a_direct_vfc_fly_for_the_cells_the_readme_name
         reports[c] = json.loads(stdout)
     for c in named:
         row, rep = cases[c], reports[c]
-        assert row["all_pass"] == all(v["pass"] for v in rep["verdicts"]), c
+        assert row["all_pass"] == all_passed(rep), c
         assert row["energy_used_j"] == rep["energy_used_j"]
-        assert row["swing_mean_after_10s_deg"] == pytest.approx(late_swing(rep), rel=1e-12), c
+        # the mean swing after 10 s while the load is in the air (on the ground its angle means nothing)
+        assert row["swing_mean_after_10s_deg"] == pytest.approx(late_swing_in_air(read_trace(traces[c])),
+                                                                rel=1e-12), c
         if c.startswith("set-point"):
             v = {x["name"]: x["value"] for x in rep["verdicts"]}
             assert row[FINAL] == v["set-point: final position error"]

@@ -19,6 +19,9 @@ from dataclasses import dataclass
 import numpy as np
 
 
+LOAD_AIRBORNE_M = 0.05  # the load counts as in the air this far above the ground (z is down)
+
+
 @dataclass(frozen=True)
 class Task:
     index: int
@@ -39,13 +42,16 @@ class _NotATerminal(io.StringIO):
 
 def fly_row(args: argparse.Namespace) -> dict:
     """Fly one mission with `vfc fly`'s in-process function; the report as flat columns."""
+    from ground.verdicts import all_passed
     from vfc.fly import fly
 
     with contextlib.redirect_stderr(_NotATerminal()):
-        report, _ = fly(args)
-    verdicts = report["verdicts"]
+        report, flight = fly(args)
+    if "interrupted_at_s" in report:  # fly() stops at a SIGINT and reports the part flown: not this run's result
+        raise KeyboardInterrupt
+    verdicts = report["verdicts"]  # the judged ones: not-applicable verdicts are listed apart
     failed = [v["name"] for v in verdicts if not v["pass"]]
-    row = {"all_pass": not failed, "n_verdicts": len(verdicts), "n_failed": len(failed),
+    row = {"all_pass": all_passed(report), "n_verdicts": len(verdicts), "n_failed": len(failed),
            "failed": "; ".join(failed), "sim_time_s": report["sim_time_s"],
            "energy_used_j": report["energy_used_j"], "energy_left_j": report["energy_left_j"],
            "crashed": report["crashed"], "fly_wall_s": report["wall_time_s"]}
@@ -56,10 +62,18 @@ def fly_row(args: argparse.Namespace) -> dict:
     swing = report.get("load_swing_deg")
     if swing:
         amps = [a for _, a in swing]
-        late = [a for t, a in swing if t >= 10.0]
         row["swing_max_deg"] = max(amps)
-        row["swing_mean_after_10s_deg"] = float(np.mean(late)) if late else math.nan
+        row["swing_mean_after_10s_deg"] = late_swing_in_air(flight.trace.as_dict())
     return row
+
+
+def late_swing_in_air(tr: dict, after_s: float = 10.0) -> float:
+    """The mean cable angle from the vertical (deg) after `after_s`, over the trace samples with the load in the
+    air: on a cable the load lands before the vehicle and lies on the ground, where its angle means nothing."""
+    from ground.verdicts import swing_deg
+
+    air = (tr["t"] >= after_s) & (tr["load_z"] < -LOAD_AIRBORNE_M)
+    return float(np.mean(swing_deg(tr)[air])) if air.any() else math.nan
 
 
 @functools.lru_cache(maxsize=4)
