@@ -67,10 +67,12 @@ def test_stamps_are_time_boot_ms_within_one_message_period(demo):
     assert len(offsets) > 5000
     assert max(offsets) == min(offsets)  # log_time = one epoch offset + time_boot_ms (time_usec), exactly
     # HEARTBEAT, SYS_STATUS, ...: between the stamped frames that arrived before and after them, i.e. within
-    # one period of the stamped messages
+    # one period of the stamped messages. time_boot_ms is whole milliseconds (truncated) while time_usec is
+    # microseconds, so of two messages sent on one tick the time_boot_ms one may read up to 1 ms earlier:
+    # after a time_usec frame, the next stamped frame can be that much behind it.
     inside = 0
     for a, b in zip(stamped, stamped[1:]):
         for f in frames[a + 1:b]:
-            assert frames[a].log_time <= f.log_time <= frames[b].log_time
+            assert frames[a].log_time <= f.log_time <= frames[b].log_time + 1_000_000, (a, b)
             inside += 1
     assert inside > 3000
