@@ -178,13 +178,23 @@ def test_ground_fly_interrupted_says_what_the_vehicle_does(tmp_path, point, inst
 
 def test_two_flights_on_one_vfc_run_report_the_same_energy(tmp_path):
     with VehicleProcess(156, speed=10.0) as vehicle:
-        used = []
-        for n in range(2):
+        used, reports = [], []
+        for n in range(2):  # --timeout 30: a loaded machine can be slow to start the vehicle
             out = subprocess.run([*GROUND, "fly", str(MISSIONS / "circle.plan"), "--url", vehicle.url,
-                                  "--json"], capture_output=True, text=True, timeout=180)
-            assert out.returncode == 0, out.stderr
+                                  "--json", "--timeout", "30"], capture_output=True, text=True, timeout=180)
+            assert out.returncode in (0, 1) and out.stdout.strip(), out.stderr
             report = json.loads(out.stdout.strip().splitlines()[-1])
+            reports.append(report)
             used.append(report["energy_used_j"])
+            failed = [v["name"] for v in report["verdicts"] if not v["pass"]]
+            if n == 0:
+                assert out.returncode == 0 and failed == [], failed
+            else:
+                # the battery is not recharged between flights: the second starts with what the first left, and
+                # the circle's requirement of more than the seed's 50 kJ left (for a flight on a full pack) fails
+                # on it and nothing else does
+                assert out.returncode == 1 and failed == ["energy left above 50.00 kJ"], failed
+                assert report["energy_left_j"] < reports[0]["energy_left_j"] - 0.99 * used[1]
         assert used[0] > 1000.0
         print(f"energy used per flight: {used[0]:.1f} J, {used[1]:.1f} J")
         assert abs(used[1] - used[0]) <= 0.01 * used[0], used
