@@ -106,7 +106,7 @@ def test_vfc_fly_interrupted(tmp_path, point):
     trace, log = tmp_path / "t.csv", tmp_path / "t.mcap"
     run = Interrupted([*VFC, "fly", str(MISSIONS / "l-flight.plan"), "--speed", "20", "--progress",
                        "--trace", str(trace), "--log", str(log)], FLY_POINTS[point])
-    assert run.sent and run.rc == 130
+    assert run.sent and run.rc == 130, (run.stdout[-1500:], run.err[-1500:])
     assert len(run.lines) == 1 and "Traceback" not in run.err
     t_stop = _interrupted_t(run.lines[0])
     t = _trace(trace)
@@ -129,7 +129,7 @@ DEMO_POINTS = {"early": lambda s: s["wall"] > 1.0,
 def test_vfc_demo_interrupted(tmp_path, point, instance):
     run = Interrupted([*VFC, "demo", "--instance", str(instance), "--output-dir", str(tmp_path), "--progress"],
                       DEMO_POINTS[point])
-    assert run.sent and run.rc == 130
+    assert run.sent and run.rc == 130, (run.stdout[-1500:], run.err[-1500:])
     assert len(run.lines) == 1 and "Traceback" not in run.err, run.err
     assert "interrupted" in run.lines[0]
     log = tmp_path / "demo.mcap"
@@ -143,8 +143,9 @@ def test_vfc_demo_interrupted(tmp_path, point, instance):
 
 
 def _ground_fly(vehicle, log, when, *extra):
+    # --timeout 30: on a loaded machine the vehicle can take more than the default 10 s to answer
     return Interrupted([*GROUND, "fly", str(MISSIONS / "circle.plan"), "--url", vehicle.url, "--log", str(log),
-                        "--progress", *extra], when)
+                        "--progress", "--timeout", "30", *extra], when)
 
 
 GROUND_POINTS = {"early": lambda s: s["wall"] > 1.0,
@@ -157,7 +158,7 @@ def test_ground_fly_interrupted_says_what_the_vehicle_does(tmp_path, point, inst
     with VehicleProcess(instance, speed=5.0) as vehicle:
         log = tmp_path / "g.mcap"
         run = _ground_fly(vehicle, log, GROUND_POINTS[point])
-        assert run.sent and run.rc == 130
+        assert run.sent and run.rc == 130, (run.stdout[-1500:], run.err[-1500:])
         assert len(run.lines) == 1 and "Traceback" not in run.err, run.err
         line = run.lines[0]
         assert re.match(r"ground( fly)?: interrupted", line), line
