@@ -106,7 +106,7 @@ def test_vfc_fly_interrupted(tmp_path, point):
     trace, log = tmp_path / "t.csv", tmp_path / "t.mcap"
     run = Interrupted([*VFC, "fly", str(MISSIONS / "l-flight.plan"), "--speed", "20", "--progress",
                        "--trace", str(trace), "--log", str(log)], FLY_POINTS[point])
-    assert run.sent and run.rc == 130
+    assert run.sent and run.rc == 130, (run.stdout[-1500:], run.err[-1500:])
     assert len(run.lines) == 1 and "Traceback" not in run.err
     t_stop = _interrupted_t(run.lines[0])
     t = _trace(trace)
@@ -129,7 +129,7 @@ DEMO_POINTS = {"early": lambda s: s["wall"] > 1.0,
 def test_vfc_demo_interrupted(tmp_path, point, instance):
     run = Interrupted([*VFC, "demo", "--instance", str(instance), "--output-dir", str(tmp_path), "--progress"],
                       DEMO_POINTS[point])
-    assert run.sent and run.rc == 130
+    assert run.sent and run.rc == 130, (run.stdout[-1500:], run.err[-1500:])
     assert len(run.lines) == 1 and "Traceback" not in run.err, run.err
     assert "interrupted" in run.lines[0]
     log = tmp_path / "demo.mcap"
@@ -143,8 +143,9 @@ def test_vfc_demo_interrupted(tmp_path, point, instance):
 
 
 def _ground_fly(vehicle, log, when, *extra):
+    # --timeout 30: on a loaded machine the vehicle can take more than the default 10 s to answer
     return Interrupted([*GROUND, "fly", str(MISSIONS / "circle.plan"), "--url", vehicle.url, "--log", str(log),
-                        "--progress", *extra], when)
+                        "--progress", "--timeout", "30", *extra], when)
 
 
 GROUND_POINTS = {"early": lambda s: s["wall"] > 1.0,
@@ -157,7 +158,7 @@ def test_ground_fly_interrupted_says_what_the_vehicle_does(tmp_path, point, inst
     with VehicleProcess(instance, speed=5.0) as vehicle:
         log = tmp_path / "g.mcap"
         run = _ground_fly(vehicle, log, GROUND_POINTS[point])
-        assert run.sent and run.rc == 130
+        assert run.sent and run.rc == 130, (run.stdout[-1500:], run.err[-1500:])
         assert len(run.lines) == 1 and "Traceback" not in run.err, run.err
         line = run.lines[0]
         assert re.match(r"ground( fly)?: interrupted", line), line
@@ -178,13 +179,23 @@ def test_ground_fly_interrupted_says_what_the_vehicle_does(tmp_path, point, inst
 
 def test_two_flights_on_one_vfc_run_report_the_same_energy(tmp_path):
     with VehicleProcess(156, speed=10.0) as vehicle:
-        used = []
-        for n in range(2):
+        used, reports = [], []
+        for n in range(2):  # --timeout 30: a loaded machine can be slow to start the vehicle
             out = subprocess.run([*GROUND, "fly", str(MISSIONS / "circle.plan"), "--url", vehicle.url,
-                                  "--json"], capture_output=True, text=True, timeout=180)
-            assert out.returncode == 0, out.stderr
+                                  "--json", "--timeout", "30"], capture_output=True, text=True, timeout=180)
+            assert out.returncode in (0, 1) and out.stdout.strip(), out.stderr
             report = json.loads(out.stdout.strip().splitlines()[-1])
+            reports.append(report)
             used.append(report["energy_used_j"])
+            failed = [v["name"] for v in report["verdicts"] if not v["pass"]]
+            if n == 0:
+                assert out.returncode == 0 and failed == [], failed
+            else:
+                # the battery is not recharged between flights: the second starts with what the first left, and
+                # the circle's requirement of more than the seed's 50 kJ left (for a flight on a full pack) fails
+                # on it and nothing else does
+                assert out.returncode == 1 and failed == ["energy left above 50.00 kJ"], failed
+                assert report["energy_left_j"] < reports[0]["energy_left_j"] - 0.99 * used[1]
         assert used[0] > 1000.0
         print(f"energy used per flight: {used[0]:.1f} J, {used[1]:.1f} J")
         assert abs(used[1] - used[0]) <= 0.01 * used[0], used
