@@ -15,6 +15,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from logs.geodesy import EARTH_RADIUS_M, local_to_global  # noqa: F401 (EARTH_RADIUS_M for fault offsets)
+
 from ..layout import S_POS, S_QUAT, S_TIME, S_VEL
 from .config import SensorConfig
 from .faults import FaultTable
@@ -24,7 +26,6 @@ from .layout import (
 )
 from .models import baro_sample, gauss_markov, imu_tick, mag_sample, random_walk, range_sample
 
-EARTH_RADIUS_M = 6378137.0  # the same sphere as ground.missionfile's local/global conversion
 SENSOR_IDS = {"imu": 1, "baro": 2, "gnss": 3, "mag": 4, "rng": 5}
 
 
@@ -56,10 +57,8 @@ def earth_field(lat: float, lon: float, alt_m: float, epoch: float) -> np.ndarra
 
 
 def ned_to_global(home: tuple[float, float, float], ned) -> tuple[float, float, float]:
-    """Equirectangular, as ground.missionfile.local_to_global (tests check they agree)."""
-    lat0, lon0, alt0 = home
-    return (lat0 + math.degrees(ned[0] / EARTH_RADIUS_M),
-            lon0 + math.degrees(ned[1] / (EARTH_RADIUS_M * math.cos(math.radians(lat0)))), alt0 - ned[2])
+    """PX4's projection about home (logs.geodesy, pure maths shared by every local<->global conversion)."""
+    return local_to_global(home, ned[0], ned[1], -ned[2])
 
 
 @dataclass

@@ -185,8 +185,14 @@ class Telemetry:
 
     # ---- helpers ----------------------------------------------------------------------
     @property
+    def boot_us(self) -> int:
+        """The vehicle clock in whole microseconds (rounded once: a sum of float ticks reads 1.9999999 s)."""
+        return int(round(self.flight.t * 1e6))
+
+    @property
     def boot_ms(self) -> int:
-        return int(self.flight.t * 1000) & 0xFFFFFFFF
+        """time_boot_ms from the same integer clock as every time_usec, so the two never disagree."""
+        return (self.boot_us // 1000) & 0xFFFFFFFF
 
     def _x(self):
         """The state telemetry reports: on simulated sensors the estimate (vfc.estimator.onboard), else the plant's."""
@@ -259,7 +265,7 @@ class Telemetry:
         gs = math.hypot(vn, ve)
         cog = int(round(math.degrees(math.atan2(ve, vn)) % 360 * 100)) % 36000 if gs > 0.1 else UINT16_MAX
         return mav.MAVLink_gps_raw_int_message(
-            int(self.flight.t * 1e6),
+            self.boot_us,
             mav.GPS_FIX_TYPE_3D_FIX,
             int(round(lat * 1e7)),
             int(round(lon * 1e7)),
@@ -357,7 +363,7 @@ class Telemetry:
     def altitude(self) -> MAVLinkMessage:
         up = -self._x()[S_POS + 2]
         _, _, alt = self._global()
-        return mav.MAVLink_altitude_message(int(self.flight.t * 1e6), alt, alt, up, up, up, up)
+        return mav.MAVLink_altitude_message(self.boot_us, alt, alt, up, up, up, up)
 
     def battery_status(self) -> MAVLinkMessage:
         f, c = self.flight, self.flight.ap.commander
@@ -425,7 +431,7 @@ class Telemetry:
             0.0,
             0.0,
             0.0,
-            int(self.flight.t * 1e6),
+            self.boot_us,
         )
 
     def flight_information(self) -> MAVLinkMessage:
@@ -439,7 +445,7 @@ class Telemetry:
         """The local frame's origin, which is the field's home point (vfc's estimator never moves it)."""
         lat, lon, alt = self.flight.home
         return mav.MAVLink_gps_global_origin_message(
-            int(round(lat * 1e7)), int(round(lon * 1e7)), int(round(alt * 1000)), int(self.flight.t * 1e6)
+            int(round(lat * 1e7)), int(round(lon * 1e7)), int(round(alt * 1000)), self.boot_us
         )
 
     def landed_state(self) -> int:
