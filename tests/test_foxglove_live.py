@@ -212,6 +212,8 @@ def test_ground_watch_serves_what_the_station_receives_for_each_vehicle():
             port = _url_from(watch, watch.stderr)
             time.sleep(2.0)  # A is the first vehicle the watch sees: the plain /vehicle/* names are A's
             vb = VehicleProcess(instance=b, speed=2.0, extra=["--gcs", f"127.0.0.1:{watch_port}"])
+            with Station(vb.url) as sb:  # B is up and heard before the client subscribes to its channels
+                sb.wait_vehicle(20.0, 1 + b)
             client = Client(port, ["/vehicle/gps", "/vehicle/pose", f"/mavlink/{1 + a}/1/GLOBAL_POSITION_INT",
                                    f"/vehicle/{1 + b}/tf"], FLY_S + 1.0)
             with Station(va.url) as st:
