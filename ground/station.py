@@ -21,6 +21,8 @@ os.environ.setdefault("MAVLINK20", "1")
 
 from pymavlink import mavutil  # noqa: E402
 
+from vfc.link.connection import UNSIGNED_ALLOWED, Signing  # noqa: E402
+
 from . import px4  # noqa: E402
 from .missionfile import MissionItem  # noqa: E402
 
@@ -101,8 +103,9 @@ class Station:
         except (OSError, ValueError) as exc:
             raise GroundError(f"{url}: cannot open the connection: {exc}") from None
         self.conn.mav.robust_parsing = True
-        if signing_key is not None:
-            self.conn.setup_signing(signing_key, sign_outgoing=True)
+        self.signing = Signing(signing_key) if signing_key is not None else None
+        if self.signing is not None:
+            self.signing.install(self.conn.mav, 0, lambda _mav, msg_id: msg_id in UNSIGNED_ALLOWED)
         self.vehicles: dict[int, VehicleState] = {}
         self.on_frame = on_frame
         self.heartbeat_period = 1.0 / heartbeat_hz if heartbeat_hz > 0 else math.inf
@@ -121,6 +124,8 @@ class Station:
     # ---- the wire ---------------------------------------------------------------------------
     def send(self, msg) -> None:
         """Send one message (and show its bytes to the recorder)."""
+        if self.signing is not None:
+            self.conn.mav.signing.timestamp = self.signing.next_timestamp()
         buf = msg.pack(self.conn.mav)
         self.conn.write(buf)
         self.conn.mav.seq = (self.conn.mav.seq + 1) % 256

@@ -70,6 +70,20 @@ class Signing:
         self.streams[stream] = stamp
         return True
 
+    def install(self, mav_obj, link_id: int, allow_unsigned: Callable[[object, int], bool]) -> None:
+        """Sign `mav_obj`'s frames with our key and check its incoming ones with `check`.
+
+        Both ends use this rather than pymavlink's setup_signing, whose check stores a frame's
+        timestamp before verifying its signature (one forged frame would lock a link out).
+        """
+        s = mav_obj.signing
+        s.secret_key = self.key
+        s.sign_outgoing = True
+        s.link_id = link_id
+        s.timestamp = self.next_timestamp()
+        s.allow_unsigned_callback = allow_unsigned
+        mav_obj.check_signature = self.check
+
 
 @dataclass
 class LinkStats:
@@ -140,13 +154,7 @@ class Link:
     def use_signing(self, signing: Signing) -> None:
         """Sign with `signing`'s key and check incoming frames against its (shared) stream table."""
         self.signing = signing
-        s = self.mav.signing
-        s.secret_key = signing.key
-        s.sign_outgoing = True
-        s.link_id = self.link_id
-        s.timestamp = signing.next_timestamp()
-        s.allow_unsigned_callback = self._allow_unsigned
-        self.mav.check_signature = signing.check  # type: ignore[method-assign]
+        signing.install(self.mav, self.link_id, self._allow_unsigned)
 
     def _allow_unsigned(self, _mav, msg_id: int) -> bool:
         if msg_id in UNSIGNED_ALLOWED:
