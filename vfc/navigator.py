@@ -15,7 +15,7 @@ from dataclasses import dataclass, field, replace
 from ground.missionfile import MissionItem
 
 from . import mission as mi
-from .trajectory import Arc, Brake, Circle, Descend, Hold, Line, Segment, YawMove, ramp_time, wrap_pi
+from .trajectory import RAMP_ACC_PEAK, STOP_JERK_SHARE, Brake, Circle, Corner, Descend, Hold, Line, Segment, YawMove, ramp_time, wrap_pi
 
 
 @dataclass(slots=True)
@@ -36,7 +36,6 @@ class Est:
 
 G = 9.81
 CORNER_MAX_DEG = 120.0  # turns sharper than this stop at the waypoint (a reversal is no corner)
-CORNER_ACCEL_SHARE = 0.5  # of MPC_ACC_HOR as the arc's centripetal acceleration: the arc starts with a step
 CHAIN_SLACK_S = 0.1  # a through-segment that ended longer ago than this starts its successor now
 
 
@@ -102,7 +101,7 @@ class Navigator:
         self.speeds = self.default_speeds()
         self._now = 0.0
         self.drag_xy = 0.0  # the airframe's drag per mass, 1/s (the autopilot's model), for the accel budget
-        self._pending_arc: tuple[Arc | None, float] | None = None  # the corner the next item starts with
+        self._pending_corner: tuple[Corner | None, float] | None = None  # the corner the next item starts with
         self.last_reached = -1
         self.home_local = (0.0, 0.0)  # where Return goes, north/east of the local origin (DO_SET_HOME moves it)
         params.subscribe(self._param_changed)
@@ -155,10 +154,11 @@ class Navigator:
         d = self.default_speeds()
         self.speeds.accel, self.speeds.jerk, self.speeds.yaw_rate = d.accel, d.jerk, d.yaw_rate
         cruise = self.limited()[0]
-        if self._pending_arc is not None:  # the corner ahead is flown within the new limit too
-            arc, vc = self._pending_arc
+        if self._pending_corner is not None:  # the corner ahead is flown within the new limit too
+            blend, vc = self._pending_corner
             vc = min(vc, cruise)
-            self._pending_arc = (replace(arc, speed=vc) if arc is not None else None, vc)
+            self._pending_corner = (replace(blend, v_in=min(blend.v_in, cruise), v_out=vc)
+                                    if blend is not None else None, vc)
         seg = self.segment
         if not isinstance(seg, Line) or not self.steps or self.steps[0].segment is not seg:
             return
@@ -341,7 +341,7 @@ class Navigator:
                 v0 = v_down if steps else 0.0
                 d = here[2] - low[2]
                 d = -d
-                a = math.pi * abs(v0 - v_land) * (v0 + v_land) / (4.0 * d) if d > 0 else 1.0
+                a = RAMP_ACC_PEAK * abs(v0 - v_land) * (v0 + v_land) / (2.0 * d) if d > 0 else 1.0
                 a = max(a, 1e-3)
                 steps.append(Step("seg", Line(here, low, self.limited()[0], self.limited()[1], max(v0, v_land),
                                               self.speeds.accel, math.inf, v0=v0, v1=v_land, accel_down=a),
@@ -437,13 +437,13 @@ class Navigator:
         if self.mission_finished or self.current >= len(self.mission):
             self.current = 0
         self.running_mission = True
-        self._pending_arc = None
+        self._pending_corner = None
         self._set_segment(Brake(est.pos, est.vel, self.speeds.accel, self.speeds.jerk), est.t)
         self._start_item(est.t)
 
     def set_current(self, seq: int, est: Est | None) -> None:
         self.current = seq
-        self._pending_arc = None
+        self._pending_corner = None
         self.events.append(Event(est.t if est else 0.0, "mission_current", seq))
         if self.running_mission and est is not None:
             self._start_item(est.t)
@@ -451,7 +451,7 @@ class Navigator:
     def _stop_mission(self) -> None:
         """Leave the mission; outside one the speeds are the parameters' (re-read: they may have changed)."""
         self.running_mission = False
-        self._pending_arc = None
+        self._pending_corner = None
         self.steps = []
         self.speeds = self.default_speeds()
 
@@ -550,19 +550,22 @@ class Navigator:
         accept = it.param2 if cmd == mi.NAV_WAYPOINT and it.param2 > 0 else 0.0
         steps = []
         v0 = 0.0
-        pending, self._pending_arc = self._pending_arc, None
+        pending, self._pending_corner = self._pending_corner, None
+        prev_wp = start
         if pending is not None and cmd == mi.NAV_WAYPOINT:
-            # the corner at the previous waypoint, flown through on its arc
-            arc, v0 = pending
-            if arc is not None:
-                steps.append(Step("seg", arc, through=True))
-                start = arc.end
-        corner = self._corner(it, start, point) if cmd == mi.NAV_WAYPOINT else None
+            # the corner at the previous waypoint, flown through on its blend
+            blend, v0 = pending
+            if blend is not None:
+                steps.append(Step("seg", blend, through=True))
+                h = 0.5 * blend.v_in * blend.duration
+                prev_wp = tuple(blend.start[i] + h * blend.u1[i] for i in range(2)) + (blend.start[2],)
+                start = blend.end
+        corner = self._corner(self.current, prev_wp, point, start, v0) if cmd == mi.NAV_WAYPOINT else None
         if corner is not None:
-            entry, arc, vc = corner
-            steps += [Step("seg", self._line(start, entry, v0=v0, v1=vc), heading=heading, accept=accept,
+            entry, blend, v_in, v_out = corner
+            steps += [Step("seg", self._line(start, entry, v0=v0, v1=v_in), heading=heading, accept=accept,
                            through=True), Step("reached", value=seq)]
-            self._pending_arc = (arc, vc)
+            self._pending_corner = (blend, v_out)
             return steps
         steps += [Step("seg", self._line(start, point, v0=v0), heading=heading, accept=accept),
                   Step("reached", value=seq)]
@@ -574,20 +577,14 @@ class Navigator:
             steps.append(Step("forever"))
         return steps
 
-    def _corner(self, it: MissionItem, a, b):
-        """(entry point, arc, speed) to fly through waypoint b towards the next waypoint, or None to stop.
-
-        PX4's corner behaviour: a waypoint with no hold time and no heading, followed by another
-        waypoint at the same altitude, is not a stop. The turn is an arc tangent to both legs that
-        starts and ends within the acceptance radius (at most half of either leg), flown at the
-        speed whose centripetal acceleration is half of MPC_ACC_HOR (the arc begins with a step into
-        it, not a jerk-limited ramp), and no faster than
-        the next leg can still stop from. Sharper than CORNER_MAX_DEG: a stop.
-        """
-        k = self.current + 1
-        if it.param1 > 0 or math.isfinite(it.param4) or k >= len(self.mission):
+    def _blend(self, k: int, a, b):
+        """The corner at waypoint k (at b, reached from a): (half-length, turn, next point, next leg) or None
+        when it is a stop: a hold time, a heading, no next waypoint, a climb, or sharper than
+        CORNER_MAX_DEG. PX4 flies through a waypoint with no hold and no heading followed by another."""
+        it = self.mission[k]
+        if it.command != mi.NAV_WAYPOINT or it.param1 > 0 or math.isfinite(it.param4) or k + 1 >= len(self.mission):
             return None
-        nxt = self.mission[k]
+        nxt = self.mission[k + 1]
         if nxt.command != mi.NAV_WAYPOINT:
             return None
         tgt = mi.target_of(nxt, self.home)
@@ -598,35 +595,80 @@ class Navigator:
         l1, l2 = math.hypot(d1n, d1e), math.hypot(d2n, d2e)
         if l1 < 1e-3 or l2 < 1e-3:
             return None
-        cross = (d1n * d2e - d1e * d2n) / (l1 * l2)
-        dot = (d1n * d2n + d1e * d2e) / (l1 * l2)
-        theta = math.atan2(cross, dot)  # signed turn, positive clockwise seen from above
+        theta = math.atan2((d1n * d2e - d1e * d2n) / (l1 * l2), (d1n * d2n + d1e * d2e) / (l1 * l2))
         if abs(theta) > math.radians(CORNER_MAX_DEG):
             return None
-        accel, jerk = self.speeds.accel, self.speeds.jerk
-        cruise = self.limited()[0]
         accept = it.param2 if it.param2 > 0 else self.params.get("NAV_ACC_RAD")
-        d = min(accept, 0.5 * l1, 0.5 * l2)
-        if abs(theta) < 1e-6:
-            vc, arc = cruise, None
-            d = 0.0
-        else:
-            radius = d / math.tan(0.5 * abs(theta))
-            vc = min(cruise, math.sqrt(CORNER_ACCEL_SHARE * accel * radius))
-            arc = None
-        # no faster than the next leg (what is left of it after this corner) can stop from
-        room = l2 - d
-        lo, hi = 0.0, vc
+        d = min(accept, 0.5 * l1, 0.5 * l2) if abs(theta) >= 1e-6 else 0.0
+        return d, theta, c, l2
+
+    def _fits(self, half: float, u1, u2, v_in: float, v_out: float) -> bool:
+        """A blend within MPC_ACC_HOR and MPC_JERK_AUTO."""
+        acc, jerk = Corner.peaks(half, u1, u2, v_in, v_out)
+        return acc <= self.speeds.accel * (1 + 1e-9) and jerk <= self.speeds.jerk * (1 + 1e-9)
+
+    def _best(self, lo: float, hi: float, ok) -> float:
+        """The largest v in [lo, hi] with ok(v), ok(lo) assumed (bisection)."""
+        if ok(hi):
+            return hi
         for _ in range(40):
             mid = 0.5 * (lo + hi)
-            lo, hi = (mid, hi) if 0.5 * mid * ramp_time(mid, accel, jerk) <= room else (lo, mid)
-        vc = lo
-        if vc <= 1e-3:
+            lo, hi = (mid, hi) if ok(mid) else (lo, mid)
+        return lo
+
+    def _chain(self, k: int, a, b, depth: int = 64):
+        """The corners from waypoint k on until the next stop: [(half, u1, u2, leg out)], and the length of
+        the leg that ends in the stop (the last corner's outgoing leg; the incoming one when none)."""
+        out = []
+        while len(out) < depth:
+            g = self._blend(k, a, b)
+            if g is None:
+                break
+            d, theta, c, l2 = g
+            h1 = math.atan2(b[1] - a[1], b[0] - a[0])
+            out.append((d, (math.cos(h1), math.sin(h1)), (math.cos(h1 + theta), math.sin(h1 + theta)), l2))
+            k, a, b = k + 1, b, c
+        return out
+
+    def _chain_speeds(self, chain) -> list[float]:
+        """Backward pass: the fastest in-speed of each corner (and, last, the out-speed of the last one)
+        from which everything ahead stays within the limits, down to the stop at the chain's end."""
+        accel, jerk = self.speeds.accel, self.speeds.jerk
+        cruise = self.limited()[0]
+        d, _, _, l_last = chain[-1]
+        # the last corner's exit speed must still stop on its outgoing leg, on the stop's jerk
+        w = self._best(0.0, cruise, lambda v: 0.5 * v * ramp_time(v, accel, jerk * STOP_JERK_SHARE) <= l_last - d)
+        speeds = [w]
+        for d, u1, u2, _ in reversed(chain):
+            w = speeds[-1]
+            while not self._fits(d, u1, u2, w, w) and w > 1e-4:
+                w *= 0.97  # the corner cannot be flown at the speed asked after it: slower on both sides
+            speeds[-1] = w
+            speeds.append(self._best(w, cruise, lambda v: self._fits(d, u1, u2, v, w)))
+        return speeds[::-1]
+
+    def _corner(self, k: int, a, b, start, v0: float):
+        """(entry point, corner, exit speed) to fly through waypoint k at b towards the next waypoint, or None
+        to stop. a is the previous waypoint; the leg is flown from `start` at v0. The blend's speeds come
+        from the look-ahead over the whole chain of corners (PX4 slows for what is ahead), and the
+        in-speed is no faster than the straight before the corner can accelerate to."""
+        chain = self._chain(k, a, b)
+        if not chain:
             return None
-        entry = (b[0] - d * d1n / l1, b[1] - d * d1e / l1, b[2])
-        if abs(theta) >= 1e-6:
-            arc = Arc(entry, math.atan2(d1e, d1n), d / math.tan(0.5 * abs(theta)), theta, vc)
-        return entry, arc, vc
+        speeds = self._chain_speeds(chain)
+        d, u1, u2, _ = chain[0]
+        room = max(math.dist(start, b) - d, 0.0)
+        accel, jerk = self.speeds.accel, self.speeds.jerk
+        # the in-speed: reachable from v0 over the straight before the corner
+        lo = min(v0, speeds[0])
+        v_in = self._best(lo, speeds[0], lambda v: v <= lo or 0.5 * (v + v0) * ramp_time(v - v0, accel, jerk) <= room)
+        if v_in <= 1e-3:
+            return None
+        v_out = self._best(0.0, speeds[1], lambda v: self._fits(d, u1, u2, v_in, v)) \
+            if self._fits(d, u1, u2, v_in, 0.0) else min(v_in, speeds[1])
+        T = Corner.time(d, v_in, v_out)
+        entry = (b[0] - 0.5 * v_in * T * u1[0], b[1] - 0.5 * v_in * T * u1[1], b[2])
+        return entry, (Corner(entry, u1, u2, d, v_in, v_out) if d > 0.0 else None), v_in, v_out
 
     # ---- the 20 Hz update -------------------------------------------------------
     def update(self, est: Est, landed: bool) -> None:

@@ -1,10 +1,11 @@
 """Smooth, speed-limited set-point trajectories in local NED: hold, line, circle, yaw.
 
 Each segment is a pure function of time giving position, velocity and
-acceleration, so the position loop gets exact feed-forward. Speed profiles are
-rest-to-rest with cosine ramps: v(t) = v_c (1 - cos(pi t / t_a)) / 2, whose peak
-acceleration pi v_c / (2 t_a) is the acceleration limit and whose jerk is
-finite. A leg of length d at cruise v_c takes d / v_c + t_a.
+acceleration, so the position loop gets exact feed-forward. Speed ramps are
+jerk-continuous: v(t) = v_c (u - sin(2 pi u) / (2 pi)) with u = t / t_a, whose
+acceleration and jerk both start and end at zero, peak acceleration 2 v_c / t_a
+and peak jerk 2 pi v_c / t_a^2 within the limits. A rest-to-rest leg of length d
+at cruise v_c takes d / v_c + (t_a + t_stop) / 2.
 """
 
 from __future__ import annotations
@@ -15,11 +16,16 @@ from dataclasses import dataclass
 Vec = tuple[float, float, float]
 Sample = tuple[Vec, Vec, Vec]  # position, velocity, acceleration
 ZERO: Vec = (0.0, 0.0, 0.0)
+# A stop's last ramp is planned within this share of the jerk limit (MPC_JERK_AUTO): the vehicle's
+# attitude lags its set-point, so the error it carries into the stop grows with the jerk; at half the
+# jerk it is still within 2 cm and 1 cm/s 0.5 s after the set-point stops (issue 8 acceptance 6),
+# where at the full 4 m/s^3 it overshot by 1 cm and crept back at 1.4 cm/s for 0.8 s.
+STOP_JERK_SHARE = 0.5
 
 
 @dataclass(frozen=True)
 class Profile:
-    """Distance profile s(t) over `length`: start speed v0 -> cruise -> end speed v1, cosine ramps.
+    """Distance profile s(t) over `length`: start speed v0 -> cruise -> end speed v1, smooth ramps.
 
     Rest-to-rest when v0 = v1 = 0 (a stop); a non-zero end speed flies through the end point
     (a corner), a non-zero start speed continues a motion (a re-plan in flight, the leg after
@@ -40,7 +46,9 @@ class Profile:
     @classmethod
     def plan(cls, length: float, speed: float, accel: float, jerk: float = math.inf,
              v0: float = 0.0, v1: float = 0.0) -> "Profile":
-        """Fastest cosine-ramped profile within the speed, acceleration and jerk limits."""
+        """Fastest ramped profile within the speed, acceleration and jerk limits; a stop's last
+        ramp within STOP_JERK_SHARE of the jerk limit."""
+        jerk_end = jerk if v1 > 0.0 else jerk * STOP_JERK_SHARE
         if length <= 1e-9:  # a sub-nanometre leg is float noise (an armed vehicle's ~1e-27 m drift): no leg
             return cls(0.0, 0.0, 0.0)
         speed = max(speed, 1e-6)
@@ -48,7 +56,7 @@ class Profile:
 
         def extent(vc: float) -> tuple[float, float, float]:
             t1 = ramp_time(abs(vc - v0), accel, jerk)
-            t2 = ramp_time(abs(vc - v1), accel, jerk)
+            t2 = ramp_time(abs(vc - v1), accel, jerk_end)
             return t1, t2, 0.5 * (v0 + vc) * t1 + 0.5 * (vc + v1) * t2
 
         t1, t2, d = extent(speed)
@@ -81,8 +89,11 @@ class Profile:
         """Time spent at or above `threshold` m/s (rest to rest): the duration less the slow ends of both ramps."""
         if self.length <= 0.0 or threshold >= self.cruise:
             return 0.0
-        slow = self.t_ramp / math.pi * math.acos(1.0 - 2.0 * threshold / self.cruise)
-        return self.duration - 2.0 * slow
+        lo, hi = 0.0, 1.0  # where the ramp's speed fraction reaches threshold / cruise
+        for _ in range(60):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if smooth_step(mid)[1] < threshold / self.cruise else (lo, mid)
+        return self.duration - 2.0 * self.t_ramp * lo
 
     def sample(self, t: float) -> tuple[float, float, float]:
         """(s, s', s'') at time t since the start."""
@@ -103,24 +114,38 @@ class Profile:
         return s1 + v * (tc - t1) + s, ds, dds
 
 
+def smooth_step(u: float) -> tuple[float, float, float, float]:
+    """The normalised speed ramp 0 -> 1 over 0 <= u <= 1: (integral, value, slope, curvature).
+
+    Jerk-continuous: f(u) = u - sin(2 pi u) / (2 pi), so the acceleration 1 - cos(2 pi u) and the
+    jerk 2 pi sin(2 pi u) both start and end at zero: no acceleration step and no jerk step at
+    either end of a ramp (a cosine ramp steps its jerk, which leaves the lagging vehicle off its
+    set-point at the stop)."""
+    w = 2.0 * math.pi
+    su, cu = math.sin(w * u), math.cos(w * u)
+    return 0.5 * u * u + (cu - 1.0) / (w * w), u - su / w, 1.0 - cu, w * su
+
+
+RAMP_ACC_PEAK = 2.0  # peak of smooth_step's slope: a ramp of dv over ta peaks at 2 dv / ta
+RAMP_JERK_PEAK = 2.0 * math.pi  # peak of its curvature: jerk 2 pi dv / ta^2
+
+
 def ramp_between(t: float, va: float, vb: float, ta: float) -> tuple[float, float, float]:
-    """(s, s', s'') of the cosine speed ramp va -> vb over ta, at 0 <= t <= ta."""
+    """(s, s', s'') of the jerk-continuous speed ramp va -> vb over ta, at 0 <= t <= ta."""
     if ta <= 0.0:
         return vb * t, vb, 0.0
-    w = math.pi / ta
+    F, f, df, _ = smooth_step(min(max(t / ta, 0.0), 1.0))
     dv = vb - va
-    return (va * t + 0.5 * dv * (t - math.sin(w * t) / w), va + 0.5 * dv * (1 - math.cos(w * t)),
-            0.5 * dv * w * math.sin(w * t))
+    return va * t + dv * ta * F, va + dv * f, dv * df / ta
 
 
 def ramp_up(t: float, v: float, ta: float) -> tuple[float, float, float]:
-    """(s, s', s'') of the cosine ramp 0 -> v over ta, at 0 <= t <= ta."""
-    w = math.pi / ta
-    return 0.5 * v * (t - math.sin(w * t) / w), 0.5 * v * (1 - math.cos(w * t)), 0.5 * v * w * math.sin(w * t)
+    """(s, s', s'') of the ramp 0 -> v over ta, at 0 <= t <= ta."""
+    return ramp_between(t, 0.0, v, ta)
 
 
 def ramp_then_cruise(t: float, v: float, ta: float) -> tuple[float, float, float]:
-    """A cosine ramp to v, then v for ever (a landing descent, an endless orbit)."""
+    """A ramp to v, then v for ever (a landing descent, an endless orbit)."""
     if t <= 0.0:
         return 0.0, 0.0, 0.0
     if t < ta:
@@ -129,11 +154,11 @@ def ramp_then_cruise(t: float, v: float, ta: float) -> tuple[float, float, float
 
 
 def ramp_time(speed: float, accel: float, jerk: float = math.inf) -> float:
-    """Duration of a cosine ramp 0 -> speed: peak acceleration pi v / (2 t_a) <= accel and
-    peak jerk v (pi / t_a)^2 / 2 <= jerk."""
-    t = math.pi * speed / (2.0 * accel)
+    """Duration of a ramp 0 -> speed: peak acceleration 2 v / t_a <= accel and peak jerk
+    2 pi v / t_a^2 <= jerk."""
+    t = RAMP_ACC_PEAK * speed / accel
     if math.isfinite(jerk):
-        t = max(t, math.pi * math.sqrt(speed / (2.0 * jerk)))
+        t = max(t, math.sqrt(RAMP_JERK_PEAK * speed / jerk))
     return t
 
 
@@ -167,7 +192,7 @@ class Hold(Segment):
 
 @dataclass
 class Brake(Segment):
-    """From a moving start to rest with a cosine deceleration, then hold where it stopped."""
+    """From a moving start to rest on the jerk-continuous ramp, then hold where it stopped."""
 
     start: Vec
     velocity: Vec
@@ -182,14 +207,11 @@ class Brake(Segment):
         T = self.duration
         if T == 0.0:
             return self.start, ZERO, ZERO
-        t = min(max(t, 0.0), T)
-        w = math.pi / T
-        f = 0.5 * (1.0 + math.cos(w * t))  # fraction of the start velocity left
-        g = 0.5 * (t + math.sin(w * t) / w)  # its integral
-        df = -0.5 * w * math.sin(w * t)
+        F, f, df, _ = smooth_step(min(max(t, 0.0), T) / T)
+        g, left, dleft = T * (min(max(t, 0.0), T) / T - F), 1.0 - f, -df / T  # start velocity's share left
         v0 = self.velocity
         p = (self.start[0] + v0[0] * g, self.start[1] + v0[1] * g, self.start[2] + v0[2] * g)
-        return p, (v0[0] * f, v0[1] * f, v0[2] * f), (v0[0] * df, v0[1] * df, v0[2] * df)
+        return p, (v0[0] * left, v0[1] * left, v0[2] * left), (v0[0] * dleft, v0[1] * dleft, v0[2] * dleft)
 
 
 @dataclass
@@ -244,7 +266,7 @@ class Descend(Segment):
     v_start: float = 0.0  # already descending at the landing speed (after PX4's MPC_LAND_ALT1 ramp)
 
     def __post_init__(self) -> None:
-        self.t_ramp = max(math.pi * self.speed / (2.0 * self.accel), self.min_ramp)
+        self.t_ramp = max(RAMP_ACC_PEAK * self.speed / self.accel, self.min_ramp)
 
     def sample(self, t: float) -> Sample:
         if self.v_start > 0.0:
@@ -307,14 +329,16 @@ def wrap_pi(a: float) -> float:
 
 @dataclass
 class YawMove:
-    """Heading change from yaw0 by `delta` (signed, rad) at peak rate `rate`, cosine profile."""
+    """Heading change from yaw0 by `delta` (signed, rad) at peak rate `rate`, on the jerk-continuous
+    ramp: the yaw acceleration starts and ends at zero, so the heading loop follows it without
+    an overshoot at the end."""
 
     yaw0: float
     delta: float
     rate: float
 
     def __post_init__(self) -> None:
-        self.duration = math.pi * abs(self.delta) / (2.0 * self.rate) if self.delta else 0.0
+        self.duration = RAMP_ACC_PEAK * abs(self.delta) / self.rate if self.delta else 0.0
 
     def sample(self, t: float) -> tuple[float, float]:
         """(yaw, yaw rate)."""
@@ -322,46 +346,63 @@ class YawMove:
             return wrap_pi(self.yaw0 + self.delta), 0.0
         if t <= 0.0:
             return wrap_pi(self.yaw0), 0.0
-        w = math.pi / self.duration
-        return (wrap_pi(self.yaw0 + 0.5 * self.delta * (1 - math.cos(w * t))),
-                0.5 * self.delta * w * math.sin(w * t))
+        _, f, df, _ = smooth_step(t / self.duration)
+        return wrap_pi(self.yaw0 + self.delta * f), self.delta * df / self.duration
 
     def done(self, t: float) -> bool:
         return t >= self.duration
 
 
 @dataclass
-class Arc(Segment):
-    """A horizontal circular arc at constant speed: a corner flown through (PX4 and ArduPilot blend
-    waypoints within the acceptance radius). From `start`, turning by `sweep` rad (positive: clockwise
-    seen from above) about a centre at `radius`; after its end it continues along the exit tangent."""
+class Corner(Segment):
+    """A corner flown through (PX4 and ArduPilot blend waypoints within the acceptance radius),
+    jerk-limited: from the entry point on the incoming leg (unit direction u1) to the exit point on
+    the outgoing one (u2), the velocity turns from v_in * u1 to v_out * u2 on the jerk-continuous ramp
+    (smooth_step) over T = 2 half / max(v_in, v_out); the entry lies v_in T / 2 before the waypoint
+    and the exit v_out T / 2 after it, both within `half`. The acceleration rises from zero and falls
+    back to zero (no step at entry or exit, unlike a circular arc); it peaks at 2 |dv| / T and the jerk
+    at 2 pi |dv| / T^2, dv = v_out u2 - v_in u1. After its end it continues along u2."""
 
     start: Vec
-    heading: float  # direction of travel at the start, rad from north
-    radius: float
-    sweep: float
-    speed: float
+    u1: tuple[float, float]
+    u2: tuple[float, float]
+    half: float
+    v_in: float
+    v_out: float
 
     def __post_init__(self) -> None:
-        self.duration = abs(self.sweep) * self.radius / self.speed if self.speed > 0 else 0.0
-        self.turn = 1.0 if self.sweep >= 0 else -1.0
-        # the centre sits to the right of the heading for a clockwise turn
-        side = self.heading + self.turn * math.pi / 2
-        self.centre = (self.start[0] + self.radius * math.cos(side), self.start[1] + self.radius * math.sin(side))
+        self.duration = self.time(self.half, self.v_in, self.v_out)
+
+    @staticmethod
+    def time(half: float, v_in: float, v_out: float) -> float:
+        v = max(v_in, v_out)
+        return 2.0 * half / v if v > 0.0 else 0.0
+
+    @staticmethod
+    def peaks(half: float, u1, u2, v_in: float, v_out: float) -> tuple[float, float]:
+        """(peak acceleration, peak jerk) of this blend."""
+        T = Corner.time(half, v_in, v_out)
+        if T <= 0.0:
+            return 0.0, 0.0
+        dv = math.hypot(v_out * u2[0] - v_in * u1[0], v_out * u2[1] - v_in * u1[1])
+        return RAMP_ACC_PEAK * dv / T, RAMP_JERK_PEAK * dv / (T * T)
 
     def sample(self, t: float) -> Sample:
-        r, v, d = self.radius, self.speed, self.turn
-        te = min(max(t, 0.0), self.duration)
-        psi = self.heading + d * v * te / r  # heading now
-        bearing = psi - d * math.pi / 2  # from the centre to the vehicle
-        p = (self.centre[0] + r * math.cos(bearing), self.centre[1] + r * math.sin(bearing), self.start[2])
-        vel = (v * math.cos(psi), v * math.sin(psi), 0.0)
-        if t > self.duration:  # past the end: straight on along the exit tangent
-            extra = (t - self.duration) * v
-            return (p[0] + extra * vel[0] / v, p[1] + extra * vel[1] / v, p[2]), vel, ZERO
-        a = v * v / r
-        acc = (-a * math.cos(bearing), -a * math.sin(bearing), 0.0)
-        return p, vel, acc
+        (a1, b1), (a2, b2), T = self.u1, self.u2, self.duration
+        vi, vo = self.v_in, self.v_out
+        x0, y0, z0 = self.start
+        if T <= 0.0:
+            return self.start, (vo * a2, vo * b2, 0.0), ZERO
+        if t >= T:  # past the end: straight on along the exit direction
+            e = t - T
+            hi, ho = 0.5 * vi * T, 0.5 * vo * T
+            return ((x0 + hi * a1 + ho * a2 + vo * e * a2, y0 + hi * b1 + ho * b2 + vo * e * b2, z0),
+                    (vo * a2, vo * b2, 0.0), ZERO)
+        u = max(t, 0.0) / T
+        F, f, df, _ = smooth_step(u)
+        dx, dy = vo * a2 - vi * a1, vo * b2 - vi * b1
+        return ((x0 + T * (vi * a1 * u + dx * F), y0 + T * (vi * b1 * u + dy * F), z0),
+                (vi * a1 + dx * f, vi * b1 + dy * f, 0.0), (dx * df / T, dy * df / T, 0.0))
 
     @property
     def end(self) -> Vec:
