@@ -92,6 +92,9 @@ L_AVERAGE_M_S = 1.0
 L_ACC_HOR = 3.0  # MPC_ACC_HOR's default, m/s^2
 L_JERK = 4.0  # MPC_JERK_AUTO's default, m/s^3
 L_DESCENT_M_S = 0.009  # "no more than 1 cm/s", with a 10 % margin for tracking
+# each stop: the vehicle settles within 0.5 s of its set-point stopping (issue 8), so 1 s is a stop a
+# log shows as one; longer holds only cost energy against seed 001's 50 kJ floor
+L_HOLD_S = 1.0
 L_MOVING_M_S = 0.01  # a leg lasts while the vehicle moves at 1 cm/s or more (as vfc's report measures it)
 
 
@@ -121,10 +124,10 @@ def l_flight() -> Mission:
     return mission(
         nav(CMD_NAV_TAKEOFF, 0.0, 0.0, 1.0, p4=0.0),
         change_speed(round(l_cruise_speed(), 3)),
-        nav(CMD_NAV_WAYPOINT, 5.0, 0.0, 1.0, p1=2.0, p4=0.0),
+        nav(CMD_NAV_WAYPOINT, 5.0, 0.0, 1.0, p1=L_HOLD_S, p4=0.0),
         MissionItem(0, FRAME_MISSION, CMD_CONDITION_YAW, 0, 1,
                     90.0, 0.0, YAW_COUNTER_CLOCKWISE, YAW_RELATIVE),
-        nav(CMD_NAV_WAYPOINT, 5.0, -5.0, 1.0, p1=2.0, p4=270.0),
+        nav(CMD_NAV_WAYPOINT, 5.0, -5.0, 1.0, p1=L_HOLD_S, p4=270.0),
         MissionItem(0, FRAME_MISSION, CMD_DO_CHANGE_SPEED, 0, 1, 3.0, L_DESCENT_M_S, -1.0, 0.0),
         nav(CMD_NAV_LAND, 5.0, -5.0, 0.0),
         requirements="l-flight",

@@ -36,6 +36,11 @@ class Est:
 
 G = 9.81
 CORNER_MAX_DEG = 120.0  # turns sharper than this stop at the waypoint (a reversal is no corner)
+# The yaw-rate loop (P on the rate, no feed-forward of the yaw acceleration) follows its set-point about
+# 80 ms late on the F450 (its yaw torque is the rotors' reaction torque, a fifth of the roll/pitch
+# authority): fed the rate the heading trajectory has 80 ms later, a 90 deg turn at 60 deg/s ends
+# 0.6 deg past its heading instead of 1.5 deg (issue 8 acceptance 6: <= 1 deg).
+YAW_RATE_LEAD_S = 0.08
 CHAIN_SLACK_S = 0.1  # a through-segment that ended longer ago than this starts its successor now
 
 
@@ -181,6 +186,10 @@ class Navigator:
         self._now = t
         sp = self.segment.sample(t - self.seg_t0)
         yaw, yaw_rate = self.yaw_move.sample(t - self.yaw_t0)
+        if isinstance(self.yaw_move, YawMove):
+            # the yaw-rate feed-forward leads the heading by the yaw-rate loop's lag, so the vehicle's
+            # rate follows the heading trajectory instead of trailing it and overshooting at its end
+            yaw_rate = self.yaw_move.sample(t - self.yaw_t0 + YAW_RATE_LEAD_S)[1]
         return sp, yaw, yaw_rate
 
     def _sp_position(self, t: float) -> tuple[float, float, float]:
