@@ -108,6 +108,7 @@ class Navigator:
         self.drag_xy = 0.0  # the airframe's drag per mass, 1/s (the autopilot's model), for the accel budget
         self._pending_corner: tuple[Corner | None, float] | None = None  # the corner the next item starts with
         self.last_reached = -1
+        self._pos: tuple[float, float, float] | None = None  # the vehicle's position at the last update
         self.home_local = (0.0, 0.0)  # where Return goes, north/east of the local origin (DO_SET_HOME moves it)
         params.subscribe(self._param_changed)
 
@@ -184,6 +185,7 @@ class Navigator:
     def setpoint(self, t: float):
         """((p, v, a), yaw, yaw_rate) at time t."""
         self._now = t
+        self._chain_through(t)
         sp = self.segment.sample(t - self.seg_t0)
         yaw, yaw_rate = self.yaw_move.sample(t - self.yaw_t0)
         if isinstance(self.yaw_move, YawMove):
@@ -191,6 +193,21 @@ class Navigator:
             # rate follows the heading trajectory instead of trailing it and overshooting at its end
             yaw_rate = self.yaw_move.sample(t - self.yaw_t0 + YAW_RATE_LEAD_S)[1]
         return sp, yaw, yaw_rate
+
+    def _chain_through(self, t: float) -> None:
+        """A segment flown through (a corner's approach, the corner itself) hands over to the next one at the
+        instant it ends, not at the next 20 Hz navigator tick: in between, the set-point would coast on
+        past the end and then jump into the next segment mid-way (an acceleration step). The vehicle must
+        still be within the acceptance radius (as of the last navigator tick), as update() asks."""
+        for _ in range(16):
+            s = self.steps[0] if self.steps else None
+            if s is None or s.kind != "seg" or not s.through or s.segment is not self.segment:
+                return
+            t_end = self.seg_t0 + s.segment.duration
+            if t < t_end or self._pos is None or not self._arrived_at(self._pos, s.segment, s.accept):
+                return
+            self.steps.pop(0)
+            self._enter_step(t_end)
 
     def _sp_position(self, t: float) -> tuple[float, float, float]:
         return self.segment.sample(t - self.seg_t0)[0]
@@ -683,6 +700,7 @@ class Navigator:
     def update(self, est: Est, landed: bool) -> None:
         """Advance the step list: a step ends when its segment (or yaw, or wait) is done."""
         t = est.t
+        self._pos = est.pos
         while self.steps:
             s = self.steps[0]
             dt = t - self.step_t0
@@ -717,11 +735,14 @@ class Navigator:
 
     def _arrived(self, est: Est, seg: Segment, accept: float = 0.0) -> bool:
         """Within the acceptance radius (the item's, else NAV_ACC_RAD) and NAV_MC_ALT_RAD of the end."""
+        return self._arrived_at(est.pos, seg, accept)
+
+    def _arrived_at(self, pos, seg: Segment, accept: float = 0.0) -> bool:
         end = seg.sample(seg.duration)[0] if math.isfinite(seg.duration) else None
         if end is None:
             return True
-        dxy = math.hypot(est.pos[0] - end[0], est.pos[1] - end[1])
-        dz = abs(est.pos[2] - end[2])
+        dxy = math.hypot(pos[0] - end[0], pos[1] - end[1])
+        dz = abs(pos[2] - end[2])
         return dxy <= (accept or self.params.get("NAV_ACC_RAD")) and dz <= self.params.get("NAV_MC_ALT_RAD")
 
     @property
