@@ -39,7 +39,7 @@ def test_circle_segment_holds_exact_radius_and_speed():
         assert math.hypot(p[0] - 1.0, p[1] + 2.0) == pytest.approx(2.0, abs=1e-12)
         assert math.hypot(v[0], v[1]) == pytest.approx(0.5, abs=1e-12)
         assert math.hypot(a[0], a[1]) == pytest.approx(0.5**2 / 2.0, abs=1e-12)  # centripetal only
-    assert c.duration == pytest.approx(2.5 * 2 * math.pi * 2.0 / 0.5 + c.profile.t_ramp)
+    assert c.duration == pytest.approx(2.5 * 2 * math.pi * 2.0 / 0.5 + (c.profile.t_ramp + c.profile.t_down) / 2)
 
 
 def test_line_respects_the_vertical_speed_limit():

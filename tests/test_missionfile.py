@@ -116,11 +116,11 @@ def test_l_flight_plan_geometry() -> None:
     assert (descent.param1, descent.param2) == (3.0, 0.009)
     north, east = local(wp1)
     assert north == pytest.approx(5.0, abs=MM) and east == pytest.approx(0.0, abs=MM)
-    assert (wp1.param1, wp1.param4, wp1.z) == (2.0, 0.0, 1.0)
+    assert (wp1.param1, wp1.param4, wp1.z) == (1.0, 0.0, 1.0)
     assert (yaw.frame, yaw.param1, yaw.param2, yaw.param3, yaw.param4) == (2, 90.0, 0.0, -1.0, 1.0)
     north2, east2 = local(wp2)
     assert north2 - north == pytest.approx(0.0, abs=MM) and east2 - east == pytest.approx(-5.0, abs=MM)
-    assert (wp2.param1, wp2.param4, wp2.z) == (2.0, 270.0, 1.0)
+    assert (wp2.param1, wp2.param4, wp2.z) == (1.0, 270.0, 1.0)
     assert (land.x, land.y) == (wp2.x, wp2.y)
 
 

@@ -17,11 +17,7 @@ SHIPPED = ["hover", "circle", "l-flight", "payload-setpoint", "payload-ellipse"]
 VEHICLES = ["f450", "enme408", "slung"]
 # measured shortfalls of the control loops, not of the requirements (reported to the control work):
 # Each is flown: it must still fail exactly those verdicts (a fixed one fails the test, to be removed here).
-KNOWN = {("slung", "l-flight"): "a 0.5 kg load on a cable: the final descent peaks at 4.9 cm/s (limit 1 cm/s)",
-         # seed 002's 1 kg airframe on seed 001's F450 pack: with momentum-theory rotor power (figure of merit
-         # 0.7) it ends 0.3 kJ (hover) and 0.9 kJ (L) below seed 001's 50 kJ floor, which the F450 clears
-         ("enme408", "hover"): "energy left 49.7 kJ, below seed 001's 50 kJ floor",
-         ("enme408", "l-flight"): "energy left 49.1 kJ, below seed 001's 50 kJ floor"}
+KNOWN = {("slung", "l-flight"): "a 0.5 kg load on a cable: the final descent peaks at 4.9 cm/s (limit 1 cm/s)"}
 
 
 def _names(report):
