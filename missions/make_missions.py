@@ -96,29 +96,33 @@ L_DESCENT_M_S = 0.009  # "no more than 1 cm/s", with a 10 % margin for tracking
 # log shows as one; longer holds only cost energy against seed 001's 50 kJ floor
 L_HOLD_S = 1.0
 L_MOVING_M_S = 0.01  # a leg lasts while the vehicle moves at 1 cm/s or more (as vfc's report measures it)
+# ... but the vehicle trails its set-point's slow start (a jerk-continuous ramp spends 0.4 s below 3 cm/s) and
+# its report counts its own 1 cm/s: planned on the set-point's time at >= 3 cm/s, the flown legs average
+# 1.011 m/s (f450), 0.982 / 1.014 (slung), 1.014 (enme408); on 1 cm/s they flew 1.04 / 1.019 / 1.053 / 1.04
+L_PLAN_MOVING_M_S = 0.03
 
 
 def l_cruise_speed(leg: float = L_LEG_M, average: float = L_AVERAGE_M_S, accel: float = L_ACC_HOR,
                    jerk: float = L_JERK) -> float:
     """The cruise speed whose rest-to-rest leg, as vfc flies it, averages `average` while moving.
 
-    vfc ramps speed with a jerk- and acceleration-limited cosine (vfc.trajectory),
-    so a leg takes longer than leg / cruise; bisect for the cruise speed whose time
-    spent at >= 1 cm/s is leg / average.
+    vfc ramps speed with jerk- and acceleration-limited smooth ramps (vfc.trajectory),
+    so a leg takes longer than leg / cruise; bisect for the cruise speed whose
+    set-point spends leg / average at >= L_PLAN_MOVING_M_S.
     """
     from vfc.trajectory import leg_time
 
     lo, hi = average, 3.0 * average
     for _ in range(60):
         mid = 0.5 * (lo + hi)
-        lo, hi = (mid, hi) if leg_time(leg, mid, accel, jerk, L_MOVING_M_S) > leg / average else (lo, mid)
+        lo, hi = (mid, hi) if leg_time(leg, mid, accel, jerk, L_PLAN_MOVING_M_S) > leg / average else (lo, mid)
     return hi
 
 
 def l_flight() -> Mission:
     """Seed 001 mission 3: 5 m north, stop, yaw 90 deg left, 5 m west, stop, land vertically.
 
-    The cruise speed (1.30 m/s) makes each 5 m leg average 1.0 m/s while moving, with its
+    The cruise speed (1.358 m/s) makes each 5 m leg average 1.0 m/s while moving, with its
     jerk-limited ramps; the descent speed (DO_CHANGE_SPEED type 3) sets the landing.
     """
     return mission(

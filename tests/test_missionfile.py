@@ -109,10 +109,10 @@ def test_l_flight_plan_geometry() -> None:
     takeoff, speed, wp1, yaw, wp2, descent, land = mission.items
     assert (takeoff.z, takeoff.param4) == (1.0, 0.0)
     # cruise such that a 5 m rest-to-rest leg (jerk 4 m/s^3, acceleration 3 m/s^2) averages
-    # 1.0 m/s over the time it moves at >= 1 cm/s
+    # 1.0 m/s over the time its set-point moves at >= 3 cm/s (the vehicle trails the slow start)
     from vfc.trajectory import leg_time
     assert speed.param1 == 1.0
-    assert 5.0 / leg_time(5.0, speed.param2, 3.0, 4.0, 0.01) == pytest.approx(1.0, abs=1e-3)
+    assert 5.0 / leg_time(5.0, speed.param2, 3.0, 4.0, 0.03) == pytest.approx(1.0, abs=1e-3)
     assert (descent.param1, descent.param2) == (3.0, 0.009)
     north, east = local(wp1)
     assert north == pytest.approx(5.0, abs=MM) and east == pytest.approx(0.0, abs=MM)
