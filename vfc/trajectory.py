@@ -45,10 +45,10 @@ class Profile:
 
     @classmethod
     def plan(cls, length: float, speed: float, accel: float, jerk: float = math.inf,
-             v0: float = 0.0, v1: float = 0.0) -> "Profile":
+             v0: float = 0.0, v1: float = 0.0, stop_share: float = STOP_JERK_SHARE) -> "Profile":
         """Fastest ramped profile within the speed, acceleration and jerk limits; a stop's last
-        ramp within STOP_JERK_SHARE of the jerk limit."""
-        jerk_end = jerk if v1 > 0.0 else jerk * STOP_JERK_SHARE
+        ramp within stop_share of the jerk limit."""
+        jerk_end = jerk if v1 > 0.0 else jerk * stop_share
         if length <= 1e-9:  # a sub-nanometre leg is float noise (an armed vehicle's ~1e-27 m drift): no leg
             return cls(0.0, 0.0, 0.0)
         speed = max(speed, 1e-6)
@@ -303,7 +303,8 @@ class Circle(Segment):
             self.t_ramp = ramp_time(self.speed, self.accel, self.jerk)
             self.duration = math.inf
         else:
-            self.profile = Profile.plan(arc, self.speed, self.accel, self.jerk)
+            # the orbit's end leads into the leg to its centre, not a stop to settle at: full jerk
+            self.profile = Profile.plan(arc, self.speed, self.accel, self.jerk, stop_share=1.0)
             self.duration = self.profile.duration
 
     def _arc(self, t: float) -> tuple[float, float, float]:
