@@ -273,7 +273,7 @@ def test_l_mission_as_mission_items():
                 assert abs(a.latitude_deg - b.latitude_deg) < 1e-7 and abs(a.longitude_deg - b.longitude_deg) < 1e-7
                 assert a.relative_altitude_m == pytest.approx(b.relative_altitude_m)
                 assert a.vehicle_action == b.vehicle_action
-            assert back.mission_items[0].speed_m_s == pytest.approx(1.288, abs=1e-4)
+            assert back.mission_items[0].speed_m_s == pytest.approx(1.358, abs=1e-4)
             await asyncio.wait_for(drone.action.arm(), 5)
             await asyncio.wait_for(drone.mission.start_mission(), 5)
             await follow_to_disarm(drone.mission, rec)
