@@ -17,13 +17,7 @@ SHIPPED = ["hover", "circle", "l-flight", "payload-setpoint", "payload-ellipse"]
 VEHICLES = ["f450", "enme408", "slung"]
 # measured shortfalls of the control loops, not of the requirements (reported to the control work):
 # Each is flown: it must still fail exactly those verdicts (a fixed one fails the test, to be removed here).
-# The slung L: MPC_THR_HOVER includes the load, so when the load touches down its weight (a third of the
-# thrust) becomes excess thrust: the vehicle hangs on the taut cable at exactly its length above the ground
-# for ~16 s while the landing set-point runs 15 cm below it and the vertical integrator unwinds, then drops
-# to it at 4.9 cm/s. Needs the loop to learn the weight it carries (a hover-thrust estimate, PX4's
-# MPC_USE_HTE) in vfc/control; a height-triggered switch of the hover thrust gets 1.1 cm/s but collapses
-# at 0.6 m/s with a 2 mm height error, and holding the set-point near the vehicle lengthens the hang.
-KNOWN = {("slung", "l-flight"): "a 0.5 kg load on a cable: the final descent peaks at 4.9 cm/s (limit 1 cm/s)"}
+KNOWN: dict[tuple[str, str], str] = {}
 
 
 def _names(report):

@@ -41,7 +41,9 @@ CORNER_MAX_DEG = 120.0  # turns sharper than this stop at the waypoint (a revers
 # authority): fed the rate the heading trajectory has 80 ms later, a 90 deg turn at 60 deg/s ends
 # 0.6 deg past its heading instead of 1.5 deg (issue 8 acceptance 6: <= 1 deg).
 YAW_RATE_LEAD_S = 0.08
-CHAIN_SLACK_S = 0.1  # a through-segment that ended longer ago than this starts its successor now
+CHAIN_SLACK_S = 0.1
+LOAD_NEAR_M = 0.05  # a slung load can rest on the ground within this of its cable's length above it
+LOAD_HELD_M = 0.003  # the landing set-point this far below a vehicle that stopped descending: it is held up  # a through-segment that ended longer ago than this starts its successor now
 
 
 def horizontal_accel_limit(params, margin: float = 0.8) -> float:
@@ -106,6 +108,10 @@ class Navigator:
         self.speeds = self.default_speeds()
         self._now = 0.0
         self.drag_xy = 0.0  # the airframe's drag per mass, 1/s (the autopilot's model), for the accel budget
+        # a slung load (the autopilot's airframe knowledge): its share of the hover thrust and its cable
+        self.load_share = 0.0
+        self.cable_length = 0.0
+        self.load_resting = False  # landing: the load lies on the ground, the vehicle no longer carries it
         self._pending_corner: tuple[Corner | None, float] | None = None  # the corner the next item starts with
         self.last_reached = -1
         self._pos: tuple[float, float, float] | None = None  # the vehicle's position at the last update
@@ -480,6 +486,7 @@ class Navigator:
         self._pending_corner = None
         self.steps = []
         self.speeds = self.default_speeds()
+        self.load_resting = False
 
     def _next_item(self, t: float) -> None:
         self.current += 1
@@ -722,6 +729,7 @@ class Navigator:
                     return
             elif s.kind == "land":
                 if not landed:
+                    self._load_touchdown(est, s)
                     return
                 self.landing = False
             t_next = t
@@ -732,6 +740,27 @@ class Navigator:
                     t_next = t_end
             self.steps.pop(0)
             self._enter_step(t_next)
+
+    def _load_touchdown(self, est: Est, s: Step) -> None:
+        """A landing with a slung load: once the load rests on the ground its weight no longer hangs on the
+        vehicle, whose hover thrust still carries it; the excess holds the vehicle up on the taut cable at
+        its length above the ground while the descent's set-point runs on below (and the vertical integrator
+        unwinds against the growing error until the vehicle drops onto it, at 4.9 cm/s with 0.5 kg). Seen:
+        near the cable's length above the ground, the vehicle stops following its descent (held, the
+        set-point LOAD_HELD_M below it): the load rests; from then on the autopilot flies on the airframe's
+        own hover thrust (load_resting) and the descent starts again, smoothly, from where the vehicle is."""
+        seg = s.segment
+        if self.load_resting or self.load_share <= 0.0 or not isinstance(seg, Descend) or seg is not self.segment:
+            return
+        height = -est.pos[2]
+        if abs(height - self.cable_length) > LOAD_NEAR_M or est.vel[2] > 0.5 * seg.speed:
+            return
+        if self._sp_position(est.t)[2] - est.pos[2] < LOAD_HELD_M:
+            return
+        self.load_resting = True
+        new = Descend((seg.start[0], seg.start[1], est.pos[2]), seg.speed, seg.accel)  # a smooth start again
+        s.segment = new
+        self._set_segment(new, est.t)
 
     def _arrived(self, est: Est, seg: Segment, accept: float = 0.0) -> bool:
         """Within the acceptance radius (the item's, else NAV_ACC_RAD) and NAV_MC_ALT_RAD of the end."""
