@@ -9,7 +9,7 @@ Gains are re-read from the parameter registry whenever a parameter changes.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from sim.vehicle import RHO_DEFAULT, isa_density
 
@@ -69,6 +69,8 @@ class Autopilot:
         self.drag_xy = (vehicle.linear_drag + 4.0 * w_h * r.rotor_drag) / m_total
         self.drag_z = vehicle.linear_drag / m_total
         self.nav.drag_xy = self.drag_xy
+        if vehicle.load is not None:  # a slung load: its share of the hover thrust, for its landing
+            self.nav.load_share, self.nav.cable_length = vehicle.load.mass / m_total, vehicle.load.cable_length
         self.kv = float(vehicle.kv)  # motor top speed per battery volt: the mixer's ceiling follows the pack
         self._airframe_hover_thrust(params)
         self._last_f: tuple[float, float, float] | None = None
@@ -95,6 +97,9 @@ class Autopilot:
             hover_thrust=p("MPC_THR_HOVER"), thr_min=p("MPC_THR_MIN"), thr_max=p("MPC_THR_MAX"),
             thr_xy_marg=p("MPC_THR_XY_MARG"), thrust_max=self.thrust_max, drag_xy=self.drag_xy,
             drag_z=self.drag_z)
+        # the load lies on the ground (its landing): the airframe's own hover thrust
+        self.pos_gains_unloaded = replace(self.pos_gains, hover_thrust=self.pos_gains.hover_thrust
+                                          * (1.0 - self.nav.load_share))
         self.att_gains = AttitudeGains(
             roll_p=p("MC_ROLL_P"), pitch_p=p("MC_PITCH_P"), yaw_p=p("MC_YAW_P"),
             rate_max=(math.radians(p("MC_ROLLRATE_MAX")), math.radians(p("MC_PITCHRATE_MAX")),
@@ -201,7 +206,8 @@ class Autopilot:
             self.rate_ff = (0.0, 0.0)
             return
         self.idling = False
-        f = position_control(sp, est.pos, est.vel, self.pos_gains, self.pos_state, dt,
+        gains = self.pos_gains_unloaded if self.nav.load_resting else self.pos_gains
+        f = position_control(sp, est.pos, est.vel, gains, self.pos_state, dt,
                              integrate=not on_ground, load_rel_vel=est.load_rel_vel)
         q_sp = attitude_from_thrust(f, yaw)
         self.q_sp = q_sp
