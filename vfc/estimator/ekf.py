@@ -47,6 +47,21 @@ GPS_FAIL_TEXT = {
 _CHECK_BITS = (GPS_FAIL_NSATS, GPS_FAIL_PDOP, GPS_FAIL_HACC, GPS_FAIL_VACC, GPS_FAIL_SACC, GPS_FAIL_HDRIFT,
                GPS_FAIL_VDRIFT, GPS_FAIL_HSPD, GPS_FAIL_VSPD)
 MEAS_BARO, MEAS_MAG, MEAS_GNSS, MEAS_RNG = 0, 1, 2, 3
+# EKF2's aiding timeouts (constants in PX4's ekf, not parameters)
+GNSS_DATA_TIMEOUT_S = 1.0   # no fix for 2 x GNSS_MAX_INTERVAL: "GNSS data stopped", fusion ends
+HGT_FUSION_TIMEOUT_S = 5.0  # hgt_fusion_timeout_max: every height source rejected this long -> reset to baro
+RESET_TIMEOUT_S = 7.0       # reset_timeout_max: GNSS velocity and position both rejected this long (or the
+                            # position alone for twice as long) -> reset velocity and position to GNSS
+# EKF2's bad vertical accelerometer check (checkVerticalAccelerationHealth): two height references of
+# different kinds disagree with the inertial height the same way, one beyond VERT_INNOV_TEST_LIM sigma and
+# the other beyond VERT_INNOV_TEST_MIN: the accelerometer is bad. Then its process noise is BADACC_BIAS_PNOISE
+# for at least BADACC_PROBATION_S, and BAD_ACC_RESET_DELAY_S of it resets the height to the barometer.
+VERT_INNOV_TEST_MIN, VERT_INNOV_TEST_LIM = 1.0, 3.0
+BADACC_BIAS_PNOISE = 4.9      # m/s^2
+BADACC_PROBATION_S = 10.0
+BAD_ACC_RESET_DELAY_S = 0.5
+VERT_SOURCES = {"baro": ("pressure", 1.0), "gps_pos2": ("gnss", -1.0), "gps_vel2": ("gnss", -1.0),
+                "range": ("ground", 1.0)}  # innovation -> (reference kind, sign making "up" positive)
 
 
 def geo_field(lat: float, lon: float, alt_m: float, epoch: float = 2026.0) -> tuple[float, float, float]:
@@ -73,7 +88,15 @@ class EkfStatus:
     hdg_test_ratio: float = 0.0
     rng_test_ratio: float = 0.0
     last_aid_t: float = -math.inf
+    resets: int = 0            # EKF2-style resets to GNSS/baro after a fusion timeout (PX4's reset counters)
+    bad_acc_vertical: bool = False  # EKF2 fault_status bad_acc_vertical (ESTIMATOR_STATUS ACCEL_ERROR)
     innovations: dict = field(default_factory=dict)  # kind -> (t, innovation, variance, ratio)
+
+    @property
+    def gps_glitch(self) -> bool:
+        """ESTIMATOR_STATUS's GPS_GLITCH (EKF2: the GNSS velocity or position innovation rejected), while
+        GNSS is fused: a receiver that went silent leaves stale ratios, not a glitch."""
+        return self.gnss_fusing and (self.vel_test_ratio > 1.0 or self.pos_test_ratio > 1.0)
 
 
 class Ekf:
@@ -104,6 +127,11 @@ class Ekf:
         self._gps_ok_since = math.nan
         self._gps_prev: tuple | None = None
         self._drift = np.zeros(6)  # low-passed GNSS position rate NEU and velocity NED, m/s
+        # time (fusion horizon) each aiding last passed its gate, for EKF2's timeouts and resets
+        self._fused_t = {"hpos": -math.inf, "hvel": -math.inf, "hgt": -math.inf}
+        self._gnss_t = -math.inf  # time of validity of the newest fix queued
+        self._gnss_z: tuple | None = None  # the newest fix fused (n, e, d, vn, ve, vd)
+        self._vert_accel_t = [-math.inf, -math.inf]  # last time judged bad, good
 
     def set_params(self, prm: EkfParams) -> None:
         self.prm = prm
@@ -148,6 +176,7 @@ class Ekf:
             return
         n, e, up = global_to_local(self.home, s[G_LAT], s[G_LON], s[G_ALT])
         self._push(t, MEAS_GNSS, (n, e, -up, s[G_VEL], s[G_VEL + 1], s[G_VEL + 2]))
+        self._gnss_t = t
 
     def _gnss_checks(self, s: np.ndarray, t: float) -> None:
         p = self.prm
@@ -218,6 +247,8 @@ class Ekf:
             due = advance(self.X, self.P, self.buf, self.idx, self._acc, horizon_t, q[0][0] if q else math.inf,
                           self.k, self.g)
         self.t_delayed = self._acc[4]
+        if self.status.gnss_fusing and self.t_delayed - self._gnss_t > GNSS_DATA_TIMEOUT_S:
+            self.status.gnss_fusing = False  # EKF2: "GNSS data stopped"; dead reckoning from here
         if corrected:
             n = int(self.idx[1])
             reintegrate(self.X, self.buf, (int(self.idx[0]) - n) % BUF_CAP, n, BUF_CAP, self.g, self.out)
@@ -234,9 +265,14 @@ class Ekf:
             H[E_P + 2] = -1.0
             H[E_BB] = 1.0
             innov = data + X[X_P + 2] - X[X_BB]
-            ratio, var, _ = fuse(X, P, H, innov, p.EKF2_BARO_NOISE ** 2, p.EKF2_BARO_GATE, self.k, ALL_STATES)
+            ratio, var, ok = fuse(X, P, H, innov, p.EKF2_BARO_NOISE ** 2, p.EKF2_BARO_GATE, self.k, ALL_STATES)
             st.hgt_test_ratio = ratio
             self._record("baro", innov, var, ratio)
+            self._height_fused(ok)
+            self._check_vertical_accel()
+            if (self.t_delayed - self._fused_t["hgt"] > HGT_FUSION_TIMEOUT_S
+                    or self.t_delayed - self._vert_accel_t[1] > BAD_ACC_RESET_DELAY_S):
+                self._reset_height(data)
         elif kind == MEAS_MAG:
             innov, H, _ = mag_heading(X[X_Q:X_Q + 4], data, self.decl)
             ratio, var, _ = fuse(X, P, H, innov, (p.EKF2_MAG_NOISE / self.mag_h) ** 2, p.EKF2_HDG_GATE, self.k, HEADING_MASK)
@@ -248,8 +284,10 @@ class Ekf:
                 return
             H[E_P + 2] = -1.0 / r22
             innov = data - (max(-X[X_P + 2], 0.0) / r22 + p.EKF2_MIN_RNG)
-            ratio, var, _ = fuse(X, P, H, innov, p.EKF2_RNG_NOISE ** 2, p.EKF2_RNG_GATE, self.k, ALL_STATES)
+            ratio, var, ok = fuse(X, P, H, innov, p.EKF2_RNG_NOISE ** 2, p.EKF2_RNG_GATE, self.k, ALL_STATES)
             st.rng_test_ratio = ratio
+            self._height_fused(ok)
+            self._check_vertical_accel()
             self._record("range", innov, var, ratio)
         else:
             self._fuse_gnss(data)
@@ -260,6 +298,8 @@ class Ekf:
             st.gnss_fusing = True
         pos_ratio = vel_ratio = 0.0
         used = False
+        fused = [False] * 6  # vel NED, pos NED
+        self._gnss_z = z
         for i in range(3):
             H = np.zeros(N_E)
             H[E_V + i] = 1.0
@@ -268,6 +308,7 @@ class Ekf:
             ratio, var, ok = fuse(X, P, H, innov, r * r, p.EKF2_GPS_V_GATE, self.k, ALL_STATES)
             vel_ratio = max(vel_ratio, ratio)
             used |= ok > 0
+            fused[i] = ok > 0
             self._record(f"gps_vel{i}", innov, var, ratio)
         for i in range(3):
             H = np.zeros(N_E)
@@ -279,10 +320,77 @@ class Ekf:
             if i < 2:
                 pos_ratio = max(pos_ratio, ratio)
             used |= ok > 0
+            fused[3 + i] = ok > 0
             self._record(f"gps_pos{i}", innov, var, ratio)
         st.vel_test_ratio, st.pos_test_ratio = vel_ratio, pos_ratio
         if used:
             st.last_aid_t = self.t_delayed
+        now, ft = self.t_delayed, self._fused_t
+        if fused[0] and fused[1]:
+            ft["hvel"] = now
+        if fused[3] and fused[4]:
+            ft["hpos"] = now
+        self._height_fused(fused[5])
+        self._check_vertical_accel()
+        # EKF2's shouldResetGpsFusion: only after GNSS fusion once ran (the first fixes converge it anyway)
+        if ft["hpos"] > -math.inf and (min(now - ft["hpos"], now - ft["hvel"]) > RESET_TIMEOUT_S
+                                       or now - ft["hpos"] > 2 * RESET_TIMEOUT_S):
+            self._reset_to_gnss(z)
+
+    # ---- EKF2-style resets after a fusion timeout ---------------------------------------------------
+    def _height_fused(self, ok) -> None:
+        if ok:
+            self._fused_t["hgt"] = self.t_delayed
+
+    def _check_vertical_accel(self) -> None:
+        """EKF2's bad vertical accelerometer check on the newest (< 1 s old) vertical innovations."""
+        st, now = self.status, self.t_delayed
+        seen = []
+        for name, (kind, sign) in VERT_SOURCES.items():
+            rec = st.innovations.get(name)
+            if rec is not None and now - rec[0] < 1.0 and rec[2] > 0.0:
+                seen.append((kind, sign * rec[1] / math.sqrt(rec[2])))
+        bad = any(ka != kb and abs(ra) > VERT_INNOV_TEST_LIM and abs(rb) > VERT_INNOV_TEST_MIN and ra * rb > 0
+                  for ka, ra in seen for kb, rb in seen)
+        self._vert_accel_t[0 if bad else 1] = now
+        if st.bad_acc_vertical:
+            st.bad_acc_vertical = now - self._vert_accel_t[0] < BADACC_PROBATION_S
+        else:
+            st.bad_acc_vertical = bad
+        self.k[K_ACC_NOISE] = BADACC_BIAS_PNOISE if st.bad_acc_vertical else self.prm.EKF2_ACC_NOISE
+
+    def _reset_states(self, states, values, variances) -> None:
+        """Set error states' nominal values and make them uncorrelated with variance `variances`
+        (EKF2's resetXxxTo + covariance reset); the output predictor follows at the next reintegration."""
+        for i, x, v in zip(states, values, variances):
+            self.X[i[0]] = x
+            self.P[i[1], :] = 0.0
+            self.P[:, i[1]] = 0.0
+            self.P[i[1], i[1]] = v
+
+    def _reset_to_gnss(self, z) -> None:
+        """Velocity (3 axes) and horizontal position to the fix (EKF2 resetVelocityToGnss and
+        resetHorizontalPositionToGnss), after RESET_TIMEOUT_S of rejected GNSS."""
+        p, st = self.prm, self.status
+        rv, rp = p.EKF2_GPS_V_NOISE ** 2, p.EKF2_GPS_P_NOISE ** 2
+        self._reset_states([(X_V + i, E_V + i) for i in range(3)], z[3:6], [rv, rv, rv * 1.6 ** 2])
+        self._reset_states([(X_P + i, E_P + i) for i in range(2)], [z[i] - self.X[X_BN + i] for i in range(2)],
+                           [rp, rp])
+        self._fused_t["hpos"] = self._fused_t["hvel"] = st.last_aid_t = self.t_delayed
+        st.vel_test_ratio = st.pos_test_ratio = 0.0
+        st.resets += 1
+
+    def _reset_height(self, baro_h: float) -> None:
+        """Height to the barometer (EKF2 resetHeightToBaro) and the vertical velocity to the newest GNSS
+        velocity, else zero, after HGT_FUSION_TIMEOUT_S with every height source rejected."""
+        p, st = self.prm, self.status
+        gnss = st.gnss_fusing and self._gnss_z is not None
+        vz = self._gnss_z[5] if gnss else 0.0
+        self._reset_states([(X_P + 2, E_P + 2)], [self.X[X_BB] - baro_h], [p.EKF2_BARO_NOISE ** 2])
+        self._reset_states([(X_V + 2, E_V + 2)], [vz], [(p.EKF2_GPS_V_NOISE * 1.6) ** 2 if gnss else 0.5 ** 2])
+        self._fused_t["hgt"] = self._vert_accel_t[1] = self.t_delayed
+        st.hgt_test_ratio = 0.0
+        st.resets += 1
 
     def _fuse_zero_velocity(self) -> None:
         """At rest and not yet aided (PX4 fuses fake data then): the velocity is zero, 0.1 m/s."""
@@ -364,6 +472,7 @@ class Ekf:
         self._acc[4] = s[I_T]
         self.status.tilt_aligned = True
         self.status.yaw_aligned = True
+        self._fused_t["hgt"] = s[I_T]  # the height datum is set here
         self.gyro = gyro - self.X[X_BG:X_BG + 3]
         for v in a.values():
             v.clear()
@@ -390,5 +499,5 @@ class Ekf:
 
     @property
     def local_position_valid(self) -> bool:
-        st = self.status
-        return st.gnss_fusing and self.t_delayed - st.last_aid_t < self.prm.EKF2_NOAID_TOUT
+        """Valid while aided, and for EKF2_NOAID_TOUT of dead reckoning after the last fused fix."""
+        return self.t_delayed - self.status.last_aid_t < self.prm.EKF2_NOAID_TOUT

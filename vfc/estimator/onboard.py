@@ -180,7 +180,7 @@ class Sensing:
         local = e.local_position_valid
         rng = st.innovations.get("range")
         agl = rng is not None and e.t_delayed - rng[0] < 1.0
-        glitch = st.vel_test_ratio > 1.0 or st.pos_test_ratio > 1.0
+        glitch = st.gps_glitch
         flags = ((1 if aligned else 0) | (2 if local else 0) | (4 if aligned else 0) | (8 if local else 0)
                  | (16 if local else 0) | (32 if aligned else 0) | (64 if agl else 0) | (128 if st.at_rest else 0)
                  | (256 if st.gnss_fusing else 0) | (512 if st.gnss_fusing else 0) | (1024 if glitch else 0))
