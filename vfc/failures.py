@@ -33,15 +33,15 @@ UNIT_OF = {v: k for k, v in UNITS.items()} | {"gnss": 4, "rangefinder": 7, "rang
 TYPE_OF = {v: k for k, v in TYPES.items()}
 # the pairs vfc applies (type 0, OK, clears any of these units); the README lists the same table
 APPLIED: dict[int, frozenset[int]] = {
-    0: frozenset({1, 2, 8}), 1: frozenset({1, 2, 8}), 2: frozenset({1, 2}), 3: frozenset({1, 2}), 4: frozenset({1, 2, 4, 5, 7}),
+    0: frozenset({1, 2, 8}), 1: frozenset({1, 2, 8}), 2: frozenset({1, 2}), 3: frozenset({1, 2}), 4: frozenset({1, 2, 4, 5, 6, 7}),
     7: frozenset({1, 2}), 100: frozenset({1, 4}), 101: frozenset({1}),
 }
 SENSOR_KEY = {0: "gyro", 1: "accel", 2: "mag", 3: "baro", 4: "gnss", 7: "rng"}  # fault-table names
 ESC_TIMEOUT_S = 0.3  # PX4 FailureDetector: an ESC reporting no rotation for this long is a failed motor
 MOTOR_ACTIVE = 0.3   # the detector judges a motor only while commanded above this fraction of its top speed
 HARD_LANDING_MS = 1.0  # touchdown faster than this (PX4's default land speed is 0.7 m/s) is a hard landing
-GLITCH_RATIO = 1.0
-GNSS_TIMEOUT_S = 1.0  # no fix for this long: the receiver counts as lost   # a GNSS position test ratio above 1: the gate rejected the fix
+GLITCH_RATIO = 1.0    # a GNSS position test ratio above 1: the gate rejected the fix
+GNSS_TIMEOUT_S = 1.0  # no fix for this long: the receiver counts as lost
 
 
 @dataclass
@@ -127,9 +127,10 @@ class Failures:
         self.impact_speed: float | None = None
 
     # ---- the catalogue ------------------------------------------------------------------
-    def check(self, unit: int, ftype: int, instance: int) -> Answer:
-        """Whether a request would be applied, without applying it."""
-        if not self.params.get("SYS_FAILURE_EN"):
+    def check(self, unit: int, ftype: int, instance: int, scripted: bool = False) -> Answer:
+        """Whether a request would be applied, without applying it. A scripted fault (`--fail`: the
+        operator asked on the command line) is not gated by SYS_FAILURE_EN, which guards the link."""
+        if not scripted and not self.params.get("SYS_FAILURE_EN"):
             return Answer("denied", "Failure injection disabled by SYS_FAILURE_EN param.")
         name = UNITS.get(unit, f"unit {unit}")
         if unit not in APPLIED or (ftype != 0 and ftype not in APPLIED[unit]):
@@ -154,7 +155,7 @@ class Failures:
         if not all(math.isfinite(v) and float(v).is_integer() and v >= 0 for v in (unit, ftype, instance)):
             return Answer("denied", "Failure injection: unit, type and instance must be non-negative integers")
         unit, ftype, instance = int(unit), int(ftype), int(instance)
-        answer = self.check(unit, ftype, instance)
+        answer = self.check(unit, ftype, instance, scripted=source == "script")
         if answer.result != "accepted":
             return answer
         t = float(self.flight.x[S_TIME])
@@ -194,6 +195,8 @@ class Failures:
             return Fault("offset", (0.0, 0.0, 0.0), (rate, rate, rate), t)
         if ftype == 5:  # GNSS slow: fixes at VFC_FAIL_GPS_HZ
             return Fault("slow", period=1.0 / self.params.get("VFC_FAIL_GPS_HZ"))
+        if ftype == 6:  # GNSS delayed: every fix VFC_FAIL_GPS_DLY late (on the receiver's next arrival)
+            return Fault("delayed", period=self.params.get("VFC_FAIL_GPS_DLY"))
         if ftype == 7:  # GNSS intermittent: VFC_FAIL_GPS_GAP s of fixes, then as long without
             return Fault("intermittent", t0=t, period=self.params.get("VFC_FAIL_GPS_GAP"))
         # GNSS wrong: the fix jumps VFC_FAIL_GPS_JMP metres north, then drifts VFC_FAIL_GPS_DRF m/s north
@@ -208,6 +211,17 @@ class Failures:
         if self.battery == "off":
             return math.nan, math.nan
         return self.params.get("VFC_FAIL_BAT_REM"), voltage
+
+    def battery_view(self, b: dict) -> dict:
+        """The plant's battery figures (sim Plant.battery) as the monitor reports them to clients
+        (BATTERY_STATUS, SYS_STATUS): the false charge under WRONG; no battery at all under OFF."""
+        if self.battery is None:
+            return b
+        soc, volt = self.battery_reading(b["soc"], b["voltage_v"])
+        out = {**b, "soc": soc, "voltage_v": volt}
+        if self.battery == "off":
+            out.update(ocv_v=math.nan, current_a=math.nan, power_w=0.0)
+        return out
 
     # ---- periodic: scripts, detectors, estimator health ------------------------------------
     def tick(self) -> None:

@@ -144,11 +144,9 @@ def prepare(args: argparse.Namespace) -> tuple[Flight, object]:
     except (ParamError, SensorProfileError) as exc:
         raise FlyError(str(exc)) from None
     env = Environment(wind=args.wind or (0.0, 0.0, 0.0), gust_std=args.gust, seed=args.seed)
-    if getattr(args, "fail", None):
-        params.set("SYS_FAILURE_EN", 1)  # the operator scripted the faults: the MAVLink gate does not apply
     flight = Flight(vehicle, params, home, env, sensors=sensors, sensor_seed=args.seed)
     for spec in getattr(args, "fail", None) or []:
-        answer = flight.failures.check(spec.unit, spec.type, spec.instance)
+        answer = flight.failures.check(spec.unit, spec.type, spec.instance, scripted=True)
         if answer.result != "accepted":
             raise FlyError(f"--fail {spec.label}: {answer.text}")
         flight.failures.scripted.append(replace(spec))

@@ -406,6 +406,7 @@ FAILURE_PARAMS: tuple[ParamDef, ...] = (
     _real("VFC_FAIL_GPS_DRF", 0.2, 0.0, 10.0, "m/s", "GNSS 'wrong' failure: northward drift after the jump"),
     _real("VFC_FAIL_GPS_HZ", 1.0, 0.1, 10.0, "Hz", "GNSS 'slow' failure: the rate fixes still arrive at"),
     _real("VFC_FAIL_GPS_GAP", 2.0, 0.1, 60.0, "s", "GNSS 'intermittent' failure: fixes for this long, then none as long"),
+    _real("VFC_FAIL_GPS_DLY", 0.5, 0.0, 10.0, "s", "GNSS 'delayed' failure: how much later than normal each fix arrives"),
     _real("VFC_FAIL_GYR_DRF", 0.001, 0.0, 0.1, "rad/s^2", "IMU 'drift' failure: growth rate of the gyro bias"),
     _real("VFC_FAIL_ACC_DRF", 0.01, 0.0, 1.0, "m/s^3", "IMU 'drift' failure: growth rate of the accelerometer bias"),
     _real("VFC_FAIL_BAT_REM", 0.06, 0.0, 1.0, "norm",

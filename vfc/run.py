@@ -16,6 +16,7 @@ import signal
 import socket
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 GCS_BIND_BASE = 18570
@@ -25,12 +26,17 @@ API_PORT_BASE = 14540
 DEFAULT_HOME = (47.397742, 8.545594, 488.0)
 
 
-def _cmd(args: argparse.Namespace) -> int:
+class RunError(Exception):
+    """A bad invocation of `vfc run`: str() is the one-line reason (exit 2)."""
+
+
+def prepare_run(args: argparse.Namespace):
+    """Everything `vfc run` sets up before it opens its sockets: (flight, GCS addresses, signing key).
+    Raises RunError for a bad option (vfc run prints it and exits 2)."""
     from sim import VehicleError, load_vehicle
 
     from .flight import Flight
-    from .link.connection import Link, load_signing_key, parse_address
-    from .link.endpoint import Endpoint
+    from .link.connection import load_signing_key, parse_address
     from .params import ParamError, ParamRegistry
     from sim.sensors import SensorProfileError
 
@@ -38,8 +44,7 @@ def _cmd(args: argparse.Namespace) -> int:
 
     n = args.instance
     if not 0 <= n <= 249:  # sysid 1 + n within MAV_SYS_ID's 1-250
-        print(f"vfc run: --instance {n} must be 0-249", file=sys.stderr)
-        return 2
+        raise RunError(f"--instance {n} must be 0-249")
     sysid = 1 + n
     try:
         vehicle = load_vehicle(args.vehicle)
@@ -51,8 +56,7 @@ def _cmd(args: argparse.Namespace) -> int:
                 raise ValueError(f"--gcs {host}:{port}: {getattr(exc, 'strerror', None) or exc}") from None
         key = load_signing_key(args.signing_key) if args.signing_key else None
     except (VehicleError, ValueError, OSError) as exc:
-        print(f"vfc run: {exc}", file=sys.stderr)
-        return 2
+        raise RunError(str(exc)) from None
     from cliutil.paths import OutputError, check_output
 
     params = ParamRegistry()
@@ -67,29 +71,43 @@ def _cmd(args: argparse.Namespace) -> int:
             else:
                 check_output(p, "--params", keep_existing=False)
         except OutputError as exc:
-            print(f"vfc run: {exc}", file=sys.stderr)
-            return 2
+            raise RunError(str(exc)) from None
         except OSError as exc:
-            print(f"vfc run: --params {p}: cannot read: {exc.strerror or exc}", file=sys.stderr)
-            return 2
+            raise RunError(f"--params {p}: cannot read: {exc.strerror or exc}") from None
         except UnicodeDecodeError as exc:
-            print(f"vfc run: --params {p}: not a text parameter file ({exc.reason} at byte {exc.start})",
-                  file=sys.stderr)
-            return 2
+            raise RunError(f"--params {p}: not a text parameter file ({exc.reason} at byte {exc.start})") from None
     if args.log:
         try:
             check_output(args.log, "--log", force=args.force, inputs=[args.params])
         except OutputError as exc:
-            print(f"vfc run: {exc}", file=sys.stderr)
-            return 2
+            raise RunError(str(exc)) from None
     try:
         params.set("MAV_SYS_ID", sysid)
         sensors = choose_profile(args.sensors, params)
     except (ParamError, SensorProfileError) as exc:
-        print(f"vfc run: {exc}", file=sys.stderr)
-        return 2
+        raise RunError(str(exc)) from None
     flight = Flight(vehicle, params, args.home, trace_hz=0.0, link_clock=time.monotonic, sensors=sensors,
                     sensor_seed=args.seed)
+    for spec in args.fail or []:  # scripted faults, as `vfc fly --fail`: they fire once armed
+        answer = flight.failures.check(spec.unit, spec.type, spec.instance, scripted=True)
+        if answer.result != "accepted":
+            raise RunError(f"--fail {spec.label}: {answer.text}")
+        flight.failures.scripted.append(replace(spec))
+    return flight, gcs, key
+
+
+def _cmd(args: argparse.Namespace) -> int:
+    from .link.connection import Link
+    from .link.endpoint import Endpoint
+
+    try:
+        flight, gcs, key = prepare_run(args)
+    except RunError as exc:
+        print(f"vfc run: {exc}", file=sys.stderr)
+        return 2
+    n = args.instance
+    sysid = 1 + n
+    vehicle = flight.vehicle
     try:
         links = [
             Link("gcs", ("0.0.0.0", GCS_BIND_BASE + n), gcs, sysid, signing_key=key, link_id=0),
@@ -210,7 +228,7 @@ def parse_home(text: str) -> tuple[float, float, float]:
 
 
 def register(sub) -> None:
-    from .fly import parse_speed
+    from .fly import parse_fail_arg, parse_speed
 
     p = sub.add_parser(
         "run",
@@ -255,6 +273,10 @@ def register(sub) -> None:
 
     add_sensor_option(p)
     p.add_argument("--seed", type=int, default=0, help="seed for the sensor noise (default 0)")
+    p.add_argument("--fail", type=parse_fail_arg, action="append", metavar="UNIT:TYPE[:N]@T[-T2]",
+                   help="scripted failure, as vfc fly's: at T s of vehicle time once armed (or @item=N when "
+                        "mission item N is reached), cleared at T2 if given; e.g. gps:off@30 (repeatable; not "
+                        "gated by SYS_FAILURE_EN, see docs/failures.md)")
     p.add_argument("--log", metavar="FILE.mcap",
                    help="MCAP flight log from the vehicle side: every datagram both ways, plus the true state, "
                         "set-points, motor speeds, power, energy and load angles at 50 Hz")

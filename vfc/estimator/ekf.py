@@ -56,7 +56,10 @@ RESET_TIMEOUT_S = 7.0       # reset_timeout_max: GNSS velocity and position both
 # different kinds disagree with the inertial height the same way, one beyond VERT_INNOV_TEST_LIM sigma and
 # the other beyond VERT_INNOV_TEST_MIN: the accelerometer is bad. Then its process noise is BADACC_BIAS_PNOISE
 # for at least BADACC_PROBATION_S, and BAD_ACC_RESET_DELAY_S of it resets the height to the barometer.
+# vfc declares it only once the disagreement has lasted BADACC_PERSIST_S: its filter is tuned to the sensors'
+# true noise (PX4's default noises are several times larger), so single 3-sigma samples are not rare here.
 VERT_INNOV_TEST_MIN, VERT_INNOV_TEST_LIM = 1.0, 3.0
+BADACC_PERSIST_S = 0.2
 BADACC_BIAS_PNOISE = 4.9      # m/s^2
 BADACC_PROBATION_S = 10.0
 BAD_ACC_RESET_DELAY_S = 0.5
@@ -131,7 +134,7 @@ class Ekf:
         self._fused_t = {"hpos": -math.inf, "hvel": -math.inf, "hgt": -math.inf}
         self._gnss_t = -math.inf  # time of validity of the newest fix queued
         self._gnss_z: tuple | None = None  # the newest fix fused (n, e, d, vn, ve, vd)
-        self._vert_accel_t = [-math.inf, -math.inf]  # last time judged bad, good
+        self._vert_accel_t = [-math.inf, math.inf]  # last time judged bad, good (none yet: not bad)
 
     def set_params(self, prm: EkfParams) -> None:
         self.prm = prm
@@ -356,7 +359,7 @@ class Ekf:
         if st.bad_acc_vertical:
             st.bad_acc_vertical = now - self._vert_accel_t[0] < BADACC_PROBATION_S
         else:
-            st.bad_acc_vertical = bad
+            st.bad_acc_vertical = now - self._vert_accel_t[1] >= BADACC_PERSIST_S
         self.k[K_ACC_NOISE] = BADACC_BIAS_PNOISE if st.bad_acc_vertical else self.prm.EKF2_ACC_NOISE
 
     def _reset_states(self, states, values, variances) -> None:
@@ -472,7 +475,7 @@ class Ekf:
         self._acc[4] = s[I_T]
         self.status.tilt_aligned = True
         self.status.yaw_aligned = True
-        self._fused_t["hgt"] = s[I_T]  # the height datum is set here
+        self._fused_t["hgt"] = self._vert_accel_t[1] = s[I_T]  # the height datum is set here
         self.gyro = gyro - self.X[X_BG:X_BG + 3]
         for v in a.values():
             v.clear()

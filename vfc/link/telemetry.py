@@ -13,7 +13,7 @@ import time
 from typing import TYPE_CHECKING, Callable
 
 from ground.missionfile import local_to_global
-from sim.layout import S_ENERGY, S_POS, S_QUAT, S_RATE, S_ROTOR, S_VEL
+from sim.layout import S_POS, S_QUAT, S_RATE, S_ROTOR, S_VEL
 from vfc.modes import Mode
 
 from .command import failure_health_mask
@@ -217,7 +217,7 @@ class Telemetry:
             health &= ~mav.MAV_SYS_STATUS_SENSOR_BATTERY
         health &= ~failure_health_mask(f.failures)  # issue 9: failed units (vfc.link.command)
         present = SENSORS | (mav.MAV_SYS_STATUS_GEOFENCE if self.ep.mission.fence else 0)
-        b = f.plant.battery(f.x)
+        b = f.failures.battery_view(f.plant.battery(f.x))  # issue 9: a faulted monitor's reading
         volt = int(b["voltage_v"] * 1000) if math.isfinite(b["voltage_v"]) else UINT16_MAX
         remaining = int(round(b["soc"] * 100)) if math.isfinite(b["soc"]) else -1
         enabled = present
@@ -233,7 +233,7 @@ class Telemetry:
             health | (present & ~SENSORS),
             self._load(),
             min(volt, UINT16_MAX - 1),
-            min(int(b["current_a"] * 100), INT16_MAX),
+            min(int(b["current_a"] * 100), INT16_MAX) if math.isfinite(b["current_a"]) else -1,
             max(-1, min(remaining, 100)),
             min(drop, 10000),
             min(bad, UINT16_MAX),
@@ -367,7 +367,7 @@ class Telemetry:
 
     def battery_status(self) -> MAVLinkMessage:
         f, c = self.flight, self.flight.ap.commander
-        b = f.plant.battery(f.x)
+        b = f.failures.battery_view(f.plant.battery(f.x))  # issue 9: a faulted monitor's reading
         bat = f.vehicle.battery
         cells = [UINT16_MAX] * 10
         if bat is None or not math.isfinite(b["voltage_v"]):
@@ -390,9 +390,9 @@ class Telemetry:
         cells[0] = min(int(b["voltage_v"] * 1000), UINT16_MAX - 1)
         soc = max(0.0, min(1.0, b["soc"]))
         used_mah = int((1.0 - soc) * bat.capacity_ah * 1000)
-        used_hj = int((f.e_cap - f.x[S_ENERGY]) / 100)
+        used_hj = int((1.0 - soc) * f.e_cap / 100)  # from the reading (the truth unless a fault falsifies it)
         power = b["power_w"]
-        remaining_s = int(f.x[S_ENERGY] / power) if power > 1.0 else 0
+        remaining_s = int(soc * f.e_cap / power) if power > 1.0 else 0
         state = {
             0: mav.MAV_BATTERY_CHARGE_STATE_OK,
             1: mav.MAV_BATTERY_CHARGE_STATE_LOW,

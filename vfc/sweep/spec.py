@@ -201,6 +201,12 @@ def _convert(kind: str, name: str, value: Any, where: str, base: Path) -> Any:
         return value
     if isinstance(value, bool):
         raise SpecError(f"{where}: expected a value, got {value!r}")
+    if isinstance(action, argparse._AppendAction):  # repeatable (--fail): one value or a list of them
+        items = value if isinstance(value, list) else [value]
+        try:
+            return [action.type(str(v)) for v in items] or None  # [] (none) is the default
+        except (argparse.ArgumentTypeError, ValueError, TypeError) as exc:
+            raise SpecError(f"{where}: {exc}") from None
     text = ",".join(str(v) for v in value) if isinstance(value, list) else str(value)
     if name in ("mission", "trajectory") or (name == "vehicle" and text.endswith(".toml")):
         path = Path(text) if Path(text).is_absolute() else base / text
@@ -315,6 +321,8 @@ def sample_axes(axes: list[Axis], samples: int, seed: int) -> list[dict]:
 def _jsonable(v: Any) -> Any:
     if isinstance(v, Path):
         return str(v)
+    if hasattr(v, "label"):  # a scripted failure (vfc.failures.Scripted): its --fail text
+        return v.label
     if isinstance(v, (list, tuple)):
         return [_jsonable(x) for x in v]
     return v
