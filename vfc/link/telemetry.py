@@ -218,7 +218,7 @@ class Telemetry:
         health &= ~failure_health_mask(f.failures)  # issue 9: failed units (vfc.link.command)
         present = SENSORS | (mav.MAV_SYS_STATUS_GEOFENCE if self.ep.mission.fence else 0)
         b = f.failures.battery_view(f.plant.battery(f.x))  # issue 9: a faulted monitor's reading
-        volt = int(b["voltage_v"] * 1000) if math.isfinite(b["voltage_v"]) else UINT16_MAX
+        volt = min(int(b["voltage_v"] * 1000), UINT16_MAX - 1) if math.isfinite(b["voltage_v"]) else UINT16_MAX
         remaining = int(round(b["soc"] * 100)) if math.isfinite(b["soc"]) else -1
         enabled = present
         if f.sensing is not None:  # bits that follow the estimator (vfc.estimator.onboard)
@@ -232,7 +232,7 @@ class Telemetry:
             enabled,
             health | (present & ~SENSORS),
             self._load(),
-            min(volt, UINT16_MAX - 1),
+            volt,  # UINT16_MAX: unknown (no battery, or its monitor is off)
             min(int(b["current_a"] * 100), INT16_MAX) if math.isfinite(b["current_a"]) else -1,
             max(-1, min(remaining, 100)),
             min(drop, 10000),

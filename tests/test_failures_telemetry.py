@@ -1,0 +1,161 @@
+"""Issue 9, "visible to clients": what a MAVLink client decodes while a fault is active, and `vfc run --fail`.
+
+Each flight runs in this process as fast as it can, with the vehicle's real MAVLink endpoint on an ephemeral
+UDP port and a pymavlink station reading it (no `vfc run` instance number, so no fixed ports); messages are
+judged by the vehicle time they carry or the vehicle time they were read at (within one 0.2 s chunk).
+- GNSS WRONG (a 20 m jump) mid-circle: ESTIMATOR_STATUS carries GPS_GLITCH (1024) exactly while its GNSS
+  test ratios are above 1 (nearly the whole fault), never after the fault is cleared, and keeps the absolute
+  horizontal position flag (16) throughout; a "GPS glitch" STATUSTEXT arrives and the mission completes.
+- Battery OFF: BATTERY_STATUS and SYS_STATUS report no battery (unknown voltage, current and charge); battery
+  WRONG: both report VFC_FAIL_BAT_REM (6 %), and BATTERY_STATUS turns CRITICAL as the failsafe acts on it.
+- `vfc run --sensors default --fail gps:off@1` (its own argument parsing and set-up): after a MAVLink
+  take-off the fault fires once armed, the vehicle announces it, GPS_RAW_INT drops to no fix, and the
+  position-loss failsafe lands it blind; a fault the sensors cannot take is exit 2, one line, before any port.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+from test_link_support import ROOT, Gcs, mav
+
+from conftest import fly_args
+from vfc.failures import parse_fail
+from vfc.fly import prepare
+from vfc.link.connection import Link
+from vfc.link.endpoint import Endpoint
+
+GPS_GLITCH, POS_HORIZ_ABS = 1024, 16
+UINT16_MAX = 65535
+
+
+class Watched:
+    """A flight with its MAVLink endpoint on an ephemeral port and a station reading it between chunks."""
+
+    def __init__(self, flight):
+        self.flight = flight
+        self.gcs = Gcs(heartbeat=False)
+        sysid = int(flight.params.get("MAV_SYS_ID"))
+        self.link = Link("gcs", ("127.0.0.1", 0), [("127.0.0.1", self.gcs.port)], sysid)
+        self.ep = Endpoint(flight, [self.link], sysid)
+        self.gcs.send_to = ("127.0.0.1", self.link.sock.getsockname()[1])
+        self.sysid = sysid
+        self.at: list[float] = []  # vehicle time each logged message was read at
+
+    def run(self, until, t_max: float, chunk: float = 0.2) -> None:
+        f = self.flight
+        while f.t < t_max and not until(f):
+            f.run(t_max=min(f.t + chunk, t_max))
+            self.gcs.pump(0.0)
+            self.at.extend([f.t] * (len(self.gcs.log) - len(self.at)))
+
+    def command(self, command: int, *params: float) -> int:
+        """COMMAND_LONG, flown until its COMMAND_ACK arrives (at most 2 s of vehicle time): the result."""
+        since = self.gcs.mark()
+        p = list(params) + [0.0] * (7 - len(params))
+        self.gcs.send(mav.MAVLink_command_long_message(self.sysid, 1, command, 0, *p))
+
+        def acked(f) -> bool:
+            return any(m.command == command for m in self.gcs.messages("COMMAND_ACK", since))
+
+        self.run(acked, self.flight.t + 2.0, chunk=0.02)
+        (ack,) = [m for m in self.gcs.messages("COMMAND_ACK", since) if m.command == command]
+        return ack.result
+
+    def timed(self, mtype: str) -> list[tuple[float, object]]:
+        return [(t, m) for t, (_, m) in zip(self.at, self.gcs.log) if m.get_type() == mtype]
+
+    def close(self) -> None:
+        self.ep.close()
+        self.gcs.close()
+
+
+def test_estimator_status_shows_the_gps_glitch_while_rejected_and_not_after():
+    flight, _ = prepare(fly_args("circle.plan", sensors="default", fail=[parse_fail("gps:wrong@20-30")]))
+    w = Watched(flight)
+    try:
+        assert w.command(mav.MAV_CMD_SET_MESSAGE_INTERVAL, mav.MAVLINK_MSG_ID_ESTIMATOR_STATUS, 1e5) == 0
+        w.run(lambda f: f.ap.nav.mission_finished and not f.ap.armed, 200.0)
+    finally:
+        w.close()
+    assert flight.ap.nav.mission_finished and not flight.crashed
+    status = [(m.time_usec * 1e-6, m) for _, m in w.timed("ESTIMATOR_STATUS")]
+    assert len(status) > 500, len(status)  # 10 Hz for the whole flight
+    for t, m in status:  # the flag is the innovation check's verdict, message by message
+        rejected = m.pos_horiz_ratio > 1.0 or m.vel_ratio > 1.0
+        assert bool(m.flags & GPS_GLITCH) == rejected, (t, m.flags, m.pos_horiz_ratio, m.vel_ratio)
+    during = [m for t, m in status if 20.5 <= t < 30.0]
+    after = [m for t, m in status if t >= 30.5]
+    before = [m for t, m in status if t < 20.0]
+    share = sum(bool(m.flags & GPS_GLITCH) for m in during) / len(during)
+    worst = max(m.pos_horiz_ratio for m in during)
+    print(f"GPS_GLITCH in {share:.0%} of ESTIMATOR_STATUS during the fault (test ratio up to {worst:.0f}), "
+          f"{len(after)} after it without")
+    assert share > 0.95 and worst > 10.0
+    assert not any(m.flags & GPS_GLITCH for m in before + after)
+    assert all(m.flags & POS_HORIZ_ABS for m in during)  # velocity still fused: the position stays valid
+    texts = [m.text for _, m in w.timed("STATUSTEXT")]
+    assert any(t.startswith("GPS glitch") for t in texts), texts
+
+
+def test_battery_status_and_sys_status_show_the_faulted_monitor():
+    flight, _ = prepare(fly_args("l-flight.plan", fail=[parse_fail("battery:off@5-10"), parse_fail("battery:wrong@12")]))
+    w = Watched(flight)
+    try:
+        w.run(lambda f: not f.ap.armed, 150.0)
+    finally:
+        w.close()
+    bat = w.timed("BATTERY_STATUS")
+    sys_status = w.timed("SYS_STATUS")
+    healthy = [m for t, m in bat if t < 4.5]
+    off = [m for t, m in bat if 5.3 <= t < 10.0]
+    wrong = [m for t, m in bat if t >= 12.3]
+    assert healthy and off and wrong, (len(healthy), len(off), len(wrong))
+    assert all(m.battery_remaining > 90 and m.voltages[0] < UINT16_MAX for m in healthy)
+    assert all(m.battery_remaining == -1 and m.voltages[0] == UINT16_MAX and m.current_battery == -1
+               for m in off)
+    assert all(m.battery_remaining == 6 and m.voltages[0] < UINT16_MAX for m in wrong)
+    assert wrong[-1].charge_state == mav.MAV_BATTERY_CHARGE_STATE_CRITICAL
+    s_off = [m for t, m in sys_status if 5.3 <= t < 10.0]
+    s_wrong = [m for t, m in sys_status if t >= 12.3]
+    assert s_off and all(m.voltage_battery == UINT16_MAX and m.battery_remaining == -1 and m.current_battery == -1
+                         for m in s_off)
+    assert s_wrong and all(m.battery_remaining == 6 for m in s_wrong)
+    texts = [m.text for _, m in w.timed("STATUSTEXT")]
+    assert "Failsafe: critical battery, returning" in texts, texts
+    assert flight.energy_left / flight.e_cap > 0.5  # the pack itself is far from empty
+
+
+def test_vfc_run_fail_fires_once_armed_and_reacts_as_the_command():
+    from vfc.cli import build_parser
+    from vfc.run import prepare_run
+
+    args = build_parser().parse_args(["run", "--sensors", "default", "--fail", "gps:off@1"])
+    flight, _, _ = prepare_run(args)
+    w = Watched(flight)
+    try:
+        w.run(lambda f: not f.sensing.preflight_failure(), 60.0)
+        assert not flight.failures.injected  # not armed yet: the script waits
+        assert w.command(mav.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, float("nan"), float("nan"), float("nan"), 488.0 + 5.0) == 0
+        w.run(lambda f: f.failures.injected and not f.ap.armed, flight.t + 60.0)
+    finally:
+        w.close()
+    (fault,) = flight.failures.summary()
+    assert (fault["unit"], fault["type"], fault["source"]) == ("gps", "off", "script")
+    texts = [m.text for _, m in w.timed("STATUSTEXT")]
+    for expect in ("Failure injected: gps off", "GNSS data fusion stopped", "Failsafe: blind land"):
+        assert expect in texts, (expect, texts)
+    nofix = [t for t, m in w.timed("GPS_RAW_INT") if m.fix_type == 0 and t > fault["t"]]
+    assert nofix and nofix[0] - fault["t"] < 2.0
+    assert not flight.ap.armed and not flight.crashed and flight.ap.commander.landed
+
+
+def test_vfc_run_refuses_a_fault_it_cannot_apply():
+    r = subprocess.run([sys.executable, "-m", "vfc.cli", "run", "--fail", "gps:off@5"], cwd=ROOT,
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and r.stderr.count("\n") == 1, r.stderr
+    assert "--fail gps:off@5" in r.stderr and "needs simulated sensors" in r.stderr and "Traceback" not in r.stderr
+    r = subprocess.run([sys.executable, "-m", "vfc.cli", "run", "--fail", "gps:off"], cwd=ROOT,
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and "expected UNIT:TYPE" in r.stderr and "Traceback" not in r.stderr
