@@ -3,12 +3,17 @@
 `vfc run --instance 220 --sensors rtk` (the profile with every sensor, the range finder included) and a
 pymavlink station. While SYS_FAILURE_EN = 0 every pair is DENIED; with it set, every pair is ACCEPTED exactly
 when the README's failure table lists it and UNSUPPORTED otherwise. Each request, as COMMAND_LONG and as
-COMMAND_INT, gets exactly one COMMAND_ACK within 100 ms.
+COMMAND_INT, gets exactly one COMMAND_ACK within 100 ms: from just before the request is sent to the ACK's
+arrival in the station's kernel (SO_TIMESTAMPNS), so the station's own scheduling and parsing of the
+telemetry flood do not count, and the vehicle's really do.
 """
 
 from __future__ import annotations
 
 import re
+import socket
+import struct
+import time
 from pathlib import Path
 
 from test_link_control import set_param
@@ -20,6 +25,45 @@ ROOT = Path(__file__).resolve().parent.parent
 INJECT = 420
 UNIT_NUMBERS = sorted(UNITS) + [9, 150, 200]  # and numbers no FAILURE_UNIT has
 TYPE_NUMBERS = list(range(0, 10))             # 9 is no FAILURE_TYPE
+
+
+SO_TIMESTAMPNS = getattr(socket, "SO_TIMESTAMPNS", 35)  # Linux's value (Python does not export it)
+
+
+class _StampedSocket:
+    """The station's socket, reading with recvmsg to keep each datagram's kernel receive time."""
+
+    def __init__(self, sock: socket.socket):
+        self._sock = sock
+        sock.setsockopt(socket.SOL_SOCKET, SO_TIMESTAMPNS, 1)
+        self.stamp: float | None = None
+
+    def recvfrom(self, size: int):
+        data, ancdata, _, addr = self._sock.recvmsg(size, 256)
+        self.stamp = None
+        for level, kind, raw in ancdata:
+            if level == socket.SOL_SOCKET and kind == SO_TIMESTAMPNS:
+                sec, nsec = struct.unpack("qq", raw[:16])
+                self.stamp = sec + nsec * 1e-9
+        return data, addr
+
+    def __getattr__(self, name):
+        return getattr(self._sock, name)
+
+
+class StampedGcs(Gcs):
+    """A Gcs whose log times are the kernel's receive times (on the monotonic clock Gcs.command uses)."""
+
+    def __init__(self):
+        super().__init__()
+        self.sock = _StampedSocket(self.sock)
+
+    def _parse(self, data: bytes, addr) -> None:
+        n = len(self.log)
+        super()._parse(data, addr)
+        if self.sock.stamp is not None:
+            t = self.sock.stamp - (time.time() - time.monotonic())
+            self.log[n:] = [(t, m) for _, m in self.log[n:]]
 
 
 def readme_pairs() -> set[tuple[int, int]]:
@@ -54,7 +98,7 @@ def run_table(gcs: Gcs, s: int, use_int: bool) -> dict[tuple[int, int], tuple[in
 def test_every_pair_is_answered_once_within_100_ms_as_the_readme_lists():
     pairs = readme_pairs()
     assert (4, 1) in pairs and (101, 1) in pairs and (4, 4) in pairs and len(pairs) >= 20, pairs
-    gcs = Gcs()
+    gcs = StampedGcs()
     vehicle = Vehicle(220, gcs.port, speed="1", extra=("--sensors", "rtk"))
     s = vehicle.sysid
     try:
@@ -73,12 +117,14 @@ def test_every_pair_is_answered_once_within_100_ms_as_the_readme_lists():
             assert accepted == pairs, (use_int, accepted ^ pairs)
             others = {r for p, (r, _) in answers.items() if p not in pairs}
             assert others == {mav.MAV_RESULT_UNSUPPORTED}, (use_int, others)
-            # the vehicle answers in the service tick it reads the request (4 ms at 250 Hz); the tail of
-            # the wall-clock latency is the shared test machine's scheduling, so it is bounded loosely
+            # the vehicle reads the request while it waits for the wall clock, or at the latest in its next
+            # 250 Hz service tick, and answers at once
             lat = sorted(latency for _, latency in answers.values())
             print(f"COMMAND_INT {use_int}: median {lat[len(lat) // 2] * 1e3:.1f} ms, "
                   f"95th {lat[int(0.95 * len(lat))] * 1e3:.1f} ms, worst {lat[-1] * 1e3:.1f} ms")
-            assert lat[len(lat) // 2] < 0.02 and lat[int(0.95 * len(lat))] < 0.1 and lat[-1] < 1.0, lat[-10:]
+            slow = {p: round(lt * 1e3, 1) for p, (_, lt) in answers.items() if lt >= 0.1}
+            assert not slow, slow  # every pair, as the acceptance says
+            assert gcs.sock.stamp is not None  # the times were the kernel's
 
         # instances: motor 4 exists, motor 5 does not; a sensor has one instance
         assert gcs.command(s, INJECT, 101, 1, 4)[0].result == mav.MAV_RESULT_ACCEPTED

@@ -110,8 +110,8 @@ def test_imu_loss_crashes_and_is_recorded(hover10, unit):
     assert any(e.text.startswith("Crash detected") for e in flight.ap.events if e.kind == "status")
 
 
-@pytest.mark.parametrize("unit,ftype", [(0, 1), (0, 2), (1, 1), (1, 2), (2, 1), (2, 2), (3, 1), (3, 2), (4, 1),
-                                        (4, 2), (4, 4), (7, 1), (7, 2)])
+@pytest.mark.parametrize("unit,ftype", [(0, 1), (0, 2), (0, 8), (1, 1), (1, 2), (1, 8), (2, 1), (2, 2), (3, 1),
+                                        (3, 2), (4, 1), (4, 2), (4, 4), (4, 5), (4, 6), (4, 7), (7, 1), (7, 2)])
 def test_ok_restores_the_unit_and_the_estimator_reconverges(unit, ftype):
     """On the ground, aligned (`--sensors rtk`: every sensor), a fault for 3 s, then OK: every test ratio
     the estimator reports is below 1 again within 10 s."""

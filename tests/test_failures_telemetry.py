@@ -137,6 +137,7 @@ def test_vfc_run_fail_fires_once_armed_and_reacts_as_the_command():
     try:
         w.run(lambda f: not f.sensing.preflight_failure(), 60.0)
         assert not flight.failures.injected  # not armed yet: the script waits
+        assert w.command(mav.MAV_CMD_SET_MESSAGE_INTERVAL, mav.MAVLINK_MSG_ID_ESTIMATOR_STATUS, 1e5) == 0
         assert w.command(mav.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, float("nan"), float("nan"), float("nan"), 488.0 + 5.0) == 0
         w.run(lambda f: f.failures.injected and not f.ap.armed, flight.t + 60.0)
     finally:
@@ -148,6 +149,14 @@ def test_vfc_run_fail_fires_once_armed_and_reacts_as_the_command():
         assert expect in texts, (expect, texts)
     nofix = [t for t, m in w.timed("GPS_RAW_INT") if m.fix_type == 0 and t > fault["t"]]
     assert nofix and nofix[0] - fault["t"] < 2.0
+    # ESTIMATOR_STATUS: GNSS fusion ends 1 s after the last fix (PRED_POS_HORIZ_ABS 512 clears), the absolute
+    # position (16) EKF2_NOAID_TOUT (5 s) after it; the stale test ratios never raise GPS_GLITCH
+    status = [(m.time_usec * 1e-6 - fault["t"], m.flags) for _, m in w.timed("ESTIMATOR_STATUS")]
+    assert all(flags & 512 and flags & POS_HORIZ_ABS for dt, flags in status if dt < 0.5)
+    assert all(not flags & 512 for dt, flags in status if dt > 1.5)
+    assert all(not flags & POS_HORIZ_ABS for dt, flags in status if dt > 5.5)
+    assert any(flags & POS_HORIZ_ABS for dt, flags in status if 1.5 < dt < 4.5)  # still dead-reckoning
+    assert not any(flags & GPS_GLITCH for _, flags in status)
     assert not flight.ap.armed and not flight.crashed and flight.ap.commander.landed
 
 
