@@ -5,8 +5,9 @@
   GNSS off during the L mission; MAVSDK's health shows the global position lost
   within EKF2_NOAID_TOUT of vehicle time (the GPS health bit drops when the estimator stops fusing GNSS), and
   the vehicle's position-loss failsafe lands it.
-- MAVProxy: `long INJECT_FAILURE 4 1 0` is ACCEPTED once SYS_FAILURE_EN is set, and the vehicle says
-  "GNSS data fusion stopped".
+- MAVProxy: `long INJECT_FAILURE 4 1 0` is ACCEPTED once SYS_FAILURE_EN is set, the vehicle announces it, and
+  MAVProxy's own view of the vehicle (`status GPS_RAW_INT`) loses the fix within 3 s of vehicle time (a silent
+  receiver for GNSS_TIMEOUT_S, 1 s, then MAVProxy's polling); `long INJECT_FAILURE 4 0 0` brings the 3D fix back.
 - `ground failure`: the answer in words, exit 3 on DENIED and UNSUPPORTED, 0 on ACCEPTED with --enable.
 Instances 223-225; mavsdk_server on a free gRPC port.
 """
@@ -86,6 +87,19 @@ def test_mavsdk_failure_plugin_turns_gnss_off_in_a_mission():
     assert "Traceback" not in out
 
 
+def _poll_status(mp: MavProxy, pattern: str, timeout: float) -> float:
+    """Ask MAVProxy `status GPS_RAW_INT` every 0.25 s until its last GPS_RAW_INT matches; the wall time taken."""
+    t0 = time.monotonic()
+    while True:
+        mark = mp.send("status GPS_RAW_INT")
+        try:
+            mp.wait(pattern, 0.25, mark)
+            return time.monotonic() - t0
+        except AssertionError:
+            if time.monotonic() - t0 > timeout:
+                raise
+
+
 def test_mavproxy_long_inject_failure(tmp_path):
     with VehicleProcess(224, speed=SPEED, extra=["--sensors", "default"]) as vehicle:
         mp = MavProxy(vehicle.url, tmp_path)
@@ -102,8 +116,12 @@ def test_mavproxy_long_inject_failure(tmp_path):
             mark = mp.send("long INJECT_FAILURE 4 1 0")
             mp.wait(r"Got COMMAND_ACK: INJECT_FAILURE: ACCEPTED", 10, mark)
             mp.wait(r"Failure injected: gps off", 10, mark)
+            lost = _poll_status(mp, r"GPS_RAW_INT \{.*fix_type : 0,.*satellites_visible : 0\b", 10)
             mark = mp.send("long INJECT_FAILURE 4 0 0")
             mp.wait(r"Got COMMAND_ACK: INJECT_FAILURE: ACCEPTED", 10, mark)
+            back = _poll_status(mp, r"GPS_RAW_INT \{.*fix_type : [3-6],", 10)
+            print(f"MAVProxy: fix lost {lost * SPEED:.2f} s, back {back * SPEED:.2f} s (vehicle time)")
+            assert lost * SPEED < 3.0  # 1 s of silence, 0.2 s between GPS_RAW_INT, and the polling (<= 0.5 s wall)
             mark = mp.send("long INJECT_FAILURE 105 1 0")
             mp.wait(r"Got COMMAND_ACK: INJECT_FAILURE: UNSUPPORTED", 10, mark)
         finally:

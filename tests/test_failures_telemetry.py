@@ -168,3 +168,43 @@ def test_vfc_run_refuses_a_fault_it_cannot_apply():
     r = subprocess.run([sys.executable, "-m", "vfc.cli", "run", "--fail", "gps:off"], cwd=ROOT,
                        capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and "expected UNIT:TYPE" in r.stderr and "Traceback" not in r.stderr
+
+
+def _reactions(summary: dict) -> list[tuple[float, str]]:
+    """A fault's reactions as (seconds after the fault, text)."""
+    out = []
+    for r in summary["reaction"]:
+        t, text = r.split(" s: ", 1)
+        out.append((float(t) - summary["t"], text))
+    return out
+
+
+def test_a_scripted_fault_reacts_as_the_mavlink_command():
+    """Acceptance 7 over the wire: `--fail gps:off@30` and `--fail motor:off:1@item=3` against the same flight
+    (same seed) given MAV_CMD_INJECT_FAILURE by a station at that moment: the same reactions in the same order,
+    at the same delays after the fault (within 50 ms: the command lands at the next MAVLink service tick), and
+    the same outcome; the command's path adds nothing of its own to the flight."""
+    from vfc.fly import fly
+
+    cases = (("gps:off@30", dict(sensors="default", seed=7), lambda f: f.t >= 30.0, (4, 1, 0)),
+             ("motor:off:1@item=3", dict(param=[("FD_ACT_EN", 1.0)]), lambda f: f.ap.nav.last_reached >= 3,
+              (101, 1, 1)))
+    for spec, kw, due, (unit, ftype, inst) in cases:
+        report, _ = fly(fly_args("l-flight.plan", fail=[parse_fail(spec)], **kw))
+        (scripted,) = report["failures"]
+        param = kw.get("param", []) + [("SYS_FAILURE_EN", 1.0)]
+        flight, _ = prepare(fly_args("l-flight.plan", **{**kw, "param": param}))
+        w = Watched(flight)
+        try:
+            w.run(due, 200.0, chunk=0.02)
+            assert w.command(420, unit, ftype, inst) == mav.MAV_RESULT_ACCEPTED
+            w.run(lambda f: not f.ap.armed, flight.t + 120.0)
+        finally:
+            w.close()
+        (commanded,) = flight.failures.summary()
+        assert commanded["source"] == "mavlink" and abs(commanded["t"] - scripted["t"]) < 0.1, (commanded, scripted)
+        a, b = _reactions(scripted), _reactions(commanded)
+        print(f"{spec}: scripted {a}\n{' ' * len(spec)}  commanded {b}")
+        assert [text.split(" (")[0] for _, text in a] == [text.split(" (")[0] for _, text in b]
+        assert all(abs(ta - tb) <= 0.05 for (ta, _), (tb, _) in zip(a, b)), (a, b)
+        assert flight.failures.outcome()["result"] == report["outcome"]["result"]
