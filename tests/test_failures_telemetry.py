@@ -208,3 +208,40 @@ def test_a_scripted_fault_reacts_as_the_mavlink_command():
         assert [text.split(" (")[0] for _, text in a] == [text.split(" (")[0] for _, text in b]
         assert all(abs(ta - tb) <= 0.05 for (ta, _), (tb, _) in zip(a, b)), (a, b)
         assert flight.failures.outcome()["result"] == report["outcome"]["result"]
+
+
+def test_reposition_flies_its_param1_ground_speed():
+    """DO_REPOSITION over MAVLink (vfc/link/command.py): param1 is the ground speed of the leg, as PX4's
+    navigator flies it; unset, the leg is flown at MPC_XY_CRUISE (and a refused one changes no speed)."""
+    import math
+
+    from vfc.cli import build_parser
+    from vfc.run import prepare_run
+
+    flight, _, _ = prepare_run(build_parser().parse_args(["run"]))
+    w = Watched(flight)
+    lat0, lon0, alt0 = flight.home
+    nan = float("nan")
+    peaks = []
+
+    def arrived(f, north: float) -> bool:  # true state: NED position 0..2, velocity 3..5
+        peaks[-1] = max(peaks[-1], math.hypot(f.x[3], f.x[4]))
+        return abs(f.x[0] - north) < 0.2 and math.hypot(f.x[3], f.x[4]) < 0.05
+
+    try:
+        assert w.command(mav.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, nan, nan, nan, alt0 + 5.0) == 0
+        w.run(lambda f: -f.x[2] > 4.9 and abs(f.x[5]) < 0.05, flight.t + 30.0)
+        for speed, north in ((2.0, 40.0), (nan, 0.0)):
+            peaks.append(0.0)
+            lat = lat0 + north / 111320.0 * (1 if north else 0)
+            assert w.command(mav.MAV_CMD_DO_REPOSITION, speed, 0, 0, nan, lat, lon0, alt0 + 5.0) == 0
+            w.run(lambda f, n=north: arrived(f, n), flight.t + 40.0, chunk=0.02)
+            assert abs(flight.x[0] - north) < 0.5, (north, flight.x[0])
+        assert w.command(mav.MAV_CMD_DO_REPOSITION, 3.0, 0, 0, nan, lat0, lon0, alt0 + 5000.0) != 0
+        assert flight.ap.nav.speeds.cruise == flight.params.get("MPC_XY_CRUISE")
+    finally:
+        w.close()
+    cruise = flight.params.get("MPC_XY_CRUISE")
+    print(f"reposition: peak ground speed {peaks[0]:.2f} m/s at param1 2, {peaks[1]:.2f} m/s unset (cruise {cruise:g})")
+    assert abs(peaks[0] - 2.0) < 0.2
+    assert abs(peaks[1] - cruise) < 0.3

@@ -250,8 +250,10 @@ class Navigator:
         self._begin_steps(est)
 
     def goto(self, est: Est, target: tuple[float, float, float], heading: float | None = None) -> None:
-        """Fly to a point and hold there (DO_REPOSITION)."""
+        """Fly to a point and hold there (DO_REPOSITION, at the cruise speed its param1 set just before)."""
+        cruise = self.speeds.cruise
         self._stop_mission()
+        self.speeds.cruise = cruise
         start = est.pos
         self._set_segment(Brake(start, est.vel, self.speeds.accel, self.speeds.jerk), est.t)
         stop = self.segment.sample(self.segment.duration)[0]

@@ -321,10 +321,15 @@ class CommandService:
                 if not self.commander.landed
                 else (FAILED, "Reposition denied: not flying")
             )
-        if c.p(1) > 0:
-            self.commander.change_speed(1, c.p(1))
+        # param1: the reposition's ground speed; unset (<= 0, NaN): the default cruise, as PX4's navigator
+        speeds = self.flight.ap.nav.speeds
+        before = speeds.cruise
+        self.commander.change_speed(1, c.p(1) if c.p(1) > 0 else -2)
         heading = c.p(4) if math.isfinite(c.p(4)) else None  # radians, as PX4 reads it
-        return _result(self.commander.goto(self._local(c), heading))
+        reply = self.commander.goto(self._local(c), heading)
+        if not reply.ok:
+            speeds.cruise = before  # a refused reposition changes nothing
+        return _result(reply)
 
     def change_speed(self, c: Command, link: Link) -> Result:
         if c.p(2) == -1:
