@@ -103,3 +103,40 @@ def test_faults_are_events_on_their_own_log_channel_and_marked_in_the_plots(tmp_
     assert all(t > 0 for t, _ in got) and t0 > 0
     files = write_plots(log, tmp_path / "plots")
     assert any(p.name == "altitude.png" for p in files)
+
+
+def test_motor_off_in_a_10_m_hover_is_detected_and_the_fall_is_reported(tmp_path):
+    """Acceptance 6 as written: motor 1 OFF while hovering at 10 m (F450, FD_ACT_EN 1, COM_ACT_FAIL_ACT 2 Land):
+    announced within 0.5 s; the quadrotor cannot fly on three rotors, so it falls, and the report says so."""
+    from fidelity_flights import LAND, LOITER, TKO, mission, nav, write
+
+    plan = write(mission(nav(TKO, 0, 0, 10), nav(LOITER, 0, 0, 10, p1=20), nav(LAND, 0, 0, 0)), tmp_path, "hover")
+    report, flight = fly(fly_args(plan, fail=[parse_fail("motor:off:1@item=1")],
+                                  param=[("FD_ACT_EN", 1.0), ("COM_ACT_FAIL_ACT", 2.0)]))
+    (fault,) = report["failures"]
+    tr = flight.trace.as_dict()
+    at = np.searchsorted(tr["t"], fault["t"])
+    assert abs(tr["z"][at] + 10.0) < 0.3 and np.hypot(tr["vx"][at], tr["vy"][at]) < 0.2  # really hovering
+    detected = _times(fault["reaction"], "motor 1 failure detected")
+    print(f"hover: detected {detected[0] - fault['t']:.2f} s after the fault; {report['outcome']}")
+    assert detected and 0.0 < detected[0] - fault["t"] <= 0.5
+    assert "Motor failure detected: motor 1" in [e.text for e in flight.ap.events if e.kind == "status"]
+    outcome = report["outcome"]
+    assert outcome["result"] in ("crashed", "landed hard") and outcome["touchdown_speed_ms"] > 1.0, outcome
+    assert outcome["result"] == ("crashed" if report["crashed"] else "landed hard")
+
+
+def test_a_battery_reading_10_percent_returns_home_once_that_is_critical():
+    """Acceptance 6's "reads 10 %": with PX4's BAT_CRIT_THR (7 %) a 10 % reading is only "Low battery" (as PX4:
+    the low threshold warns), so VFC_FAIL_BAT_REM defaults to 6 %; with BAT_CRIT_THR at 10 % (its maximum) the
+    same 10 % reading is critical and the failsafe returns the vehicle home."""
+    report, flight = fly(fly_args("l-flight.plan", fail=[parse_fail("battery:wrong@15")],
+                                  param=[("VFC_FAIL_BAT_REM", 0.10)]))
+    texts = [e.text for e in flight.ap.events if e.kind == "status"]
+    assert "Low battery: 10% remaining" in texts and not any(t.startswith("Failsafe") for t in texts), texts
+    assert verdicts(report)["mission completed"]["pass"]
+    report, flight = fly(fly_args("l-flight.plan", fail=[parse_fail("battery:wrong@15")],
+                                  param=[("VFC_FAIL_BAT_REM", 0.10), ("BAT_CRIT_THR", 0.10)]))
+    texts = [e.text for e in flight.ap.events if e.kind == "status"]
+    assert "Critical battery: 10% remaining" in texts and "Failsafe: critical battery, returning" in texts
+    assert not report["crashed"] and math.hypot(flight.x[0], flight.x[1]) < 0.5

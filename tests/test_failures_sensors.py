@@ -94,6 +94,9 @@ def test_baro_off_holds_height_on_gnss(hover10):
 def test_compass_off_completes_the_mission_and_reports_the_heading_error():
     report, flight = _fly("l-flight.plan", "mag:off@5")
     assert verdicts(report)["mission completed"]["pass"] and not report["crashed"]
+    (fault,) = report["failures"]
+    assert 1.0 < _at(fault["reaction"], "compass lost") - fault["t"] < 1.2  # the warning, 1 s without samples
+    assert "Compass Sensor 0 missing" in [e.text for e in flight.ap.events if e.kind == "status"]
     heading = report["outcome"]["heading_error_deg"]
     print(f"compass off: heading error at the end {heading:+.2f} deg")
     assert math.isfinite(heading) and abs(heading) < 30.0

@@ -41,7 +41,7 @@ ESC_TIMEOUT_S = 0.3  # PX4 FailureDetector: an ESC reporting no rotation for thi
 MOTOR_ACTIVE = 0.3   # the detector judges a motor only while commanded above this fraction of its top speed
 HARD_LANDING_MS = 1.0  # touchdown faster than this (PX4's default land speed is 0.7 m/s) is a hard landing
 GLITCH_RATIO = 1.0    # a GNSS position test ratio above 1: the gate rejected the fix
-GNSS_TIMEOUT_S = 1.0  # no fix for this long: the receiver counts as lost
+GNSS_TIMEOUT_S = 1.0  # no fix (or no compass sample) for this long: the sensor counts as lost
 
 
 @dataclass
@@ -124,6 +124,7 @@ class Failures:
         self._was_valid = False
         self._gnss_fusing = False
         self._glitch = False
+        self._mag_lost = False
         self.impact_speed: float | None = None
 
     # ---- the catalogue ------------------------------------------------------------------
@@ -301,6 +302,12 @@ class Failures:
         last = f.sensing.last_fix
         if last is not None and t - last[G_TARR] > GNSS_TIMEOUT_S:
             f.sensing.last_fix = None  # a silent receiver: GPS_RAW_INT reports no GPS, as PX4's does
+        mag = f.sensing.last_mag
+        mag_lost = mag is not None and t - float(mag[0]) > GNSS_TIMEOUT_S
+        if mag_lost and not self._mag_lost and c.armed:  # PX4's health report; flight goes on, heading on gyros
+            c.say(t, "Compass Sensor 0 missing", 4)
+            self._note("compass lost: heading held on the gyros")
+        self._mag_lost = mag_lost
         st = ekf.status
         eph = ekf.sigmas()["pos_h"] if st.tilt_aligned else math.inf
         limit = self.params.get("COM_POS_FS_EPH")
