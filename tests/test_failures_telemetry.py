@@ -245,3 +245,44 @@ def test_reposition_flies_its_param1_ground_speed():
     print(f"reposition: peak ground speed {peaks[0]:.2f} m/s at param1 2, {peaks[1]:.2f} m/s unset (cruise {cruise:g})")
     assert abs(peaks[0] - 2.0) < 0.2
     assert abs(peaks[1] - cruise) < 0.3
+
+
+def test_accel_stuck_then_ok_as_a_client_sees_it():
+    """Acceptance 1's re-convergence through the link: accelerometer STUCK for 3 s on the ground (`vfc run
+    --sensors rtk`, every sensor), commanded over MAVLink, then OK. ESTIMATOR_STATUS shows ACCEL_ERROR (2048,
+    EKF2's bad vertical accelerometer) during the fault, and within 10 s of the OK every test ratio it carries
+    is below 1 again: for good for the 5-sigma gates (GNSS, baro, range), and in 95 % of the messages for the
+    compass's 2.6-sigma gate (EKF2_HDG_GATE: about 1 % of a healthy filter's heading samples fail it)."""
+    from vfc.cli import build_parser
+    from vfc.run import prepare_run
+
+    flight, _, _ = prepare_run(build_parser().parse_args(["run", "--sensors", "rtk", "--seed", "3"]))
+    flight.params.set("SYS_FAILURE_EN", 1)
+    w = Watched(flight)
+    try:
+        w.run(lambda f: not f.sensing.preflight_failure(), 60.0)
+        assert w.command(mav.MAV_CMD_SET_MESSAGE_INTERVAL, mav.MAVLINK_MSG_ID_ESTIMATOR_STATUS, 1e5) == 0
+        w.run(lambda f: False, flight.t + 1.0)
+        assert w.command(420, 1, 2, 0) == mav.MAV_RESULT_ACCEPTED
+        t_fault = flight.t
+        w.run(lambda f: False, t_fault + 3.0)
+        assert w.command(420, 1, 0, 0) == mav.MAV_RESULT_ACCEPTED
+        t_ok = flight.t
+        w.run(lambda f: False, t_ok + 20.0)
+    finally:
+        w.close()
+    status = [(m.time_usec * 1e-6, m) for _, m in w.timed("ESTIMATOR_STATUS")]
+
+    def worst(m) -> float:
+        return max(m.vel_ratio, m.pos_horiz_ratio, m.pos_vert_ratio, m.hagl_ratio)
+
+    assert any(m.flags & 2048 for t, m in status if t_fault < t < t_ok + 0.5)
+    assert not any(m.flags & 2048 for t, m in status if t < t_fault)
+    assert any(worst(m) > 1.0 for t, m in status if t_fault < t < t_ok + 0.5)  # the fault was felt
+    bad = [t for t, m in status if t > t_ok and worst(m) >= 1.0]
+    settled = (bad[-1] if bad else t_ok) - t_ok
+    late = [m.mag_ratio for t, m in status if t > t_ok + 10.0]
+    mag_ok = sum(r < 1.0 for r in late) / len(late)
+    print(f"accel stuck 3 s then OK: GNSS/baro/range ratios below 1 from {settled:.2f} s after the OK on; "
+          f"heading ratio below 1 in {mag_ok:.0%} of the messages after 10 s")
+    assert settled < 10.0 and status[-1][0] > t_ok + 19.0 and mag_ok >= 0.95
