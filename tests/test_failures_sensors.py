@@ -233,3 +233,33 @@ def test_gnss_slow_and_intermittent_degrade_without_losing_the_position():
             assert sum("GNSS data fusion stopped" in r for r in reactions) >= 5
             assert sum("GNSS data fusion started" in r for r in reactions) >= 5
         print(f"{spec}: {len(window)} fixes in 28 s, longest gap {gaps.max():.2f} s")
+
+
+def test_gnss_delayed_adds_its_delay_to_every_fix():
+    """Beyond PX4: GNSS DELAYED for 30 s of the circle. Each fix reaches the estimator VFC_FAIL_GPS_DLY (0.5 s)
+    later than normal, rounded up to the receiver's next 5 Hz arrival (0.6 s), still stamped with its own time
+    of validity and still at 5 Hz; the estimator, expecting EKF2_GPS_DELAY, keeps a valid position and the
+    mission completes."""
+    from sim.sensors.layout import G_T
+    from vfc.fly import prepare
+
+    flight, _ = prepare(fly_args("circle.plan", sensors="default", seed=2, fail=[parse_fail("gps:delayed@10-40")]))
+    ages = []
+    real = flight.sensing.ekf.gnss
+
+    def tap(s, now):
+        ages.append((now, now - s[G_T]))  # how old each fix is when the estimator gets it
+        return real(s, now)
+
+    flight.sensing.ekf.gnss = tap
+    flight.run(until=lambda f: f.ap.nav.mission_finished and not f.ap.armed, t_max=200.0)
+    a = np.array(ages)
+    normal = a[a[:, 0] < 9.9, 1]
+    late = a[(a[:, 0] > 10.8) & (a[:, 0] < 39.9)]
+    extra = late[:, 1] - np.median(normal)
+    print(f"gps:delayed@10-40: fixes {np.median(normal):.2f} s old normally, {np.median(late[:, 1]):.2f} s delayed")
+    assert np.all(np.abs(extra - 0.6) < 0.005), extra
+    assert np.all(np.abs(np.diff(late[:, 0]) - 0.2) < 0.005)
+    reactions = [r for f in flight.failures.summary() for r in f["reaction"]]
+    assert not any("position invalid" in r for r in reactions), reactions
+    assert flight.ap.nav.mission_finished and not flight.crashed
