@@ -263,3 +263,31 @@ def test_gnss_delayed_adds_its_delay_to_every_fix():
     reactions = [r for f in flight.failures.summary() for r in f["reaction"]]
     assert not any("position invalid" in r for r in reactions), reactions
     assert flight.ap.nav.mission_finished and not flight.crashed
+
+
+def test_a_persistent_gnss_jump_is_accepted_by_a_reset_after_twice_reset_timeout_max():
+    """EKF2's shouldResetGpsFusion: GNSS WRONG on the ground (`rtk`) keeps failing the position gate while its
+    velocity is fused, so the filter holds its own position for 2 x reset_timeout_max (14 s) after the last
+    fused position, then resets to the fix (PX4 does the same: a glitch that lasts is believed); the report
+    records the reset, and the ratios are below 1 after it."""
+    from sim import load_vehicle
+    from vfc.estimator.onboard import choose_profile
+    from vfc.flight import Flight
+    from vfc.params import ParamRegistry
+
+    params = ParamRegistry()
+    params.set("SYS_FAILURE_EN", 1)
+    flight = Flight(load_vehicle("f450"), params, sensors=choose_profile("rtk", params), sensor_seed=3)
+    flight.run(until=lambda f: not f.sensing.preflight_failure(), t_max=60.0)
+    ekf = flight.sensing.ekf
+    assert flight.failures.inject(4, 4, 0).result == "accepted"
+    t0 = flight.t
+    flight.run(until=lambda f: ekf.status.resets > 0, t_max=t0 + 20.0)
+    t_reset = flight.t - t0
+    jump = flight.params.get("VFC_FAIL_GPS_JMP")
+    print(f"gnss wrong on the ground: reset to GNSS {t_reset:.2f} s after the jump; estimate {ekf.pos[0]:.2f} m north")
+    assert 13.8 <= t_reset <= 14.5 and ekf.status.resets == 1
+    assert abs(ekf.pos[0] - jump - flight.params.get("VFC_FAIL_GPS_DRF") * t_reset) < 1.0  # on the wrong fix now
+    flight.run(t_max=flight.t + 2.0)
+    assert ekf.status.pos_test_ratio < 1.0 and ekf.status.resets == 1
+    assert any("estimator reset: velocity and position to GNSS" in r for r in flight.failures.summary()[0]["reaction"])

@@ -125,6 +125,7 @@ class Failures:
         self._gnss_fusing = False
         self._glitch = False
         self._mag_lost = False
+        self._resets = 0
         self.impact_speed: float | None = None
 
     # ---- the catalogue ------------------------------------------------------------------
@@ -309,6 +310,9 @@ class Failures:
             self._note("compass lost: heading held on the gyros")
         self._mag_lost = mag_lost
         st = ekf.status
+        if st.resets != self._resets:  # EKF2's resets after a fusion timeout: in the report, as PX4 logs them
+            self._resets = st.resets
+            self._note(f"estimator reset: {st.last_reset}")
         eph = ekf.sigmas()["pos_h"] if st.tilt_aligned else math.inf
         limit = self.params.get("COM_POS_FS_EPH")
         if self.position_valid:

@@ -92,6 +92,7 @@ class EkfStatus:
     rng_test_ratio: float = 0.0
     last_aid_t: float = -math.inf
     resets: int = 0            # EKF2-style resets to GNSS/baro after a fusion timeout (PX4's reset counters)
+    last_reset: str = ""       # what the latest one reset
     bad_acc_vertical: bool = False  # EKF2 fault_status bad_acc_vertical (ESTIMATOR_STATUS ACCEL_ERROR)
     innovations: dict = field(default_factory=dict)  # kind -> (t, innovation, variance, ratio)
 
@@ -382,6 +383,7 @@ class Ekf:
         self._fused_t["hpos"] = self._fused_t["hvel"] = st.last_aid_t = self.t_delayed
         st.vel_test_ratio = st.pos_test_ratio = 0.0
         st.resets += 1
+        st.last_reset = "velocity and position to GNSS"
 
     def _reset_height(self, baro_h: float) -> None:
         """Height to the barometer (EKF2 resetHeightToBaro) and the vertical velocity to the newest GNSS
@@ -394,6 +396,7 @@ class Ekf:
         self._fused_t["hgt"] = self._vert_accel_t[1] = self.t_delayed
         st.hgt_test_ratio = 0.0
         st.resets += 1
+        st.last_reset = "height to the barometer"
 
     def _fuse_zero_velocity(self) -> None:
         """At rest and not yet aided (PX4 fuses fake data then): the velocity is zero, 0.1 m/s."""
