@@ -290,9 +290,9 @@ class Ekf:
             innov = data - (max(-X[X_P + 2], 0.0) / r22 + p.EKF2_MIN_RNG)
             ratio, var, ok = fuse(X, P, H, innov, p.EKF2_RNG_NOISE ** 2, p.EKF2_RNG_GATE, self.k, ALL_STATES)
             st.rng_test_ratio = ratio
+            self._record("range", innov, var, ratio)
             self._height_fused(ok)
             self._check_vertical_accel()
-            self._record("range", innov, var, ratio)
         else:
             self._fuse_gnss(data)
 
