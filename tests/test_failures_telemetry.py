@@ -157,6 +157,12 @@ def test_vfc_run_fail_fires_once_armed_and_reacts_as_the_command():
     assert all(not flags & POS_HORIZ_ABS for dt, flags in status if dt > 5.5)
     assert any(flags & POS_HORIZ_ABS for dt, flags in status if 1.5 < dt < 4.5)  # still dead-reckoning
     assert not any(flags & GPS_GLITCH for _, flags in status)
+    # HEARTBEAT: CRITICAL (a failsafe running) from the position loss until the blind landing disarms
+    lost = fault["t"] + next(dt for dt, text in _reactions(fault) if text.startswith("position invalid"))
+    beats = [(t, m.system_status) for t, m in w.timed("HEARTBEAT") if m.get_srcComponent() == 1]
+    assert all(s == mav.MAV_STATE_ACTIVE for t, s in beats if fault["t"] < t < lost - 0.2)
+    assert any(s == mav.MAV_STATE_CRITICAL for t, s in beats if t > lost)
+    assert beats[-1][1] == mav.MAV_STATE_STANDBY
     assert not flight.ap.armed and not flight.crashed and flight.ap.commander.landed
 
 
