@@ -59,7 +59,7 @@ RESET_TIMEOUT_S = 7.0       # reset_timeout_max: GNSS velocity and position both
 # vfc declares it only once the disagreement has lasted BADACC_PERSIST_S: its filter is tuned to the sensors'
 # true noise (PX4's default noises are several times larger), so single 3-sigma samples are not rare here.
 VERT_INNOV_TEST_MIN, VERT_INNOV_TEST_LIM = 1.0, 3.0
-BADACC_PERSIST_S = 0.2
+BADACC_PERSIST_S = 0.5
 BADACC_BIAS_PNOISE = 4.9      # m/s^2
 BADACC_PROBATION_S = 10.0
 BAD_ACC_RESET_DELAY_S = 0.5
