@@ -141,6 +141,8 @@ class Ekf:
         self.prm = prm
         k = self.k
         k[K_GYR_NOISE], k[K_ACC_NOISE] = prm.EKF2_GYR_NOISE, prm.EKF2_ACC_NOISE
+        if hasattr(self, "status") and self.status.bad_acc_vertical:  # EKF2's bad-accelerometer noise stays
+            k[K_ACC_NOISE] = BADACC_BIAS_PNOISE
         k[K_GYR_B_NOISE], k[K_ACC_B_NOISE] = prm.EKF2_GYR_B_NOISE, prm.EKF2_ACC_B_NOISE
         k[K_GPSB_SD], k[K_GPSB_TAU] = prm.VFC_EKF_GPSB_SD, prm.VFC_EKF_GPSB_TAU
         k[K_PREDICT_DT] = prm.EKF2_PREDICT_US * 1e-6
@@ -348,20 +350,25 @@ class Ekf:
 
     def _check_vertical_accel(self) -> None:
         """EKF2's bad vertical accelerometer check on the newest (< 1 s old) vertical innovations."""
-        st, now = self.status, self.t_delayed
+        st, now, inn = self.status, self.t_delayed, self.status.innovations
         seen = []
+        beyond_lim = False
         for name, (kind, sign) in VERT_SOURCES.items():
-            rec = st.innovations.get(name)
+            rec = inn.get(name)
             if rec is not None and now - rec[0] < 1.0 and rec[2] > 0.0:
-                seen.append((kind, sign * rec[1] / math.sqrt(rec[2])))
-        bad = any(ka != kb and abs(ra) > VERT_INNOV_TEST_LIM and abs(rb) > VERT_INNOV_TEST_MIN and ra * rb > 0
-                  for ka, ra in seen for kb, rb in seen)
+                r = sign * rec[1] / math.sqrt(rec[2])
+                seen.append((kind, r))
+                beyond_lim = beyond_lim or abs(r) > VERT_INNOV_TEST_LIM
+        bad = beyond_lim and any(ka != kb and abs(ra) > VERT_INNOV_TEST_LIM and abs(rb) > VERT_INNOV_TEST_MIN
+                                 and ra * rb > 0 for ka, ra in seen for kb, rb in seen)
         self._vert_accel_t[0 if bad else 1] = now
-        if st.bad_acc_vertical:
+        was = st.bad_acc_vertical
+        if was:
             st.bad_acc_vertical = now - self._vert_accel_t[0] < BADACC_PROBATION_S
         else:
             st.bad_acc_vertical = now - self._vert_accel_t[1] >= BADACC_PERSIST_S
-        self.k[K_ACC_NOISE] = BADACC_BIAS_PNOISE if st.bad_acc_vertical else self.prm.EKF2_ACC_NOISE
+        if st.bad_acc_vertical != was:
+            self.k[K_ACC_NOISE] = BADACC_BIAS_PNOISE if st.bad_acc_vertical else self.prm.EKF2_ACC_NOISE
 
     def _reset_states(self, states, values, variances) -> None:
         """Set error states' nominal values and make them uncorrelated with variance `variances`
