@@ -140,3 +140,24 @@ def test_a_battery_reading_10_percent_returns_home_once_that_is_critical():
     texts = [e.text for e in flight.ap.events if e.kind == "status"]
     assert "Critical battery: 10% remaining" in texts and "Failsafe: critical battery, returning" in texts
     assert not report["crashed"] and math.hypot(flight.x[0], flight.x[1]) < 0.5
+
+
+def test_ok_restores_the_motor_and_the_battery_monitor():
+    """Acceptance 1's "OK restores each unit" for the units without sensors, in flight on the L: motor 2 OFF for
+    0.1 s spins down and, after OK, back up to its neighbours' speed (too short for FD_ACT_EN's 0.3 s: no
+    failure declared, no crash); battery WRONG for 5 s, then OK: the monitor reads the true pack again (the
+    critical-battery Return it caused stays taken, as PX4's latched failsafe does)."""
+    report, flight = fly(fly_args("l-flight.plan", fail=[parse_fail("motor:off:2@20-20.1"),
+                                                         parse_fail("battery:wrong@25-30")],
+                                  param=[("FD_ACT_EN", 1.0)]))
+    motor_off, motor_ok, bat_wrong, bat_ok = report["failures"]
+    assert [f["type"] for f in report["failures"]] == ["off", "ok", "wrong", "ok"]
+    tr = flight.trace.as_dict()
+    out = (tr["t"] > 20.0) & (tr["t"] <= 20.1)
+    back = (tr["t"] > 20.6) & (tr["t"] < 21.0)
+    assert tr["w2"][out].min() < 0.2 * tr["w1"][out].min()  # it really stopped (its spin-down lag)
+    assert np.all(np.abs(tr["w2"][back] / tr["w1"][back] - 1.0) < 0.1)
+    assert not motor_off["reaction"] and not report["crashed"]
+    assert flight.est().soc == flight.energy_left / flight.e_cap > 0.5  # the truth again
+    texts = [e.text for e in flight.ap.events if e.kind == "status"]
+    assert "Failsafe: critical battery, returning" in texts and math.hypot(flight.x[0], flight.x[1]) < 0.5
