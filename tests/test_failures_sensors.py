@@ -94,6 +94,9 @@ def test_baro_off_holds_height_on_gnss(hover10):
 def test_compass_off_completes_the_mission_and_reports_the_heading_error():
     report, flight = _fly("l-flight.plan", "mag:off@5")
     assert verdicts(report)["mission completed"]["pass"] and not report["crashed"]
+    (fault,) = report["failures"]
+    assert 1.0 < _at(fault["reaction"], "compass lost") - fault["t"] < 1.2  # the warning, 1 s without samples
+    assert "Compass Sensor 0 missing" in [e.text for e in flight.ap.events if e.kind == "status"]
     heading = report["outcome"]["heading_error_deg"]
     print(f"compass off: heading error at the end {heading:+.2f} deg")
     assert math.isfinite(heading) and abs(heading) < 30.0
@@ -110,14 +113,8 @@ def test_imu_loss_crashes_and_is_recorded(hover10, unit):
     assert any(e.text.startswith("Crash detected") for e in flight.ap.events if e.kind == "status")
 
 
-ACCEL_STUCK_GAP = ("vfc/estimator has no EKF2-style reset to GNSS after its fusion has been rejected for "
-                   "a timeout: 3 s on a frozen accelerometer sample leave a 1.7 m height error the filter's "
-                   "covariance calls impossible, so the GNSS height stays gated out")
-
-
-@pytest.mark.parametrize("unit,ftype", [(0, 1), (0, 2), (1, 1),
-                                        pytest.param(1, 2, marks=pytest.mark.xfail(strict=True, reason=ACCEL_STUCK_GAP)),
-                                        (2, 1), (2, 2), (3, 1), (3, 2), (4, 1), (4, 2), (4, 4), (7, 1), (7, 2)])
+@pytest.mark.parametrize("unit,ftype", [(0, 1), (0, 2), (0, 8), (1, 1), (1, 2), (1, 8), (2, 1), (2, 2), (3, 1),
+                                        (3, 2), (4, 1), (4, 2), (4, 4), (4, 5), (4, 6), (4, 7), (7, 1), (7, 2)])
 def test_ok_restores_the_unit_and_the_estimator_reconverges(unit, ftype):
     """On the ground, aligned (`--sensors rtk`: every sensor), a fault for 3 s, then OK: every test ratio
     the estimator reports is below 1 again within 10 s."""
@@ -236,3 +233,61 @@ def test_gnss_slow_and_intermittent_degrade_without_losing_the_position():
             assert sum("GNSS data fusion stopped" in r for r in reactions) >= 5
             assert sum("GNSS data fusion started" in r for r in reactions) >= 5
         print(f"{spec}: {len(window)} fixes in 28 s, longest gap {gaps.max():.2f} s")
+
+
+def test_gnss_delayed_adds_its_delay_to_every_fix():
+    """Beyond PX4: GNSS DELAYED for 30 s of the circle. Each fix reaches the estimator VFC_FAIL_GPS_DLY (0.5 s)
+    later than normal, rounded up to the receiver's next 5 Hz arrival (0.6 s), still stamped with its own time
+    of validity and still at 5 Hz; the estimator, expecting EKF2_GPS_DELAY, keeps a valid position and the
+    mission completes."""
+    from sim.sensors.layout import G_T
+    from vfc.fly import prepare
+
+    flight, _ = prepare(fly_args("circle.plan", sensors="default", seed=2, fail=[parse_fail("gps:delayed@10-40")]))
+    ages = []
+    real = flight.sensing.ekf.gnss
+
+    def tap(s, now):
+        ages.append((now, now - s[G_T]))  # how old each fix is when the estimator gets it
+        return real(s, now)
+
+    flight.sensing.ekf.gnss = tap
+    flight.run(until=lambda f: f.ap.nav.mission_finished and not f.ap.armed, t_max=200.0)
+    a = np.array(ages)
+    normal = a[a[:, 0] < 9.9, 1]
+    late = a[(a[:, 0] > 10.8) & (a[:, 0] < 39.9)]
+    extra = late[:, 1] - np.median(normal)
+    print(f"gps:delayed@10-40: fixes {np.median(normal):.2f} s old normally, {np.median(late[:, 1]):.2f} s delayed")
+    assert np.all(np.abs(extra - 0.6) < 0.005), extra
+    assert np.all(np.abs(np.diff(late[:, 0]) - 0.2) < 0.005)
+    reactions = [r for f in flight.failures.summary() for r in f["reaction"]]
+    assert not any("position invalid" in r for r in reactions), reactions
+    assert flight.ap.nav.mission_finished and not flight.crashed
+
+
+def test_a_persistent_gnss_jump_is_accepted_by_a_reset_after_twice_reset_timeout_max():
+    """EKF2's shouldResetGpsFusion: GNSS WRONG on the ground (`rtk`) keeps failing the position gate while its
+    velocity is fused, so the filter holds its own position for 2 x reset_timeout_max (14 s) after the last
+    fused position, then resets to the fix (PX4 does the same: a glitch that lasts is believed); the report
+    records the reset, and the ratios are below 1 after it."""
+    from sim import load_vehicle
+    from vfc.estimator.onboard import choose_profile
+    from vfc.flight import Flight
+    from vfc.params import ParamRegistry
+
+    params = ParamRegistry()
+    params.set("SYS_FAILURE_EN", 1)
+    flight = Flight(load_vehicle("f450"), params, sensors=choose_profile("rtk", params), sensor_seed=3)
+    flight.run(until=lambda f: not f.sensing.preflight_failure(), t_max=60.0)
+    ekf = flight.sensing.ekf
+    assert flight.failures.inject(4, 4, 0).result == "accepted"
+    t0 = flight.t
+    flight.run(until=lambda f: ekf.status.resets > 0, t_max=t0 + 20.0)
+    t_reset = flight.t - t0
+    jump = flight.params.get("VFC_FAIL_GPS_JMP")
+    print(f"gnss wrong on the ground: reset to GNSS {t_reset:.2f} s after the jump; estimate {ekf.pos[0]:.2f} m north")
+    assert 13.8 <= t_reset <= 14.5 and ekf.status.resets == 1
+    assert abs(ekf.pos[0] - jump - flight.params.get("VFC_FAIL_GPS_DRF") * t_reset) < 1.0  # on the wrong fix now
+    flight.run(t_max=flight.t + 2.0)
+    assert ekf.status.pos_test_ratio < 1.0 and ekf.status.resets == 1
+    assert any("estimator reset: velocity and position to GNSS" in r for r in flight.failures.summary()[0]["reaction"])
