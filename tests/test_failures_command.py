@@ -16,6 +16,7 @@ import struct
 import time
 from pathlib import Path
 
+import pytest
 from test_link_control import set_param
 from test_link_support import Gcs, Vehicle, mav
 
@@ -158,11 +159,12 @@ def test_sensor_faults_need_simulated_sensors():
     assert vehicle.proc.returncode == 0 and "Traceback" not in vehicle.stderr
 
 
-def test_gyro_off_in_flight_crashes_and_the_link_reports_it():
-    """Acceptance 5's network half: gyro OFF at 5 m over MAVLink; the crash is announced, HEARTBEAT's
-    system_status turns EMERGENCY, and the vehicle keeps answering (heartbeats and a command)."""
+@pytest.mark.parametrize("unit,instance", [(0, 226), (1, 228)], ids=["gyro", "accel"])
+def test_imu_off_in_flight_crashes_and_the_link_reports_it(unit, instance):
+    """Acceptance 5's network half: gyro or accelerometer OFF at 5 m over MAVLink; the crash is announced,
+    HEARTBEAT's system_status turns EMERGENCY, and the vehicle keeps answering (heartbeats and a command)."""
     gcs = Gcs()
-    vehicle = Vehicle(226, gcs.port, speed="2", extra=("--sensors", "default"))
+    vehicle = Vehicle(instance, gcs.port, speed="2", extra=("--sensors", "default"))
     s = vehicle.sysid
     try:
         gcs.wait_vehicle(s)
@@ -174,7 +176,7 @@ def test_gyro_off_in_flight_crashes_and_the_link_reports_it():
             gcs.pump(0.5)
         gcs.wait("GLOBAL_POSITION_INT", lambda m: m.relative_alt > 4000, 30.0, sysid=s)
         since = gcs.mark()
-        assert gcs.command(s, INJECT, 0, 1, 0)[0].result == mav.MAV_RESULT_ACCEPTED
+        assert gcs.command(s, INJECT, unit, 1, 0)[0].result == mav.MAV_RESULT_ACCEPTED
         gcs.wait("STATUSTEXT", lambda m: m.text.startswith("Crash detected"), 20.0, since, s)
         gcs.wait("HEARTBEAT", lambda m: m.get_srcComponent() == 1 and m.system_status == mav.MAV_STATE_EMERGENCY,
                  5.0, since, s)
@@ -182,7 +184,7 @@ def test_gyro_off_in_flight_crashes_and_the_link_reports_it():
         gcs.pump(2.0)
         beats = [m for m in gcs.messages("HEARTBEAT", later, s) if m.get_srcComponent() == 1]
         assert len(beats) >= 3 and all(b.system_status == mav.MAV_STATE_EMERGENCY for b in beats)
-        assert gcs.command(s, INJECT, 0, 0, 0)[0].result == mav.MAV_RESULT_ACCEPTED
+        assert gcs.command(s, INJECT, unit, 0, 0)[0].result == mav.MAV_RESULT_ACCEPTED
     finally:
         vehicle.stop()
         gcs.close()
