@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 import os
+import socket
 import struct
 import time
 from collections import deque
@@ -21,7 +22,7 @@ os.environ.setdefault("MAVLINK20", "1")
 
 from pymavlink import mavutil  # noqa: E402
 
-from vfc.link.connection import UNSIGNED_ALLOWED, Signing  # noqa: E402
+from vfc.link.connection import RECV_BUFFER_BYTES, UNSIGNED_ALLOWED, Signing  # noqa: E402
 
 from . import px4  # noqa: E402
 from .missionfile import MissionItem  # noqa: E402
@@ -103,6 +104,12 @@ class Station:
         except (OSError, ValueError) as exc:
             raise GroundError(f"{url}: cannot open the connection: {exc}") from None
         self.conn.mav.robust_parsing = True
+        sock = getattr(self.conn, "port", None)  # a UDP connection's socket: room for a burst of telemetry
+        if hasattr(sock, "setsockopt"):
+            try:
+                sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RECV_BUFFER_BYTES)
+            except OSError:
+                pass
         self.signing = Signing(signing_key) if signing_key is not None else None
         if self.signing is not None:
             self.signing.install(self.conn.mav, 0, lambda _mav, msg_id: msg_id in UNSIGNED_ALLOWED)

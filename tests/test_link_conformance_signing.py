@@ -128,8 +128,8 @@ def test_unsigned_heartbeats_do_not_hold_off_the_data_link_loss_failsafe(key_fil
         # from the same system and component id
         intruder = Gcs(sysid=255, compid=190, send_to=vehicle.addr)
         since = gcs.mark()
-        t_quiet = time.monotonic()
         gcs.heartbeat = False
+        t_quiet = gcs._last_hb  # the real station's last heartbeat (it sends them at 1 Hz)
         end = time.monotonic() + 9.0
         while time.monotonic() < end and not any(
             m.custom_mode == RETURN for m in gcs.messages("HEARTBEAT", since, s) if m.get_srcComponent() == 1
