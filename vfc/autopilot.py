@@ -80,6 +80,9 @@ class Autopilot:
         self.sp = ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
         self.yaw_sp = 0.0
         self.idling = True
+        # how far above the estimate a position set-point must be to take off from the ground: 2 cm with perfect
+        # sensing; PX4's 0.2 m (FlightTask::_checkTakeoff) on sensors, whose height estimate drifts on the ground
+        self.takeoff_margin = 0.02
         self._read_gains()
         params.subscribe(lambda name, value: self._read_gains())
 
@@ -188,7 +191,7 @@ class Autopilot:
         sp, yaw, yaw_rate = self.nav.setpoint(est.t)
         self.sp, self.yaw_sp = sp, yaw
         on_ground = c.landed
-        climbing = (not math.isnan(sp[0][2]) and sp[0][2] < est.pos[2] - 0.02) or sp[1][2] < -0.01
+        climbing = (not math.isnan(sp[0][2]) and sp[0][2] < est.pos[2] - self.takeoff_margin) or sp[1][2] < -0.01
         if on_ground and not climbing:
             # armed and on the ground with nothing asking to climb: idle, reset the loops
             self.idling = True

@@ -22,6 +22,9 @@ from .navigator import Est, Event, Navigator
 
 SEV_EMERGENCY, SEV_CRITICAL, SEV_WARNING, SEV_NOTICE, SEV_INFO = 0, 2, 4, 5, 6
 LEVEL_TILT_MAX = math.radians(20.0)  # pre-arm "attitude level" check
+# the land detector on the estimate (PX4 MulticopterLandDetector's "hit ground": commanded down, not moving)
+LAND_LAG_M = 0.03       # vfc: the estimate this far above a descending set-point has stopped following it
+TAKEOFF_VZ_M_S = 0.1    # vfc: estimated climb rate that ends "landed" (about 5 sigma of `default`'s vz on the ground)
 
 
 @dataclass
@@ -63,6 +66,9 @@ class Commander:
         self.link_now = 0.0  # the link clock (wall time in `vfc run`) at the last update
         self.preflight_check = None  # () -> PX4 "Preflight Fail: ..." text or "" (the estimator's checks)
         self.position_valid = True  # the estimator's horizontal position/velocity (vfc.failures judges it)
+        # False: perfect sensing, a ground-contact switch (Est.on_ground); True: on sensors, ground contact is
+        # judged from the estimate and the set-point alone, as PX4's land detector does
+        self.contact_from_estimate = False
 
     # ---- helpers --------------------------------------------------------------------
     def say(self, t: float, text: str, severity: int = SEV_INFO) -> None:
@@ -431,13 +437,15 @@ class Commander:
         return (not math.isnan(sp[0][2]) and sp[0][2] < -0.05) or sp[1][2] < -0.01
 
     def _land_detector(self, est: Est) -> None:
-        """Landed when the ground-contact switch is on and the vehicle is still for 0.3 s."""
+        """Landed when the vehicle is on the ground and still for 0.3 s. On the ground: the contact switch with
+        perfect sensing; on sensors, PX4's test on the estimate (see _estimated_contact)."""
         # PX4's land detector judges horizontal movement only while the horizontal velocity is valid
         # (dead reckoning past EKF2_NOAID_TOUT: a blind landing must still be detected)
         moving_xy = self.position_valid and math.hypot(est.vel[0], est.vel[1]) >= 0.2
-        still = est.on_ground and abs(est.vel[2]) < 0.05 and not moving_xy
+        on_ground = self._estimated_contact(est) if self.contact_from_estimate else est.on_ground
+        still = on_ground and abs(est.vel[2]) < 0.05 and not moving_xy
         if self.landed:
-            if not est.on_ground and -est.pos[2] > 0.05:
+            if self._took_off(est):
                 self.landed = False
                 self.landed_since = None
                 self.took_off = True
@@ -454,6 +462,24 @@ class Commander:
                 self.say(est.t, "Landing detected", SEV_INFO)
         else:
             self.maybe_landed_since = None
+
+    def _took_off(self, est: Est) -> bool:
+        if not self.contact_from_estimate:
+            return not est.on_ground and -est.pos[2] > 0.05
+        # on the estimate: armed, asked to climb, and climbing (the estimated height drifts on the ground,
+        # so a height alone would not do)
+        return self.armed and est.vel[2] < -TAKEOFF_VZ_M_S and self._climb_commanded()
+
+    def _estimated_contact(self, est: Est) -> bool:
+        """Ground contact from the estimate: the set-point descends (PX4's "in descend") but the estimated
+        position no longer follows it, LAND_LAG_M above it (PX4's "hit ground": commanded down, not moving).
+        The estimated height above home is not used: baro and GNSS leave it decimetres off."""
+        (p, v, _), _, _ = self.nav.setpoint(est.t)
+        if v[2] <= 0.0:
+            return False
+        if math.isnan(p[2]):
+            return est.vel[2] < 0.3 * v[2]  # a velocity-only descent: not sinking at the commanded speed
+        return est.pos[2] < p[2] - LAND_LAG_M
 
     def _battery(self, est: Est) -> None:
         p = self.params

@@ -17,7 +17,7 @@ from sim.sensors import SensorConfig, Sensors
 from sim.sensors.layout import B_ALT, B_PRESS, B_TEMP, I_ACC, I_GYRO, I_T, M_FIELD
 from sim.sensors.layout import G_ALT, G_EPH, G_EPV, G_FIX, G_HDOP, G_LAT, G_LON, G_SACC, G_SATS, G_VDOP, G_VEL
 
-from .core import X_BA, X_BG
+from .core import E_BG, E_P, E_TH, E_V, X_BA, X_BG, rot
 from .ekf import GPS_FAIL_TEXT, Ekf
 from .params import EkfParams
 from .replay import feed
@@ -145,6 +145,52 @@ class Sensing:
         return (int(round(imu[I_T] * 1e6)), acc[0], acc[1], acc[2], gyr[0], gyr[1], gyr[2],
                 mag[M_FIELD], mag[M_FIELD + 1], mag[M_FIELD + 2], baro[B_PRESS], 0.0, baro[B_ALT], baro[B_TEMP],
                 bits, 0)
+
+    def scaled_imu(self, boot_ms: int) -> tuple | None:
+        """SCALED_IMU fields as PX4 fills them from sensor instance 0: the sensor's own reading (no EKF bias
+        removed) in mG, mrad/s and mgauss (int16), the baro's temperature in cdegC."""
+        imu, mag, baro = self.last_imu, self.last_mag, self.last_baro
+        if imu is None or mag is None:
+            return None
+
+        def i16(v: float) -> int:
+            return max(-32767, min(32767, int(round(v))))
+
+        acc = [i16(a * 1000.0 / 9.80665) for a in imu[I_ACC:I_ACC + 3]]
+        gyr = [i16(w * 1000.0) for w in imu[I_GYRO:I_GYRO + 3]]
+        m = [i16(b * 1000.0) for b in mag[M_FIELD:M_FIELD + 3]]
+        temp = i16(baro[B_TEMP] * 100) if baro is not None else 0
+        return (boot_ms, *acc, *gyr, *m, temp or 1)
+
+    def odometry(self) -> tuple:
+        """ODOMETRY fields as PX4's stream sends vehicle_odometry: LOCAL_NED pose, BODY_FRD velocity and rates,
+        the diagonal variances at PX4's indices of the upper-triangle covariances (NaN elsewhere),
+        estimator type AUTOPILOT."""
+        e = self.ekf
+        q = e.q
+        r = rot(q)
+        v_body = r.T @ e.vel
+        nan = math.nan
+        pose, vel = [nan] * 21, [nan] * 21
+        if e.status.tilt_aligned:
+            d = np.diag(e.P)
+            pv = r.T @ e.P[E_V:E_V + 3, E_V:E_V + 3] @ r
+            for k, (i, j) in enumerate(((0, 0), (6, 1), (11, 2))):
+                pose[i] = d[E_P + j]
+                pose[(15, 18, 20)[k]] = d[E_TH + j]
+                vel[i] = pv[j, j]
+                vel[(15, 18, 20)[k]] = self.gyro_variance[j]
+        t_us = int(round(self.x_prev[S_TIME] * 1e6)) if self.x_prev is not None else 0
+        p = e.pos
+        return (t_us, 1, 12, p[0], p[1], p[2], [float(c) for c in q], float(v_body[0]), float(v_body[1]),
+                float(v_body[2]), float(e.gyro[0]), float(e.gyro[1]), float(e.gyro[2]), pose, vel,
+                0, 8, 100 if e.local_position_valid else 0)  # reset_counter: no state resets yet
+
+    @property
+    def gyro_variance(self) -> np.ndarray:
+        """Variance of the bias-corrected rates: the gyro bias's plus the white noise at the filter rate."""
+        d = np.diag(self.ekf.P)[E_BG:E_BG + 3]
+        return d + self.ekf.prm.EKF2_GYR_NOISE ** 2
 
     def scaled_pressure(self) -> tuple | None:
         """SCALED_PRESSURE fields: press_abs hPa, temperature cdegC (PX4's sensor_baro instance 0)."""

@@ -48,6 +48,8 @@ DEFAULT_RATES_HZ: dict[int, float] = {
     mav.MAVLINK_MSG_ID_HOME_POSITION: 0.5,
     mav.MAVLINK_MSG_ID_SYSTEM_TIME: 1.0,
 }
+# and on the API link (PX4's "Onboard" mode), the estimate for an offboard computer
+API_RATES_HZ: dict[int, float] = {mav.MAVLINK_MSG_ID_ODOMETRY: 30.0}
 
 # MAV_SYS_STATUS_SENSOR bits vfc reports present, enabled and (when they are) healthy
 SENSORS = (
@@ -73,7 +75,8 @@ class LinkStreams:
 
     def __init__(self, link: Link, now: float):
         self.link = link
-        self.interval: dict[int, float] = {mid: 1.0 / hz for mid, hz in DEFAULT_RATES_HZ.items()}
+        rates = DEFAULT_RATES_HZ | (API_RATES_HZ if link.name == "api" else {})
+        self.interval: dict[int, float] = {mid: 1.0 / hz for mid, hz in rates.items()}
         self.due: dict[int, float] = {mid: now for mid in self.interval}
 
     def set_interval(self, msg_id: int, interval_s: float, now: float) -> None:
@@ -111,6 +114,7 @@ class Telemetry:
             mav.MAVLINK_MSG_ID_FLIGHT_INFORMATION: self.flight_information,
             mav.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN: self.gps_global_origin,
             MSG_ID_CURRENT_MODE: ep.heartbeat.current_mode,
+            mav.MAVLINK_MSG_ID_ODOMETRY: self.odometry,
         }
         # answered on request only, with REQUEST_MESSAGE's param2 (an index or a message id)
         self.requested: dict[int, Callable[[int, Link], list[MAVLinkMessage]]] = {
@@ -125,6 +129,8 @@ class Telemetry:
                 None if (f := sensing.highres_imu()) is None else mav.MAVLink_highres_imu_message(*f))
             self.producers[mav.MAVLINK_MSG_ID_SCALED_PRESSURE] = lambda: (
                 None if (f := sensing.scaled_pressure()) is None else mav.MAVLink_scaled_pressure_message(*f))
+            self.producers[mav.MAVLINK_MSG_ID_SCALED_IMU] = lambda: (
+                None if (f := sensing.scaled_imu(self.boot_ms)) is None else mav.MAVLink_scaled_imu_message(*f))
         self._cache: dict[int, MAVLinkMessage] = {}
         self._landed_state: int | None = None
         self._times = FlightTimes()
@@ -282,6 +288,20 @@ class Telemetry:
             50000,
             0,
         )
+
+    def odometry(self) -> MAVLinkMessage:
+        """ODOMETRY (PX4's ODOMETRY stream): on sensors the EKF's (vfc.estimator.onboard), else the plant's state
+        with unknown covariances (NaN first elements, as common.xml asks)."""
+        if self.flight.sensing is not None:
+            return mav.MAVLink_odometry_message(*self.flight.sensing.odometry())
+        x = self.flight.x
+        q = [float(c) for c in x[S_QUAT:S_QUAT + 4]]
+        v_body = self.flight.plant.rotation(x).T @ x[S_VEL:S_VEL + 3]
+        nan = [math.nan] * 21
+        return mav.MAVLink_odometry_message(
+            self.boot_us, mav.MAV_FRAME_LOCAL_NED, mav.MAV_FRAME_BODY_FRD, x[S_POS], x[S_POS + 1], x[S_POS + 2], q,
+            float(v_body[0]), float(v_body[1]), float(v_body[2]), x[S_RATE], x[S_RATE + 1], x[S_RATE + 2], nan, nan,
+            0, mav.MAV_ESTIMATOR_TYPE_AUTOPILOT, 100)
 
     def attitude(self) -> MAVLinkMessage:
         x = self._x()
