@@ -15,10 +15,11 @@ QGC_REQUEST_MESSAGE_WINDOW = 1.0  # s after the ACK
 ACK_LATENCY_MAX = 0.1  # s, issue 4
 
 
-@pytest.fixture(scope="module")
-def link():
+@pytest.fixture(scope="module", params=["ideal", "default"])
+def link(request):
+    """The vehicle on perfect sensing, then on `default` sensors through the EKF (issue 8, acceptance 7)."""
     gcs = Gcs()
-    vehicle = Vehicle(INSTANCE, gcs.port, speed="5")
+    vehicle = Vehicle(INSTANCE, gcs.port, speed="5", extra=("--sensors", request.param, "--seed", "1"))
     try:
         gcs.wait_vehicle(SYS, timeout=5.0)
         yield gcs, vehicle
@@ -269,6 +270,9 @@ def test_qgc_flight_takeoff_pause_goto_mission_rtl_land_with_landed_state_sequen
     gcs, _ = link
     gcs.send(mav.MAVLink_param_set_message(SYS, 1, b"RTL_RETURN_ALT", 8.0, mav.MAV_PARAM_TYPE_REAL32))
     gcs.wait("PARAM_VALUE", lambda m: m.param_id == "RTL_RETURN_ALT" and m.param_value == 8.0, 1.0, sysid=SYS)
+    # on sensors the vehicle is armable once the estimator is ready (SYS_STATUS PREARM_CHECK healthy, < 10 s)
+    gcs.wait("SYS_STATUS", lambda m: m.onboard_control_sensors_health & mav.MAV_SYS_STATUS_PREARM_CHECK, 5.0,
+             sysid=SYS)
     since = gcs.mark()
     assert gcs.wait("EXTENDED_SYS_STATE", sysid=SYS).landed_state == mav.MAV_LANDED_STATE_ON_GROUND
     amsl = gcs.wait("GLOBAL_POSITION_INT", sysid=SYS).alt / 1000

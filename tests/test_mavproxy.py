@@ -22,6 +22,8 @@ import threading
 import time
 from pathlib import Path
 
+import pytest
+
 from vehicle_proc import VehicleProcess
 
 from ground.missionfile import global_to_local, load, save_wpl
@@ -96,14 +98,27 @@ class MavProxy:
         self._reader.join(2)
 
 
-def test_mavproxy_flies_wpl_mission(tmp_path):
+def arm_when_ready(mp: MavProxy, timeout: float) -> int:
+    """`arm throttle` until the vehicle accepts (on sensors it refuses until the estimator is ready, as PX4)."""
+    end = time.monotonic() + timeout
+    while True:
+        mark = mp.send("arm throttle")
+        ack = mp.wait(r"Got COMMAND_ACK: COMPONENT_ARM_DISARM: (\w+)", 5, mark)
+        if ack.group(1) == "ACCEPTED":
+            return mark
+        assert time.monotonic() < end, f"still refused after {timeout} s: {mp.text()}"
+        time.sleep(0.5)
+
+
+@pytest.mark.parametrize("sensors", ["ideal", "default"])
+def test_mavproxy_flies_wpl_mission(tmp_path, sensors):
     mission = load(ROOT / "missions" / "l-flight.plan")
     wpl = tmp_path / "l-flight.txt"
     save_wpl(mission, wpl)
     rows = len(mission.items) + 1  # the home row is uploaded as item 0 to a PX4 vehicle
     assert wpl.read_text().startswith("QGC WPL 110\n")
 
-    with VehicleProcess(INSTANCE, speed=SPEED) as vehicle:
+    with VehicleProcess(INSTANCE, speed=SPEED, extra=["--sensors", sensors, "--seed", "1"]) as vehicle:
         mp = MavProxy(vehicle.url, tmp_path)
         try:
             mp.wait(rf"online system {SYSID}\b", 30)
@@ -113,8 +128,7 @@ def test_mavproxy_flies_wpl_mission(tmp_path):
             mp.wait(r"Got MISSION_ACK: TYPE_MISSION: ACCEPTED", 10, mark)
 
             mark = mp.send("watch MISSION_ITEM_REACHED")
-            mark = mp.send("arm throttle")
-            mp.wait(r"Got COMMAND_ACK: COMPONENT_ARM_DISARM: ACCEPTED", 5, mark)
+            mark = arm_when_ready(mp, 10)  # sim time at 8x: 80 s, the estimator needs < 10
             mp.wait(r"\bARMED\b", 5, mark)
             mark = mp.send("long DO_SET_MODE 1 4 4")
             mp.wait(r"Got COMMAND_ACK: DO_SET_MODE: ACCEPTED", 5, mark)

@@ -204,8 +204,9 @@ def distance_m(lat, lon, target) -> float:
     return math.hypot(n - tn, e - te)
 
 
-def check_flight_telemetry(rec: Record, mission) -> None:
-    """Telemetry is sane and changes as the vehicle flies the L."""
+def check_flight_telemetry(rec: Record, mission, start_tol_m: float = 0.05) -> None:
+    """Telemetry is sane and changes as the vehicle flies the L. start_tol_m: how far from home the estimate may
+    start (on sensors it starts where the receiver's error puts it, up to a few metres)."""
     assert rec.positions, "no position telemetry"
     rel = [p[4] for p in rec.positions]
     assert 0.9 <= max(rel) <= 1.15, f"relative altitude peak {max(rel):.3f} m, the L flies at 1 m"
@@ -215,7 +216,7 @@ def check_flight_telemetry(rec: Record, mission) -> None:
         assert abs(amsl - (HOME[2] + r)) < 0.01, f"absolute {amsl} vs home + relative {HOME[2] + r}"
     last = mission.items[-1]  # the landing point: 5 m north, 5 m west
     assert distance_m(rec.positions[-1][1], rec.positions[-1][2], (last.x, last.y)) < 0.3
-    assert distance_m(rec.positions[0][1], rec.positions[0][2], HOME) < 0.05
+    assert distance_m(rec.positions[0][1], rec.positions[0][2], HOME) < start_tol_m
     # attitude: level on the ground, small tilt in flight, heading north then west (yaw -90 / 270)
     assert rec.attitudes
     assert all(abs(a[1]) < 25 and abs(a[2]) < 25 for a in rec.attitudes), "tilt beyond 25 deg"
@@ -252,8 +253,10 @@ async def follow_to_disarm(plugin, rec) -> None:
     await until(lambda: rec.armed and rec.armed[-1] is False, 10, "the auto-disarm")
 
 
-def test_l_mission_as_mission_items():
-    """Upload the L as MissionItems, arm, start, follow mission_progress to the end, land, auto-disarm."""
+@pytest.mark.parametrize("sensors", ["ideal", "default"])
+def test_l_mission_as_mission_items(sensors):
+    """Upload the L as MissionItems, arm, start, follow mission_progress to the end, land, auto-disarm; on
+    perfect sensing and on `default` sensors (issue 8, acceptance 7: wait_healthy waits for the estimator)."""
     mission = load(L_PLAN)
     items = mavsdk_items(mission)
 
@@ -284,12 +287,12 @@ def test_l_mission_as_mission_items():
         finally:
             drone._stop_mavsdk_server()
 
-    with VehicleProcess(50, speed=SPEED):
+    with VehicleProcess(50, speed=SPEED, extra=["--sensors", sensors, "--seed", "1"]):
         rec = run(flight(), 120)
     currents = [c for c, _ in rec.progress]
     assert all(t == len(items) for _, t in rec.progress), rec.progress
     assert currents == sorted(currents) and currents[-1] == len(items) and len(set(currents)) >= 3, rec.progress
-    check_flight_telemetry(rec, mission)
+    check_flight_telemetry(rec, mission, 0.05 if sensors == "ideal" else 3.0)
 
 
 def test_l_mission_raw_exact_items():
