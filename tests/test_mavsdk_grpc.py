@@ -204,13 +204,14 @@ def distance_m(lat, lon, target) -> float:
     return math.hypot(n - tn, e - te)
 
 
-def check_flight_telemetry(rec: Record, mission, start_tol_m: float = 0.05) -> None:
-    """Telemetry is sane and changes as the vehicle flies the L. start_tol_m: how far from home the estimate may
-    start (on sensors it starts where the receiver's error puts it, up to a few metres)."""
+def check_flight_telemetry(rec: Record, mission, start_tol_m: float = 0.05, ground_tol_m: float = 0.05) -> None:
+    """Telemetry is sane and changes as the vehicle flies the L. On sensors the estimate starts where the
+    receiver's error puts it (start_tol_m from home), and its height on the ground is off by the estimator's
+    height error (ground_tol_m: 2 x issue 8's 0.15 m RMS bound)."""
     assert rec.positions, "no position telemetry"
     rel = [p[4] for p in rec.positions]
     assert 0.9 <= max(rel) <= 1.15, f"relative altitude peak {max(rel):.3f} m, the L flies at 1 m"
-    assert abs(rel[0]) < 0.05 and abs(rel[-1]) < 0.05, f"starts/ends on the ground: {rel[0]:.3f}, {rel[-1]:.3f}"
+    assert abs(rel[0]) < ground_tol_m and abs(rel[-1]) < ground_tol_m, f"starts/ends on the ground: {rel[0]:.3f}, {rel[-1]:.3f}"
     for _, lat, lon, amsl, r in rec.positions:
         assert abs(lat - HOME[0]) < 1e-3 and abs(lon - HOME[1]) < 1e-3, (lat, lon)
         assert abs(amsl - (HOME[2] + r)) < 0.01, f"absolute {amsl} vs home + relative {HOME[2] + r}"
@@ -292,7 +293,7 @@ def test_l_mission_as_mission_items(sensors):
     currents = [c for c, _ in rec.progress]
     assert all(t == len(items) for _, t in rec.progress), rec.progress
     assert currents == sorted(currents) and currents[-1] == len(items) and len(set(currents)) >= 3, rec.progress
-    check_flight_telemetry(rec, mission, 0.05 if sensors == "ideal" else 3.0)
+    check_flight_telemetry(rec, mission, *((0.05, 0.05) if sensors == "ideal" else (3.0, 0.3)))
 
 
 def test_l_mission_raw_exact_items():
