@@ -74,8 +74,16 @@ def test_autopilot_version_protocol_version_and_unsupported_requests(link):
     assert ack.result == mav.MAV_RESULT_UNSUPPORTED
 
 
+def _wait_ready(gcs: Gcs) -> None:
+    """On sensors the vehicle has a 3D fix and is armable once the estimator is ready (SYS_STATUS
+    PREARM_CHECK healthy, within 10 s of sim time), as QGC shows "Ready To Fly"; at once on perfect sensing."""
+    gcs.wait("SYS_STATUS", lambda m: m.onboard_control_sensors_health & mav.MAV_SYS_STATUS_PREARM_CHECK, 5.0,
+             sysid=SYS)
+
+
 def test_every_streamable_message_can_be_requested(link):
     gcs, _ = link
+    _wait_ready(gcs)
     for msg_id, name in (
         (24, "GPS_RAW_INT"),
         (242, "HOME_POSITION"),
@@ -270,9 +278,7 @@ def test_qgc_flight_takeoff_pause_goto_mission_rtl_land_with_landed_state_sequen
     gcs, _ = link
     gcs.send(mav.MAVLink_param_set_message(SYS, 1, b"RTL_RETURN_ALT", 8.0, mav.MAV_PARAM_TYPE_REAL32))
     gcs.wait("PARAM_VALUE", lambda m: m.param_id == "RTL_RETURN_ALT" and m.param_value == 8.0, 1.0, sysid=SYS)
-    # on sensors the vehicle is armable once the estimator is ready (SYS_STATUS PREARM_CHECK healthy, < 10 s)
-    gcs.wait("SYS_STATUS", lambda m: m.onboard_control_sensors_health & mav.MAV_SYS_STATUS_PREARM_CHECK, 5.0,
-             sysid=SYS)
+    _wait_ready(gcs)
     since = gcs.mark()
     assert gcs.wait("EXTENDED_SYS_STATE", sysid=SYS).landed_state == mav.MAV_LANDED_STATE_ON_GROUND
     amsl = gcs.wait("GLOBAL_POSITION_INT", sysid=SYS).alt / 1000

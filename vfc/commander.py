@@ -24,6 +24,7 @@ SEV_EMERGENCY, SEV_CRITICAL, SEV_WARNING, SEV_NOTICE, SEV_INFO = 0, 2, 4, 5, 6
 LEVEL_TILT_MAX = math.radians(20.0)  # pre-arm "attitude level" check
 # the land detector on the estimate (PX4 MulticopterLandDetector's "hit ground": commanded down, not moving)
 LAND_LAG_M = 0.03       # vfc: the estimate this far above a descending set-point has stopped following it
+LAND_HAGL_M = 0.05      # vfc: with a range finder, contact needs it to read within this of its on-ground value
 TAKEOFF_VZ_M_S = 0.1    # vfc: estimated climb rate that ends "landed" (about 5 sigma of `default`'s vz on the ground)
 
 
@@ -69,6 +70,7 @@ class Commander:
         # False: perfect sensing, a ground-contact switch (Est.on_ground); True: on sensors, ground contact is
         # judged from the estimate and the set-point alone, as PX4's land detector does
         self.contact_from_estimate = False
+        self.dist_bottom = None  # () -> the range finder's height above ground, m, or NaN (PX4's dist_bottom)
 
     # ---- helpers --------------------------------------------------------------------
     def say(self, t: float, text: str, severity: int = SEV_INFO) -> None:
@@ -477,6 +479,9 @@ class Commander:
         (p, v, _), _, _ = self.nav.setpoint(est.t)
         if v[2] <= 0.0:
             return False
+        hagl = self.dist_bottom() if self.dist_bottom is not None else math.nan
+        if hagl > LAND_HAGL_M:
+            return False  # the range finder sees the ground below: still flying (PX4's close_to_ground)
         if math.isnan(p[2]):
             return est.vel[2] < 0.3 * v[2]  # a velocity-only descent: not sinking at the commanded speed
         return est.pos[2] < p[2] - LAND_LAG_M

@@ -168,6 +168,7 @@ class Flight:
             self.sensing = Sensing(sensors, home, params, sensor_seed, env.gravity, rates.rate, rates.physics)
             self.ap.commander.preflight_check = self.sensing.preflight_failure
             self.ap.commander.contact_from_estimate = True  # the land detector reads the estimate only
+            self.ap.commander.dist_bottom = lambda: self.sensing.ekf.dist_bottom(self.t)
             self.ap.takeoff_margin = 0.2
             self.trace.est = []
             self.trace.columns += EST_COLUMNS

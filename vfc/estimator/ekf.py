@@ -73,6 +73,7 @@ class EkfStatus:
     hdg_test_ratio: float = 0.0
     rng_test_ratio: float = 0.0
     last_aid_t: float = -math.inf
+    last_range: tuple[float, float] | None = None  # (t, distance m) of the range finder's last valid reading
     innovations: dict = field(default_factory=dict)  # kind -> (t, innovation, variance, ratio)
 
 
@@ -137,6 +138,8 @@ class Ekf:
         self._push(s[0], MEAS_MAG, s[M_FIELD:M_FIELD + 3].copy())
 
     def rng(self, s: np.ndarray) -> None:
+        if s[R_VALID] > 0:
+            self.status.last_range = (float(s[0]), float(s[R_DIST]))
         if self.status.tilt_aligned and s[R_VALID] > 0:
             self._push(s[0], MEAS_RNG, s[R_DIST])
 
@@ -387,6 +390,14 @@ class Ekf:
         return {"pos_h": math.sqrt(d[E_P] + d[E_P + 1]), "pos_v": math.sqrt(d[E_P + 2]),
                 "vel_h": math.sqrt(d[E_V] + d[E_V + 1]), "vel_v": math.sqrt(d[E_V + 2]),
                 "att": math.sqrt(d[E_TH] + d[E_TH + 1] + d[E_TH + 2])}
+
+    def dist_bottom(self, now: float) -> float:
+        """Height above the ground from the range finder's last valid reading (tilt-corrected, minus its reading
+        on the ground EKF2_MIN_RNG), as PX4's dist_bottom; NaN without a reading in the last second."""
+        r = self.status.last_range
+        if r is None or now - r[0] > 1.0:
+            return math.nan
+        return r[1] * rot(self.out[X_Q:X_Q + 4])[2, 2] - self.prm.EKF2_MIN_RNG
 
     @property
     def local_position_valid(self) -> bool:

@@ -17,8 +17,8 @@ from .ekf import Ekf
 
 def feed(ekf: Ekf, sensors: Sensors, x_prev: np.ndarray, x: np.ndarray, fixes: list | None = None):
     """One IMU tick: sample every sensor due at x's time and hand the samples to the estimator
-    (GNSS fixes are also appended to `fixes` when given). Returns (IMU sample, the other samples)."""
-    ekf.landed = bool(x[S_LANDED])
+    (GNSS fixes are also appended to `fixes` when given). Returns (IMU sample, the other samples).
+    ekf.landed is the caller's: the flight's land detector, or replay()'s recorded ground contact."""
     imu = sensors.imu(x_prev, x)
     got = sensors.poll(x)
     if got.baro is not None:
@@ -43,6 +43,7 @@ def replay(truth: np.ndarray, sensors: Sensors, ekf: Ekf, every: int = 1) -> dic
                             "ratios": []}
     fixes: list[np.ndarray] = []
     for k in range(1, len(truth)):
+        ekf.landed = bool(truth[k, S_LANDED])  # no land detector here: the recorded contact stands in for it
         feed(ekf, sensors, truth[k - 1], truth[k], fixes)
         if k % every == 0:
             st = ekf.status
