@@ -142,12 +142,16 @@ def main() -> None:
         mine = [r for r in runs if r["profile"] == p]
         fig = {}
         for label, (mission, key), worst in FIGURES:
-            v = np.array([value(r, key) for r in mine if r["mission"] == mission], dtype=float)
+            rs = [r for r in mine if r["mission"] == mission]
+            v = np.array([value(r, key) for r in rs], dtype=float)
+            if np.isnan(v).all():
+                fig[label] = {"worst": math.nan, "median": math.nan, "worst_seed": None}
+                continue
             if isinstance(worst, float):
-                w = float(v[np.argmax(np.abs(v - worst))])
+                i = int(np.nanargmax(np.abs(v - worst)))
             else:
-                w = float(np.nanmax(v) if worst == "max" else np.nanmin(v))
-            fig[label] = {"worst": w, "median": float(np.nanmedian(v))}
+                i = int(np.nanargmax(v) if worst == "max" else np.nanargmin(v))
+            fig[label] = {"worst": float(v[i]), "median": float(np.nanmedian(v)), "worst_seed": rs[i]["seed"]}
         fails = [f"{r['mission']} seed {r['seed']}: {n}" for r in mine for n in OK_NAMES
                  if n in r["verdicts"] and not r["verdicts"][n][1]]
         fig["completed, landed, disarmed, no crash"] = f"{len(mine) - len({f.split(':')[0] for f in fails})}/{len(mine)}"
@@ -155,13 +159,13 @@ def main() -> None:
         table[p] = fig
     n = len(seeds)
     print(f"flight quality on the true state; rtk/default: {n} sensor seeds per mission (worst seed / median); "
-          "ideal: one flight")
-    print(f"{'figure':30s}" + "".join(f"{p:>22s}" for p in profiles))
+          "ideal: one flight; (seed of the worst)")
+    print(f"{'figure':30s}" + "".join(f"{p:>26s}" for p in profiles))
     for label, _, _ in FIGURES:
         print(f"{label:30s}" + "".join(f"{table[p][label]['worst']:11.4f} /{table[p][label]['median']:8.4f}"
-                                        for p in profiles))
+                                        f" ({table[p][label]['worst_seed']!s:>2s})" for p in profiles))
     key = "completed, landed, disarmed, no crash"
-    print(f"{key:30s}" + "".join(f"{table[p][key]:>22s}" for p in profiles))
+    print(f"{key:30s}" + "".join(f"{table[p][key]:>26s}" for p in profiles))
     for p in profiles:
         for f in table[p]["_failures"]:
             print(f"  {p}: {f}")

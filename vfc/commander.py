@@ -23,7 +23,8 @@ from .navigator import Est, Event, Navigator
 SEV_EMERGENCY, SEV_CRITICAL, SEV_WARNING, SEV_NOTICE, SEV_INFO = 0, 2, 4, 5, 6
 LEVEL_TILT_MAX = math.radians(20.0)  # pre-arm "attitude level" check
 # the land detector on the estimate (PX4 MulticopterLandDetector's "hit ground": commanded down, not moving)
-LAND_LAG_M = 0.03       # vfc: the estimate this far above a descending set-point has stopped following it
+LAND_LAG_M = 0.03       # vfc: the estimate this far above a descending set-point has stopped following it...
+LAND_LAG_S = 1.0        # ...for this long (PX4's LNDMC_TRIG_TIME default) and the gap still grows
 LAND_HAGL_M = 0.05      # vfc: with a range finder, contact needs it to read within this of its on-ground value
 TAKEOFF_VZ_M_S = 0.1    # vfc: estimated climb rate that ends "landed" (about 5 sigma of `default`'s vz on the ground)
 
@@ -71,6 +72,7 @@ class Commander:
         # judged from the estimate and the set-point alone, as PX4's land detector does
         self.contact_from_estimate = False
         self.dist_bottom = None  # () -> the range finder's height above ground, m, or NaN (PX4's dist_bottom)
+        self._lag_since: tuple[float, float] | None = None  # (t, gap) when the estimate fell behind the descent
 
     # ---- helpers --------------------------------------------------------------------
     def say(self, t: float, text: str, severity: int = SEV_INFO) -> None:
@@ -474,17 +476,26 @@ class Commander:
 
     def _estimated_contact(self, est: Est) -> bool:
         """Ground contact from the estimate: the set-point descends (PX4's "in descend") but the estimated
-        position no longer follows it, LAND_LAG_M above it (PX4's "hit ground": commanded down, not moving).
-        The estimated height above home is not used: baro and GNSS leave it decimetres off."""
+        position no longer follows it (PX4's "hit ground": commanded down, not moving): it has stayed more than
+        LAND_LAG_M above the set-point for LAND_LAG_S and the gap still grows. In the air the loops close such a
+        gap within about a second (the estimate steps by centimetres when a GNSS or baro correction lands); on
+        the ground it grows at the descent speed. The estimated height above home is not used: baro and GNSS
+        leave it decimetres off; a range finder, when there is one, must also see the ground."""
         (p, v, _), _, _ = self.nav.setpoint(est.t)
-        if v[2] <= 0.0:
-            return False
         hagl = self.dist_bottom() if self.dist_bottom is not None else math.nan
-        if hagl > LAND_HAGL_M:
-            return False  # the range finder sees the ground below: still flying (PX4's close_to_ground)
+        if v[2] <= 0.0 or hagl > LAND_HAGL_M:  # not descending, or the range finder sees the ground below
+            self._lag_since = None
+            return False
         if math.isnan(p[2]):
             return est.vel[2] < 0.3 * v[2]  # a velocity-only descent: not sinking at the commanded speed
-        return est.pos[2] < p[2] - LAND_LAG_M
+        lag = est.pos[2] - p[2]
+        if lag > -LAND_LAG_M:
+            self._lag_since = None
+            return False
+        if self._lag_since is None:
+            self._lag_since = (est.t, lag)
+        t0, lag0 = self._lag_since
+        return est.t - t0 >= LAND_LAG_S and lag < lag0
 
     def _battery(self, est: Est) -> None:
         p = self.params
