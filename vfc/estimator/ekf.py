@@ -250,7 +250,9 @@ class Ekf:
             if r22 < 0.7 or -X[X_P + 2] > p.EKF2_RNG_A_HMAX:
                 return
             H[E_P + 2] = -1.0 / r22
-            innov = data - (max(-X[X_P + 2], 0.0) / r22 + p.EKF2_MIN_RNG)
+            # flat ground at the home height; no clamp at the ground: an estimate below it must be pulled up
+            # (a clamped prediction agreed with every on-ground reading while the height sank away)
+            innov = data - (-X[X_P + 2] / r22 + p.EKF2_MIN_RNG)
             ratio, var, _ = fuse(X, P, H, innov, p.EKF2_RNG_NOISE ** 2, p.EKF2_RNG_GATE, self.k, ALL_STATES)
             st.rng_test_ratio = ratio
             self._record("range", innov, var, ratio)
