@@ -105,6 +105,21 @@ class Ekf:
         self._gps_ok_since = math.nan
         self._gps_prev: tuple | None = None
         self._drift = np.zeros(6)  # low-passed GNSS position rate NEU and velocity NED, m/s
+        self._warm_up()
+
+    def _warm_up(self) -> None:
+        """Load every compiled kernel now, on scratch copies, not on the first paced tick (loading them from
+        the numba cache takes tenths of a second: a `vfc run` vehicle would answer its first commands late)."""
+        X, P, out, buf = self.X.copy(), np.eye(N_E) * 1e-4, self.out.copy(), self.buf[:4].copy()
+        idx, acc, z3 = np.zeros(2, np.int64), np.array([0.0, 0.0, 0.0, 0.0, -math.inf]), np.zeros(3)
+        imu_step(X, P, out, buf, idx, acc, z3, z3, 0.0, 0.0025, -1.0, math.inf, self.k, self.g)
+        advance(X, P, buf, idx, acc, -1.0, math.inf, self.k, self.g)
+        predict_cov(P, X, z3, 0.01, self.k, 1.0)
+        H = np.zeros(N_E)
+        H[E_P + 2] = 1.0
+        fuse(X, P, H, 0.0, 1.0, 5.0, self.k, ALL_STATES)
+        mag_heading(X[X_Q:X_Q + 4], np.array([0.2, 0.0, 0.4]), 0.0)
+        reintegrate(X, buf, 0, 0, buf.shape[0], self.g, out)
 
     def set_params(self, prm: EkfParams) -> None:
         self.prm = prm
