@@ -6,7 +6,7 @@ horizontal error RMS against the hover point, the receiver's own horizontal posi
 window (each fix against the true position at its time of validity), and the final descent's true vertical
 speed averaged over 1 s. Prints a table per profile (worst seed and median), then one JSON line.
 
-    python studies/sensing_quality.py [--seeds N] [--profiles rtk,default] [--jobs 2]
+    python studies/sensing_quality.py [--seeds N] [--profiles rtk,default] [--missions l-flight.plan] [--jobs 2]
 """
 
 from __future__ import annotations
@@ -131,10 +131,12 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, default=20)
     ap.add_argument("--profiles", default="ideal,rtk,default")
     ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--missions", default=",".join(MISSIONS), help="a subset of " + ",".join(MISSIONS))
     args = ap.parse_args()
+    missions = args.missions.split(",")
     profiles = args.profiles.split(",")
     seeds = [0] if args.seeds < 1 else list(range(1, args.seeds + 1))
-    jobs = [(m, p, s) for p in profiles for m in MISSIONS for s in (seeds if p != "ideal" else [0])]
+    jobs = [(m, p, s) for p in profiles for m in missions for s in (seeds if p != "ideal" else [0])]
     with Pool(args.jobs) as pool:
         runs = pool.map(fly_one, jobs, chunksize=1)
     table: dict[str, dict] = {}
@@ -143,6 +145,9 @@ def main() -> None:
         fig = {}
         for label, (mission, key), worst in FIGURES:
             rs = [r for r in mine if r["mission"] == mission]
+            if not rs:
+                fig[label] = {"worst": math.nan, "median": math.nan, "worst_seed": None}
+                continue
             v = np.array([value(r, key) for r in rs], dtype=float)
             if np.isnan(v).all():
                 fig[label] = {"worst": math.nan, "median": math.nan, "worst_seed": None}

@@ -23,7 +23,7 @@ from .navigator import Est, Event, Navigator
 SEV_EMERGENCY, SEV_CRITICAL, SEV_WARNING, SEV_NOTICE, SEV_INFO = 0, 2, 4, 5, 6
 LEVEL_TILT_MAX = math.radians(20.0)  # pre-arm "attitude level" check
 # the land detector on the estimate (PX4 MulticopterLandDetector's "hit ground": commanded down, not moving)
-LAND_LAG_M = 0.03       # vfc: the estimate this far above a descending set-point has stopped following it...
+LAND_LAG_M = 0.02       # vfc: the estimate this far above a descending set-point has stopped following it...
 LAND_LAG_S = 1.0        # ...for this long (PX4's LNDMC_TRIG_TIME default) and the gap still grows
 LAND_HAGL_M = 0.05      # vfc: with a range finder, contact needs it to read within this of its on-ground value
 TAKEOFF_VZ_M_S = 0.1    # vfc: estimated climb rate that ends "landed" (about 5 sigma of `default`'s vz on the ground)
