@@ -94,6 +94,7 @@ class EkfStatus:
     resets: int = 0            # EKF2-style resets to GNSS/baro after a fusion timeout (PX4's reset counters)
     last_reset: str = ""       # what the latest one reset
     bad_acc_vertical: bool = False  # EKF2 fault_status bad_acc_vertical (ESTIMATOR_STATUS ACCEL_ERROR)
+    last_range: tuple[float, float] | None = None  # (t, distance m) of the range finder's last valid reading
     innovations: dict = field(default_factory=dict)  # kind -> (t, innovation, variance, ratio)
 
     @property
@@ -136,6 +137,21 @@ class Ekf:
         self._gnss_t = -math.inf  # time of validity of the newest fix queued
         self._gnss_z: tuple | None = None  # the newest fix fused (n, e, d, vn, ve, vd)
         self._vert_accel_t = [-math.inf, math.inf]  # last time judged bad, good (none yet: not bad)
+        self._warm_up()
+
+    def _warm_up(self) -> None:
+        """Load every compiled kernel now, on scratch copies, not on the first paced tick (loading them from
+        the numba cache takes tenths of a second: a `vfc run` vehicle would answer its first commands late)."""
+        X, P, out, buf = self.X.copy(), np.eye(N_E) * 1e-4, self.out.copy(), self.buf[:4].copy()
+        idx, acc, z3 = np.zeros(2, np.int64), np.array([0.0, 0.0, 0.0, 0.0, -math.inf]), np.zeros(3)
+        imu_step(X, P, out, buf, idx, acc, z3, z3, 0.0, 0.0025, -1.0, math.inf, self.k, self.g)
+        advance(X, P, buf, idx, acc, -1.0, math.inf, self.k, self.g)
+        predict_cov(P, X, z3, 0.01, self.k, 1.0)
+        H = np.zeros(N_E)
+        H[E_P + 2] = 1.0
+        fuse(X, P, H, 0.0, 1.0, 5.0, self.k, ALL_STATES)
+        mag_heading(X[X_Q:X_Q + 4], np.array([0.2, 0.0, 0.4]), 0.0)
+        reintegrate(X, buf, 0, 0, buf.shape[0], self.g, out)
 
     def set_params(self, prm: EkfParams) -> None:
         self.prm = prm
@@ -171,6 +187,8 @@ class Ekf:
         self._push(s[0], MEAS_MAG, s[M_FIELD:M_FIELD + 3].copy())
 
     def rng(self, s: np.ndarray) -> None:
+        if s[R_VALID] > 0:
+            self.status.last_range = (float(s[0]), float(s[R_DIST]))
         if self.status.tilt_aligned and s[R_VALID] > 0:
             self._push(s[0], MEAS_RNG, s[R_DIST])
 
@@ -289,7 +307,9 @@ class Ekf:
             if r22 < 0.7 or -X[X_P + 2] > p.EKF2_RNG_A_HMAX:
                 return
             H[E_P + 2] = -1.0 / r22
-            innov = data - (max(-X[X_P + 2], 0.0) / r22 + p.EKF2_MIN_RNG)
+            # flat ground at the home height; no clamp at the ground: an estimate below it must be pulled up
+            # (a clamped prediction agreed with every on-ground reading while the height sank away)
+            innov = data - (-X[X_P + 2] / r22 + p.EKF2_MIN_RNG)
             ratio, var, ok = fuse(X, P, H, innov, p.EKF2_RNG_NOISE ** 2, p.EKF2_RNG_GATE, self.k, ALL_STATES)
             st.rng_test_ratio = ratio
             self._record("range", innov, var, ratio)
@@ -509,6 +529,14 @@ class Ekf:
         return {"pos_h": math.sqrt(d[E_P] + d[E_P + 1]), "pos_v": math.sqrt(d[E_P + 2]),
                 "vel_h": math.sqrt(d[E_V] + d[E_V + 1]), "vel_v": math.sqrt(d[E_V + 2]),
                 "att": math.sqrt(d[E_TH] + d[E_TH + 1] + d[E_TH + 2])}
+
+    def dist_bottom(self, now: float) -> float:
+        """Height above the ground from the range finder's last valid reading (tilt-corrected, minus its reading
+        on the ground EKF2_MIN_RNG), as PX4's dist_bottom; NaN without a reading in the last second."""
+        r = self.status.last_range
+        if r is None or now - r[0] > 1.0:
+            return math.nan
+        return r[1] * rot(self.out[X_Q:X_Q + 4])[2, 2] - self.prm.EKF2_MIN_RNG
 
     @property
     def local_position_valid(self) -> bool:
