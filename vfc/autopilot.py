@@ -17,17 +17,16 @@ from .commander import Commander
 from .control.attitude import AttitudeGains
 from .control.inner import (
     L_MOTOR, L_QSP, L_RATE_FF, L_RATE_SP, L_SAT, L_THRUST, L_TORQUE, L_YAW_FF, attitude_step, new_state, pack_gains,
-    rate_step, reset_rate,
+    position_step, rate_step, reset_rate,
 )
 from .control.mixer import MixerConfig
-from .control.position import (
-    PositionGains, PositionState, attitude_from_thrust, collective_thrust, position_control, rate_feedforward,
-    thrust_setpoint,
-)
+from .control.position import PositionGains, PositionState
+from .control.position import pack_gains as pack_position_gains
 from .control.rate import RateGains
 from .modes import Mode
 from .navigator import Est, Event, Navigator
 
+_NO_LOAD = (0.0, 0.0, 0.0)
 IDLE_FRACTION = 0.25  # armed on the ground: rotors idle at this fraction of hover speed
 
 
@@ -71,7 +70,6 @@ class Autopilot:
         self.nav.drag_xy = self.drag_xy
         self.kv = float(vehicle.kv)  # motor top speed per battery volt: the mixer's ceiling follows the pack
         self._airframe_hover_thrust(params)
-        self._last_f: tuple[float, float, float] | None = None
         self.idle = float(max(r.w_min, IDLE_FRACTION * vehicle.hover_speed))
         self.pos_state = PositionState()
         # the attitude and rate loops' state (set-points in, rotor commands out): one float array,
@@ -95,6 +93,7 @@ class Autopilot:
             hover_thrust=p("MPC_THR_HOVER"), thr_min=p("MPC_THR_MIN"), thr_max=p("MPC_THR_MAX"),
             thr_xy_marg=p("MPC_THR_XY_MARG"), thrust_max=self.thrust_max, drag_xy=self.drag_xy,
             drag_z=self.drag_z)
+        self.pos_gain_vec = pack_position_gains(self.pos_gains)
         self.att_gains = AttitudeGains(
             roll_p=p("MC_ROLL_P"), pitch_p=p("MC_PITCH_P"), yaw_p=p("MC_YAW_P"),
             rate_max=(math.radians(p("MC_ROLLRATE_MAX")), math.radians(p("MC_PITCHRATE_MAX")),
@@ -181,7 +180,6 @@ class Autopilot:
         if not c.armed:
             self.pos_state.reset()
             reset_rate(self.loop)
-            self._last_f = None
             self.thrust = 0.0
             self.idling = True
             return
@@ -194,30 +192,15 @@ class Autopilot:
             self.idling = True
             self.pos_state.reset()
             reset_rate(self.loop)
-            self._last_f = None
             self.thrust = 0.0
             self.q_sp = est.q
             self.yaw_rate_ff = 0.0
             self.rate_ff = (0.0, 0.0)
             return
         self.idling = False
-        f = position_control(sp, est.pos, est.vel, self.pos_gains, self.pos_state, dt,
-                             integrate=not on_ground, load_rel_vel=est.load_rel_vel)
-        q_sp = attitude_from_thrust(f, yaw)
-        self.q_sp = q_sp
-        self.yaw_rate_ff = yaw_rate
-        # tilt-rate feed-forward from the commanded thrust vector itself (its change since the last
-        # position tick): it turns the attitude as fast as the tilt- and thrust-limited set-point turns,
-        # never faster, so it cannot push past MPC_TILTMAX_AIR (a feed-forward of the trajectory's jerk
-        # would, whenever the feedback or a limit makes the command differ from the trajectory)
-        last = self._last_f
-        if last is not None and dt > 0.0 and not self.pos_state.saturated:
-            f_dot = ((f[0] - last[0]) / dt, (f[1] - last[1]) / dt, (f[2] - last[2]) / dt)
-            self.rate_ff = rate_feedforward(f, f_dot, q_sp)
-        else:
-            self.rate_ff = (0.0, 0.0)
-        self._last_f = f
-        self.thrust = collective_thrust(f, est.q)
+        load = est.load_rel_vel
+        position_step(self.loop, self.pos_state.v, sp, est.pos, est.vel, est.q, load is not None,
+                      _NO_LOAD if load is None else load, yaw, yaw_rate, dt, not on_ground, self.pos_gain_vec)
 
     def attitude_task(self, est: Est) -> None:
         attitude_step(self.loop, est.q, self.idling, self.loop_gains)

@@ -24,6 +24,9 @@ def due_tick(count: int, physics_hz: float, rate_hz: float) -> int:
     return math.ceil(count * physics_hz / rate_hz - 1e-9)
 
 
+_due_py = due_tick.py_func
+
+
 @dataclass
 class Task:
     name: str
@@ -43,7 +46,8 @@ class Scheduler:
             t.next_tick = 0
 
     def _due(self, task: Task) -> int:
-        return due_tick(task.count, float(self.physics_hz), float(task.rate_hz))
+        # the same law, interpreted: a call into compiled code costs more than the arithmetic here
+        return _due_py(task.count, float(self.physics_hz), float(task.rate_hz))
 
     def next_tick(self) -> int:
         return min(t.next_tick for t in self.tasks)
@@ -52,11 +56,12 @@ class Scheduler:
         """Run every task due at `tick` (the caller has advanced physics to it)."""
         self.tick = tick
         t = tick * self.dt
+        hz = float(self.physics_hz)
         for task in self.tasks:
             if task.next_tick == tick:
                 task.fn(t)
                 task.count += 1
-                task.next_tick = self._due(task)
+                task.next_tick = _due_py(task.count, hz, float(task.rate_hz))
 
     def achieved_rates(self) -> dict[str, float]:
         t = self.tick * self.dt

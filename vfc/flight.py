@@ -272,13 +272,13 @@ class Flight:
         buf = np.empty_like(self.x)
         while True:
             # a stopped motor (failure injection) is applied to the plant's input, tick by tick in Python
-            want = inner_ok and bool(motor_mask.all())
+            want = inner_ok and 0.0 not in motor_mask.tolist()  # (cheaper than .all() per tick)
             if want != compiled:
                 compiled, n_tasks = want, -1
             if len(sch.tasks) != n_tasks:  # (a task may add one)
                 n_tasks = len(sch.tasks)
                 outer = [t for t in sch.tasks if not (compiled and (t is att or t is rate))]
-            k = min(t.next_tick for t in outer)
+            k = min([t.next_tick for t in outer])
             if compiled:
                 c = ap.commander
                 counts[0] = att.count, att.next_tick

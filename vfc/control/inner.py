@@ -25,9 +25,13 @@ from sim.layout import MODE_MOTOR, S_QUAT, S_RATE, S_TIME, S_VOLT
 
 from .. import clock
 from ..clock import due_tick
-from . import attitude, mixer, rate
+from . import attitude, mixer, position, rate
 from .attitude import AttitudeGains, rate_setpoint
 from .mixer import MixerConfig, mix_saturation
+from .position import (
+    ST_HAS_F, ST_LAST_F, ST_SAT, attitude_from_thrust, collective_thrust, position_control, rate_feedforward,
+    unpack_gains,
+)
 from .rate import RateGains, torque_command
 
 # the inner-loop state vector
@@ -109,6 +113,30 @@ def mixer_config(g) -> MixerConfig:
 
 
 @njit(cache=True)
+def position_step(s, st, sp, pos, vel, q, has_load: bool, load_rel_vel, yaw: float, yaw_rate: float, dt: float,
+                  integrate: bool, pg) -> None:
+    """The 50 Hz task in flight: the thrust vector for set-point sp = (p, v, a), then the inner loops'
+    set-points (attitude, tilt-rate and yaw-rate feed-forward, collective thrust) into s.
+    st: the position loop's state vector (vfc.control.position ST_*); pg: its packed gains."""
+    f = position_control(sp, pos, vel, unpack_gains(pg), st, dt, integrate, has_load, load_rel_vel)
+    q_sp = attitude_from_thrust(f, yaw)
+    s[L_QSP], s[L_QSP + 1], s[L_QSP + 2], s[L_QSP + 3] = q_sp
+    s[L_YAW_FF] = yaw_rate
+    # tilt-rate feed-forward from the commanded thrust vector itself (its change since the last
+    # position tick): it turns the attitude as fast as the tilt- and thrust-limited set-point turns,
+    # never faster, so it cannot push past MPC_TILTMAX_AIR (a feed-forward of the trajectory's jerk
+    # would, whenever the feedback or a limit makes the command differ from the trajectory)
+    if st[ST_HAS_F] != 0.0 and dt > 0.0 and st[ST_SAT] == 0.0:
+        f_dot = ((f[0] - st[ST_LAST_F]) / dt, (f[1] - st[ST_LAST_F + 1]) / dt, (f[2] - st[ST_LAST_F + 2]) / dt)
+        s[L_RATE_FF], s[L_RATE_FF + 1] = rate_feedforward(f, f_dot, q_sp)
+    else:
+        s[L_RATE_FF] = s[L_RATE_FF + 1] = 0.0
+    st[ST_LAST_F], st[ST_LAST_F + 1], st[ST_LAST_F + 2] = f
+    st[ST_HAS_F] = 1.0
+    s[L_THRUST] = collective_thrust(f, q)
+
+
+@njit(cache=True)
 def attitude_step(s, q, idling: bool, g) -> None:
     """The 250 Hz task: body-rate set-point from the attitude (q, a float 4-tuple); g: the gains vector."""
     if idling:
@@ -184,7 +212,7 @@ def _drop_stale_cache() -> None:
     attitude/rate/mixer, the schedule of vfc.clock and the plant of sim.core into their own machine code: when any of those
     files changes, drop this module's cache so that it is compiled afresh (once)."""
     digest = hashlib.sha1()
-    for module in (sim.core, sim.layout, clock, attitude, mixer, rate):
+    for module in (sim.core, sim.layout, clock, attitude, mixer, position, rate):
         digest.update(Path(module.__file__).read_bytes())
     compiled = [f for f in globals().values()
                 if getattr(getattr(f, "py_func", None), "__module__", None) == __name__]
