@@ -21,7 +21,7 @@ from sim.layout import (
 from sim.layout import P_ECAP, P_HAS_BATT, S_POWER, S_VOLT
 
 from .autopilot import Autopilot, LoopRates
-from .control.inner import run_between
+from .control.inner import run_between, run_between_sensing
 from .clock import Pacer, Scheduler, Task
 from .modes import Mode
 from .failures import Failures
@@ -241,11 +241,10 @@ class Flight:
 
     def _compiled_inner(self) -> bool:
         """True when the attitude and rate tasks may run compiled between Python ticks: they are this
-        flight's own (nobody replaced them) and the autopilot sees the plant's true state (perfect
-        sensing: nothing but the plant changes the estimate between ticks)."""
+        flight's own (nobody replaced them). With perfect sensing nothing but the plant changes the
+        estimate between ticks; on sensors the IMU ticks run compiled too (Sensing.compiled_ok says when)."""
         tasks = self.scheduler.tasks
-        return (getattr(self, "sensing", None) is None and tasks[2].fn is self._inner_fns[0]
-                and tasks[3].fn is self._inner_fns[1])
+        return tasks[2].fn is self._inner_fns[0] and tasks[3].fn is self._inner_fns[1]
 
     def run(self, until: Callable[["Flight"], bool] | None = None, t_max: float = math.inf,
             progress: Callable[[float], None] | None = None, pacer: Pacer | None = None) -> None:
@@ -265,6 +264,7 @@ class Flight:
         hz, att_hz, rate_hz = float(sch.physics_hz), float(att.rate_hz), float(rate.rate_hz)  # one compiled type
         motor_mask = self.failures.motor_mask
         inner_ok = self._compiled_inner()
+        sensing, failures = self.sensing, self.failures
         compiled = None
         n_tasks, outer = -1, sch.tasks
         counts = np.zeros((2, 2), dtype=np.int64)  # [count, next_tick] of the attitude and rate tasks
@@ -273,6 +273,8 @@ class Flight:
         while True:
             # a stopped motor (failure injection) is applied to the plant's input, tick by tick in Python
             want = inner_ok and 0.0 not in motor_mask.tolist()  # (cheaper than .all() per tick)
+            if want and sensing is not None:  # a battery reading fault changes the estimate's voltage
+                want = failures.battery is None and sensing.compiled_ok(rate.next_tick)
             if want != compiled:
                 compiled, n_tasks = want, -1
             if len(sch.tasks) != n_tasks:  # (a task may add one)
@@ -283,8 +285,14 @@ class Flight:
                 c = ap.commander
                 counts[0] = att.count, att.next_tick
                 counts[1] = rate.count, rate.next_tick
-                status = run_between(self.x, buf, prm, dt, sch.tick, k, hz, counts[0], att_hz, counts[1], rate_hz,
-                                     ap.loop, c.armed, ap.idling, c.landed, ap.loop_gains)
+                if sensing is None:
+                    status = run_between(self.x, buf, prm, dt, sch.tick, k, hz, counts[0], att_hz, counts[1],
+                                         rate_hz, ap.loop, c.armed, ap.idling, c.landed, ap.loop_gains)
+                else:  # it may stop before k, at an IMU tick that needs the Python path
+                    status, k = run_between_sensing(self.x, buf, prm, dt, sch.tick, k, hz, counts[0], att_hz,
+                                                    counts[1], rate_hz, ap.loop, c.armed, ap.idling, c.landed,
+                                                    ap.loop_gains, *sensing.compiled_args())
+                    sensing.compiled_done()
                 att.count, att.next_tick = int(counts[0, 0]), int(counts[0, 1])
                 rate.count, rate.next_tick = int(counts[1, 0]), int(counts[1, 1])
             else:

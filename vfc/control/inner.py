@@ -20,11 +20,14 @@ from numba import njit
 
 import sim.core
 import sim.layout
+import sim.sensors.models
 from sim.core import rk4_run
-from sim.layout import MODE_MOTOR, S_QUAT, S_RATE, S_TIME, S_VOLT
+from sim.layout import MODE_MOTOR, S_LANDED, S_QUAT, S_RATE, S_TIME, S_VOLT
 
 from .. import clock
 from ..clock import due_tick
+from ..estimator import core as ekf_core
+from ..estimator.core import X_Q, fusion_due, imu_predict
 from . import attitude, mixer, position, rate
 from .attitude import AttitudeGains, rate_setpoint
 from .mixer import MixerConfig, mix_saturation
@@ -177,6 +180,28 @@ def rate_step(s, rates, t: float, voltage: float, dt: float, armed: bool, idling
 
 
 @njit(cache=True)
+def _inner_tasks(s, g, k, att, att_hz, rate, rate_hz, physics_hz, q, rates, t, voltage, armed, idling, landed):
+    """The attitude and rate tasks due at tick k, in that order, on the attitude q and the rates given."""
+    if att[1] == k:
+        attitude_step(s, q, idling, g)
+        att[0] += 1
+        att[1] = due_tick(att[0], physics_hz, att_hz)
+    if rate[1] == k:
+        rate_step(s, rates, t, voltage, 1.0 / rate_hz, armed, idling, landed, g)
+        rate[0] += 1
+        rate[1] = due_tick(rate[0], physics_hz, rate_hz)
+
+
+@njit(cache=True)
+def _physics(x, buf, u, s, prm, dt, steps):
+    for i in range(4):
+        u[i] = s[L_MOTOR + i]
+    status = rk4_run(x, u, MODE_MOTOR, prm, dt, steps, buf)
+    x[:] = buf
+    return status
+
+
+@njit(cache=True)
 def run_between(x, buf, prm, dt, tick, end, physics_hz, att, att_hz, rate, rate_hz, s, armed, idling, landed,
                 g):
     """Fly from tick `tick` (its tasks done) to tick `end` (physics only: its tasks are the caller's):
@@ -188,23 +213,52 @@ def run_between(x, buf, prm, dt, tick, end, physics_hz, att, att_hz, rate, rate_
     while True:
         k = min(att[1], rate[1], end)
         if k > tick:
-            for i in range(4):
-                u[i] = s[L_MOTOR + i]
-            status = rk4_run(x, u, MODE_MOTOR, prm, dt, k - tick, buf)
-            x[:] = buf
+            status = _physics(x, buf, u, s, prm, dt, k - tick)
             if status != 0:
                 return status
             tick = k
         if k >= end:
             return 0
-        if att[1] == k:
-            attitude_step(s, _t4(x, S_QUAT), idling, g)
-            att[0] += 1
-            att[1] = due_tick(att[0], physics_hz, att_hz)
-        if rate[1] == k:
-            rate_step(s, _t3(x, S_RATE), x[S_TIME], x[S_VOLT], 1.0 / rate_hz, armed, idling, landed, g)
-            rate[0] += 1
-            rate[1] = due_tick(rate[0], physics_hz, rate_hz)
+        _inner_tasks(s, g, k, att, att_hz, rate, rate_hz, physics_hz, _t4(x, S_QUAT), _t3(x, S_RATE), x[S_TIME],
+                     x[S_VOLT], armed, idling, landed)
+
+
+@njit(cache=True)
+def run_between_sensing(x, buf, prm, dt, tick, end, physics_hz, att, att_hz, rate, rate_hz, s, armed, idling,
+                        landed, g, imu, imu_hz, x_prev, g_true, bias, walk, imu_prm, noise, ni, other_due_t,
+                        sample, gyro_est, X, P, out, ebuf, idx, acc, horizon, meas_t, kprm, g_ekf):
+    """run_between on simulated sensors: on every IMU tick the IMU sample and the EKF's prediction
+    (vfc.estimator.core.imu_predict), and the inner loops on the estimate (EKF output attitude,
+    bias-corrected rates), as the Python tick would run them. It stops early, physics done but nothing
+    else, at the first IMU tick that needs the Python path: another sensor due (its next sample time or
+    a GNSS fix's arrival, other_due_t), a measurement reaching the fusion horizon (meas_t), or the noise
+    block used up (noise, ni = [deviates used]). imu: [count, next_tick] of the IMU schedule, and
+    imu[2]: the IMU ticks flown here, imu[3]: the last one's at-rest flag.
+    Returns (plant status, the tick reached)."""
+    u = np.empty(4)
+    while True:
+        k = min(att[1], rate[1], imu[1], end)
+        if k > tick:
+            status = _physics(x, buf, u, s, prm, dt, k - tick)
+            if status != 0:
+                return status, k
+            tick = k
+        if k >= end:
+            return 0, end
+        if imu[1] == k:
+            t = x[S_TIME]
+            if t + 1e-9 >= other_due_t or ni[0] + 12 > noise.shape[0] or fusion_due(ebuf, idx, t - horizon, meas_t):
+                return 0, k
+            at_rest = imu_predict(x_prev, x, g_true, bias, walk, imu_prm, noise[ni[0]:ni[0] + 12], x[S_LANDED] != 0.0,
+                                  sample, gyro_est, X, P, out, ebuf, idx, acc, horizon, meas_t, kprm, g_ekf)
+            ni[0] += 12
+            x_prev[:] = x
+            imu[0] += 1
+            imu[1] = due_tick(imu[0], physics_hz, imu_hz)
+            imu[2] += 1
+            imu[3] = 1 if at_rest else 0
+        _inner_tasks(s, g, k, att, att_hz, rate, rate_hz, physics_hz, _t4(out, X_Q), _t3(gyro_est, 0), x[S_TIME],
+                     x[S_VOLT], armed, idling, landed)
 
 
 def _drop_stale_cache() -> None:
@@ -212,7 +266,7 @@ def _drop_stale_cache() -> None:
     attitude/rate/mixer, the schedule of vfc.clock and the plant of sim.core into their own machine code: when any of those
     files changes, drop this module's cache so that it is compiled afresh (once)."""
     digest = hashlib.sha1()
-    for module in (sim.core, sim.layout, clock, attitude, mixer, position, rate):
+    for module in (sim.core, sim.layout, sim.sensors.models, clock, ekf_core, attitude, mixer, position, rate):
         digest.update(Path(module.__file__).read_bytes())
     compiled = [f for f in globals().values()
                 if getattr(getattr(f, "py_func", None), "__module__", None) == __name__]

@@ -14,7 +14,9 @@ import math
 import numpy as np
 from numba import njit
 
-from sim.sensors.models import rot  # noqa: F401  (R body->world, shared with the sensor models)
+from sim.layout import S_QUAT, S_TIME, S_VEL
+from sim.sensors.layout import I_ACC, I_DT, I_GYRO
+from sim.sensors.models import imu_tick, rot  # noqa: F401  (R body->world, shared with the sensor models)
 
 _CACHE = True
 
@@ -304,3 +306,49 @@ def advance(X, P, buf, idx, acc, horizon_t, meas_t, prm, g):
         if due:
             return 1
     return 0
+
+
+@njit(cache=_CACHE)
+def fusion_due(buf, idx, horizon_t, meas_t):
+    """Whether buffering one more IMU sample (with the horizon moved to horizon_t) brings the fusion-horizon
+    state to the measurement at meas_t: `advance` would then stop there for the caller to fuse it.
+    Also True when the ring buffer is full (the new sample would overwrite an unprocessed one)."""
+    cap, n = buf.shape[0], idx[1]
+    if n >= cap - 1:
+        return True
+    if meas_t > horizon_t:
+        return False
+    latest = -math.inf
+    for j in range(n):
+        tj = buf[(idx[0] - n + j) % cap, 0]
+        if tj > horizon_t:
+            break
+        latest = tj
+    return latest >= meas_t
+
+
+@njit(cache=_CACHE)
+def still(gyro, acc, g) -> bool:
+    """The IMU's at-rest test (with the land detector's verdict, EKF2's at-rest flag): rates under 0.05 rad/s
+    and specific force within 0.5 m/s^2 of g."""
+    return (gyro[0] * gyro[0] + gyro[1] * gyro[1] + gyro[2] * gyro[2] < 0.05 ** 2
+            and abs(math.sqrt(acc[0] * acc[0] + acc[1] * acc[1] + acc[2] * acc[2]) - g) < 0.5)
+
+
+@njit(cache=_CACHE)
+def imu_predict(x0, x1, g_true, bias, walk, imu_prm, w, landed, sample, gyro_est, X, P, out, buf, idx,
+                acc, horizon, meas_t, prm, g):
+    """One IMU tick without a measurement to fuse: the sensor's sample for the interval between the true
+    states x0 and x1 (sim.sensors.suite.Sensors.imu with 12 deviates w), then the filter's prediction
+    (vfc.estimator.ekf.Ekf.imu once aligned): the same calls in the same order. The sample goes into
+    `sample`, the bias-corrected rates into gyro_est. Returns the at-rest flag."""
+    t = x1[S_TIME]
+    s = imu_tick(t, t - x0[S_TIME], x0[S_QUAT:S_QUAT + 4], x1[S_QUAT:S_QUAT + 4], x0[S_VEL:S_VEL + 3],
+                 x1[S_VEL:S_VEL + 3], g_true, bias, walk, imu_prm, w)
+    sample[:] = s
+    at_rest = landed and still(s[I_GYRO:I_GYRO + 3], s[I_ACC:I_ACC + 3], g)
+    for i in range(3):
+        gyro_est[i] = s[I_GYRO + i] - X[X_BG + i]
+    imu_step(X, P, out, buf, idx, acc, s[I_GYRO:I_GYRO + 3], s[I_ACC:I_ACC + 3], t, s[I_DT], t - horizon, meas_t,
+             prm, g)
+    return at_rest

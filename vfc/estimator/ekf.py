@@ -24,7 +24,7 @@ from sim.sensors.layout import (
 from .core import (
     E_BA, E_BB, E_BG, E_BN, E_P, E_TH, E_V, K_ACC_B_LIM, K_ACC_B_NOISE, K_ACC_NOISE, K_G, K_GPSB_SD, K_GPSB_TAU,
     K_BARO_BRW, K_GYR_B_LIM, K_GYR_B_NOISE, K_GYR_NOISE, K_PREDICT_DT, N_E, N_K, N_X, X_BA, X_BB, X_BG, X_BN, X_P, X_Q, X_V, fuse,
-    ALL_STATES, HEADING_MASK, advance, imu_step, mag_heading, predict_cov, reintegrate, rot,
+    ALL_STATES, HEADING_MASK, advance, imu_step, mag_heading, predict_cov, reintegrate, rot, still,
 )
 from .params import EkfParams
 
@@ -196,8 +196,7 @@ class Ekf:
     def imu(self, s: np.ndarray) -> None:
         gyro, acc, dt, t = s[I_GYRO:I_GYRO + 3], s[I_ACC:I_ACC + 3], s[I_DT], s[I_T]
         self.t = t
-        self.status.at_rest = self.landed and bool(np.dot(gyro, gyro) < 0.05 ** 2
-                                                   and abs(math.sqrt(np.dot(acc, acc)) - self.g) < 0.5)
+        self.status.at_rest = self.landed and bool(still(gyro, acc, self.g))
         if not self.status.tilt_aligned:
             self._try_align(s)
             return

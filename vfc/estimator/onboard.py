@@ -12,10 +12,12 @@ import math
 
 import numpy as np
 
-from sim.layout import S_POS, S_QUAT, S_RATE, S_TIME, S_VEL
+from sim.layout import S_LANDED, S_POS, S_QUAT, S_RATE, S_TIME, S_VEL
 from sim.sensors import SensorConfig, Sensors
-from sim.sensors.layout import B_ALT, B_PRESS, B_TEMP, I_ACC, I_GYRO, I_T, M_FIELD
-from sim.sensors.layout import G_ALT, G_EPH, G_EPV, G_FIX, G_HDOP, G_LAT, G_LON, G_SACC, G_SATS, G_VDOP, G_VEL
+from sim.sensors.layout import B_ALT, B_PRESS, B_TEMP, I_ACC, I_GYRO, I_T, M_FIELD, N_IMU
+from sim.sensors.layout import (
+    G_ALT, G_EPH, G_EPV, G_FIX, G_HDOP, G_LAT, G_LON, G_SACC, G_SATS, G_TARR, G_VDOP, G_VEL,
+)
 
 from .core import X_BA, X_BG
 from .ekf import GPS_FAIL_TEXT, Ekf
@@ -41,6 +43,10 @@ class Sensing:
         self.last_mag: np.ndarray | None = None
         self._sent = {"mag": None, "baro": None}  # samples already reported in HIGHRES_IMU
         self.last_fix: np.ndarray | None = None
+        self._imu = np.zeros(4, np.int64)  # the compiled path's IMU schedule and counters (compiled_args)
+        self._ni = np.zeros(1, np.int64)
+        self._sample = np.zeros(N_IMU)
+        self._gyro = np.zeros(3)
 
     def _reread(self, name: str) -> None:
         if name.startswith(("EKF2_", "VFC_EKF_")):
@@ -64,6 +70,48 @@ class Sensing:
         if self.fixes:
             self.last_fix = self.fixes[-1]
         self.x_prev = x.copy()
+
+    # ---- the compiled path: IMU ticks between Python ticks (vfc.control.inner.run_between_sensing) ----
+    def compiled_ok(self, rate_next_tick: int) -> bool:
+        """Whether IMU ticks may run compiled: the filter aligned, no sensor fault set, and the IMU on
+        the rate loop's schedule (every other case takes the Python path, tick by tick)."""
+        return (self.ekf.status.tilt_aligned and not self.sensors.faults.faults and self.x_prev is not None
+                and self.next_tick == rate_next_tick)
+
+    def compiled_args(self) -> tuple:
+        """The arrays and figures run_between_sensing reads and updates in place (after `imu`, its
+        [count, next_tick, ticks flown, at rest] array)."""
+        sn, e = self.sensors, self.ekf
+        st = sn.streams["imu"]
+        self._imu[0], self._imu[1], self._imu[2] = self.count, self.next_tick, 0
+        self._ni[0] = st.i
+        self._gyro[:] = e.gyro
+        nt = sn.next_t
+        other = min(nt["baro"], nt["mag"], nt["gnss"], nt["rng"] if sn.cfg.rng.enabled else math.inf,
+                    sn.gnss_queue[0][G_TARR] if sn.gnss_queue else math.inf)
+        q = e.queue
+        return (self._imu, self.imu_hz, self.x_prev, sn.g, sn.imu_bias, sn.imu_walk, sn.imu_prm, st.buf, self._ni,
+                other, self._sample, self._gyro, e.X, e.P, e.out, e.buf, e.idx, e._acc, e.horizon,
+                q[0][0] if q else math.inf, e.k, e.g)
+
+    def compiled_done(self) -> None:
+        """Bring the Python side up to date after run_between_sensing flew IMU ticks (what `update` keeps)."""
+        n = int(self._imu[2])
+        if n == 0:
+            return
+        self.count, self.next_tick = int(self._imu[0]), int(self._imu[1])
+        self.sensors.streams["imu"].i = int(self._ni[0])
+        imu = self._sample.copy()
+        self.last_imu = imu
+        last = self.sensors.faults.last
+        last["imu"] = last["gyro"] = last["accel"] = imu  # what the fault table keeps of an unfaulted sample
+        e = self.ekf
+        e.landed = bool(self.x_prev[S_LANDED])
+        e.t = float(imu[I_T])
+        e.status.at_rest = bool(self._imu[3])
+        e.gyro = self._gyro.copy()
+        e.t_delayed = e._acc[4]
+        self.fixes.clear()
 
     # ---- what the autopilot reads ------------------------------------------------------
     def state(self) -> tuple[tuple, tuple, tuple, tuple]:
