@@ -27,7 +27,7 @@ from sim.layout import MODE_MOTOR, S_LANDED, S_QUAT, S_RATE, S_TIME, S_VOLT
 from .. import clock
 from ..clock import due_tick
 from ..estimator import core as ekf_core
-from ..estimator.core import X_Q, fusion_due, imu_predict
+from ..estimator.core import MEAS_GNSS, X_Q, horizon_reach, imu_predict
 from . import attitude, mixer, position, rate
 from .attitude import AttitudeGains, rate_setpoint
 from .mixer import MixerConfig, mix_saturation
@@ -226,16 +226,19 @@ def run_between(x, buf, prm, dt, tick, end, physics_hz, att, att_hz, rate, rate_
 @njit(cache=True)
 def run_between_sensing(x, buf, prm, dt, tick, end, physics_hz, att, att_hz, rate, rate_hz, s, armed, idling,
                         landed, g, imu, imu_hz, x_prev, g_true, bias, walk, imu_prm, noise, ni, other_due_t,
-                        sample, gyro_est, X, P, out, ebuf, idx, acc, horizon, meas_t, kprm, g_ekf):
-    """run_between on simulated sensors: on every IMU tick the IMU sample and the EKF's prediction
-    (vfc.estimator.core.imu_predict), and the inner loops on the estimate (EKF output attitude,
-    bias-corrected rates), as the Python tick would run them. It stops early, physics done but nothing
-    else, at the first IMU tick that needs the Python path: another sensor due (its next sample time or
-    a GNSS fix's arrival, other_due_t), a measurement reaching the fusion horizon (meas_t), or the noise
-    block used up (noise, ni = [deviates used]). imu: [count, next_tick] of the IMU schedule, and
-    imu[2]: the IMU ticks flown here, imu[3]: the last one's at-rest flag.
+                        sample, gyro_est, X, P, out, ebuf, idx, acc, horizon, queue, qi, can_fuse, kprm, fk, g_ekf,
+                        rec):
+    """run_between on simulated sensors: on every IMU tick the IMU sample and the EKF's step with the
+    barometer, compass and range fusions the horizon reaches (vfc.estimator.core.imu_predict), and the
+    inner loops on the estimate (EKF output attitude, bias-corrected rates), as the Python tick would run
+    them. It stops early, physics done but nothing else, at the first IMU tick that needs the Python
+    path: another sensor due (its next sample time or a GNSS fix's arrival, other_due_t), a GNSS fix
+    reaching the horizon (or any measurement, unless can_fuse), the noise block used up (noise, ni =
+    [deviates used]) or the IMU buffer full. imu: [count, next_tick] of the IMU schedule, and imu[2]: the
+    IMU ticks flown here, imu[3]: the last one's at-rest flag. queue, qi, rec: see imu_predict.
     Returns (plant status, the tick reached)."""
     u = np.empty(4)
+    nq = queue.shape[0]
     while True:
         k = min(att[1], rate[1], imu[1], end)
         if k > tick:
@@ -247,10 +250,17 @@ def run_between_sensing(x, buf, prm, dt, tick, end, physics_hz, att, att_hz, rat
             return 0, end
         if imu[1] == k:
             t = x[S_TIME]
-            if t + 1e-9 >= other_due_t or ni[0] + 12 > noise.shape[0] or fusion_due(ebuf, idx, t - horizon, meas_t):
+            if t + 1e-9 >= other_due_t or ni[0] + 12 > noise.shape[0] or idx[1] >= ebuf.shape[0] - 1:
                 return 0, k
+            latest = horizon_reach(ebuf, idx, t - horizon)
+            j = qi[0]
+            while j < nq and queue[j, 0] <= latest:  # the measurements this tick fuses
+                if not can_fuse or queue[j, 1] == MEAS_GNSS:
+                    return 0, k
+                j += 1
             at_rest = imu_predict(x_prev, x, g_true, bias, walk, imu_prm, noise[ni[0]:ni[0] + 12], x[S_LANDED] != 0.0,
-                                  sample, gyro_est, X, P, out, ebuf, idx, acc, horizon, meas_t, kprm, g_ekf)
+                                  sample, gyro_est, X, P, out, ebuf, idx, acc, horizon, queue, qi, kprm, fk, g_ekf,
+                                  rec)
             ni[0] += 12
             x_prev[:] = x
             imu[0] += 1

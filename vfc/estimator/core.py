@@ -309,22 +309,51 @@ def advance(X, P, buf, idx, acc, horizon_t, meas_t, prm, g):
 
 
 @njit(cache=_CACHE)
-def fusion_due(buf, idx, horizon_t, meas_t):
-    """Whether buffering one more IMU sample (with the horizon moved to horizon_t) brings the fusion-horizon
-    state to the measurement at meas_t: `advance` would then stop there for the caller to fuse it.
-    Also True when the ring buffer is full (the new sample would overwrite an unprocessed one)."""
+def horizon_reach(buf, idx, horizon_t):
+    """The time of the newest buffered sample the fusion-horizon state will have run through once the
+    horizon moves to horizon_t (-inf: none); every measurement up to it is fused on the way."""
     cap, n = buf.shape[0], idx[1]
-    if n >= cap - 1:
-        return True
-    if meas_t > horizon_t:
-        return False
     latest = -math.inf
     for j in range(n):
         tj = buf[(idx[0] - n + j) % cap, 0]
         if tj > horizon_t:
             break
         latest = tj
-    return latest >= meas_t
+    return latest
+
+
+# measurement kinds (the estimator's queue) and the scalar fusions' figures (fk, set by Ekf.set_params)
+MEAS_BARO, MEAS_MAG, MEAS_GNSS, MEAS_RNG = 0, 1, 2, 3
+F_BARO_R, F_BARO_GATE, F_MAG_R, F_HDG_GATE, F_RNG_R, F_RNG_GATE, F_RNG_HMAX, F_MIN_RNG, F_DECL = range(9)
+N_F = 9
+
+
+@njit(cache=_CACHE)
+def fuse_scalar(kind, d0, d1, d2, X, P, prm, fk):
+    """Fuse one barometer height (d0, m above the datum), compass field (d0..d2, body, gauss) or range
+    finder distance (d0, m) at the fusion horizon. Returns (fused, innovation, its variance, test ratio);
+    fused is False only for a range reading the filter does not use (too tilted, too high)."""
+    H = np.zeros(N_E)
+    if kind == MEAS_BARO:
+        H[E_P + 2] = -1.0
+        H[E_BB] = 1.0
+        innov = d0 + X[X_P + 2] - X[X_BB]
+        ratio, var, _ = fuse(X, P, H, innov, fk[F_BARO_R], fk[F_BARO_GATE], prm, ALL_STATES)
+        return True, innov, var, ratio
+    if kind == MEAS_MAG:
+        m = np.empty(3)
+        m[0], m[1], m[2] = d0, d1, d2
+        innov, H, _ = mag_heading(X[X_Q:X_Q + 4], m, fk[F_DECL])
+        ratio, var, _ = fuse(X, P, H, innov, fk[F_MAG_R], fk[F_HDG_GATE], prm, HEADING_MASK)
+        return True, innov, var, ratio
+    r22 = rot(X[X_Q:X_Q + 4])[2, 2]
+    if r22 < 0.7 or -X[X_P + 2] > fk[F_RNG_HMAX]:
+        return False, 0.0, 0.0, 0.0
+    H[E_P + 2] = -1.0 / r22
+    h = -X[X_P + 2]
+    innov = d0 - ((0.0 if 0.0 > h else h) / r22 + fk[F_MIN_RNG])  # max(h, 0.0) as Python takes it
+    ratio, var, _ = fuse(X, P, H, innov, fk[F_RNG_R], fk[F_RNG_GATE], prm, ALL_STATES)
+    return True, innov, var, ratio
 
 
 @njit(cache=_CACHE)
@@ -337,11 +366,14 @@ def still(gyro, acc, g) -> bool:
 
 @njit(cache=_CACHE)
 def imu_predict(x0, x1, g_true, bias, walk, imu_prm, w, landed, sample, gyro_est, X, P, out, buf, idx,
-                acc, horizon, meas_t, prm, g):
-    """One IMU tick without a measurement to fuse: the sensor's sample for the interval between the true
-    states x0 and x1 (sim.sensors.suite.Sensors.imu with 12 deviates w), then the filter's prediction
-    (vfc.estimator.ekf.Ekf.imu once aligned): the same calls in the same order. The sample goes into
-    `sample`, the bias-corrected rates into gyro_est. Returns the at-rest flag."""
+                acc, horizon, queue, qi, prm, fk, g, rec):
+    """One IMU tick: the sensor's sample for the interval between the true states x0 and x1
+    (sim.sensors.suite.Sensors.imu with 12 deviates w), then the aligned filter's step (vfc.estimator.ekf.
+    Ekf.imu): prediction, the fusion of every queued barometer, compass and range measurement the horizon
+    reaches (queue: rows t, kind, d0, d1, d2 in the heap's order from row qi[0] on, which is advanced; no
+    GNSS fix among them, no zero-velocity fusion due), the output recomputed after a correction. The same
+    calls in the same order. The sample goes into `sample`, the bias-corrected rates into gyro_est, each
+    fusion's (horizon time, innovation, variance, test ratio, 1) into rec[kind]. Returns the at-rest flag."""
     t = x1[S_TIME]
     s = imu_tick(t, t - x0[S_TIME], x0[S_QUAT:S_QUAT + 4], x1[S_QUAT:S_QUAT + 4], x0[S_VEL:S_VEL + 3],
                  x1[S_VEL:S_VEL + 3], g_true, bias, walk, imu_prm, w)
@@ -349,6 +381,23 @@ def imu_predict(x0, x1, g_true, bias, walk, imu_prm, w, landed, sample, gyro_est
     at_rest = landed and still(s[I_GYRO:I_GYRO + 3], s[I_ACC:I_ACC + 3], g)
     for i in range(3):
         gyro_est[i] = s[I_GYRO + i] - X[X_BG + i]
-    imu_step(X, P, out, buf, idx, acc, s[I_GYRO:I_GYRO + 3], s[I_ACC:I_ACC + 3], t, s[I_DT], t - horizon, meas_t,
-             prm, g)
+    horizon_t = t - horizon
+    n = queue.shape[0]
+    due = imu_step(X, P, out, buf, idx, acc, s[I_GYRO:I_GYRO + 3], s[I_ACC:I_ACC + 3], t, s[I_DT], horizon_t,
+                   queue[qi[0], 0] if qi[0] < n else math.inf, prm, g)
+    corrected = False
+    while due:
+        td = acc[4]
+        while qi[0] < n and queue[qi[0], 0] <= td:
+            j = qi[0]
+            qi[0] += 1
+            kind = int(queue[j, 1])
+            fused, innov, var, ratio = fuse_scalar(kind, queue[j, 2], queue[j, 3], queue[j, 4], X, P, prm, fk)
+            if fused:
+                rec[kind, 0], rec[kind, 1], rec[kind, 2], rec[kind, 3], rec[kind, 4] = td, innov, var, ratio, 1.0
+            corrected = True
+        due = advance(X, P, buf, idx, acc, horizon_t, queue[qi[0], 0] if qi[0] < n else math.inf, prm, g)
+    if corrected:
+        m = idx[1]
+        reintegrate(X, buf, (idx[0] - m) % buf.shape[0], m, buf.shape[0], g, out)
     return at_rest

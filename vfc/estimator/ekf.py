@@ -23,8 +23,10 @@ from sim.sensors.layout import (
 
 from .core import (
     E_BA, E_BB, E_BG, E_BN, E_P, E_TH, E_V, K_ACC_B_LIM, K_ACC_B_NOISE, K_ACC_NOISE, K_G, K_GPSB_SD, K_GPSB_TAU,
-    K_BARO_BRW, K_GYR_B_LIM, K_GYR_B_NOISE, K_GYR_NOISE, K_PREDICT_DT, N_E, N_K, N_X, X_BA, X_BB, X_BG, X_BN, X_P, X_Q, X_V, fuse,
-    ALL_STATES, HEADING_MASK, advance, imu_step, mag_heading, predict_cov, reintegrate, rot, still,
+    K_BARO_BRW, K_GYR_B_LIM, K_GYR_B_NOISE, K_GYR_NOISE, K_PREDICT_DT, N_E, N_K, N_X, X_BA, X_BG, X_BN, X_P, X_Q, X_V, fuse,
+    ALL_STATES, F_BARO_GATE, F_BARO_R, F_DECL, F_HDG_GATE, F_MAG_R, F_MIN_RNG, F_RNG_GATE, F_RNG_HMAX, F_RNG_R,
+    MEAS_BARO, MEAS_GNSS, MEAS_MAG, MEAS_RNG, N_F, advance, fuse_scalar, imu_step, predict_cov, reintegrate, rot,
+    still,
 )
 from .params import EkfParams
 
@@ -46,7 +48,8 @@ GPS_FAIL_TEXT = {
 # EKF2_GPS_CHECK bit -> fail flag (bit 0 sats ... bit 8 vertical speed)
 _CHECK_BITS = (GPS_FAIL_NSATS, GPS_FAIL_PDOP, GPS_FAIL_HACC, GPS_FAIL_VACC, GPS_FAIL_SACC, GPS_FAIL_HDRIFT,
                GPS_FAIL_VDRIFT, GPS_FAIL_HSPD, GPS_FAIL_VSPD)
-MEAS_BARO, MEAS_MAG, MEAS_GNSS, MEAS_RNG = 0, 1, 2, 3
+SCALAR_NAME = {MEAS_BARO: "baro", MEAS_MAG: "heading", MEAS_RNG: "range"}
+SCALAR_RATIO = {MEAS_BARO: "hgt_test_ratio", MEAS_MAG: "hdg_test_ratio", MEAS_RNG: "rng_test_ratio"}
 
 
 def geo_field(lat: float, lon: float, alt_m: float, epoch: float = 2026.0) -> tuple[float, float, float]:
@@ -82,6 +85,7 @@ class Ekf:
         self.home = home
         self.g = gravity
         self.k = np.zeros(N_K)
+        self.fk = np.zeros(N_F)
         self.set_params(prm)
         self.X = np.zeros(N_X)
         self.X[X_Q] = 1.0
@@ -98,6 +102,7 @@ class Ekf:
         self.innovation_log: list[tuple] | None = None  # set to a list to keep every innovation
         self.landed = True  # the land detector's verdict, set by the vehicle (EKF2's in_air from land_detected)
         self.decl, self.mag_h, self._mag_v = geo_field(*home)
+        self._set_fusion_figures()
         self.gyro = np.zeros(3)
         self._align: dict[str, list] = {"acc": [], "gyro": [], "mag": [], "baro": []}
         self.baro_ref = math.nan
@@ -116,6 +121,16 @@ class Ekf:
         k[K_GYR_B_LIM], k[K_ACC_B_LIM] = prm.EKF2_GYR_B_LIM, prm.EKF2_ABL_LIM
         k[K_BARO_BRW] = prm.VFC_EKF_BARO_BRW
         self.horizon = prm.EKF2_GPS_DELAY * 1e-3 + 0.005
+        if hasattr(self, "mag_h"):
+            self._set_fusion_figures()
+
+    def _set_fusion_figures(self) -> None:
+        """The scalar fusions' noise variances and gates (vfc.estimator.core.fuse_scalar), computed here."""
+        p, fk = self.prm, self.fk
+        fk[F_BARO_R], fk[F_BARO_GATE] = p.EKF2_BARO_NOISE ** 2, p.EKF2_BARO_GATE
+        fk[F_MAG_R], fk[F_HDG_GATE] = (p.EKF2_MAG_NOISE / self.mag_h) ** 2, p.EKF2_HDG_GATE
+        fk[F_RNG_R], fk[F_RNG_GATE] = p.EKF2_RNG_NOISE ** 2, p.EKF2_RNG_GATE
+        fk[F_RNG_HMAX], fk[F_MIN_RNG], fk[F_DECL] = p.EKF2_RNG_A_HMAX, p.EKF2_MIN_RNG, self.decl
 
     # ---- measurements in -----------------------------------------------------------
     def _push(self, t: float, kind: int, data) -> None:
@@ -227,31 +242,18 @@ class Ekf:
             self.innovation_log.append((kind, self.t_delayed, innov, var, ratio))
 
     def _fuse(self, kind: int, data) -> None:
-        p, X, P, st = self.prm, self.X, self.P, self.status
-        H = np.zeros(N_E)
-        if kind == MEAS_BARO:
-            H[E_P + 2] = -1.0
-            H[E_BB] = 1.0
-            innov = data + X[X_P + 2] - X[X_BB]
-            ratio, var, _ = fuse(X, P, H, innov, p.EKF2_BARO_NOISE ** 2, p.EKF2_BARO_GATE, self.k, ALL_STATES)
-            st.hgt_test_ratio = ratio
-            self._record("baro", innov, var, ratio)
-        elif kind == MEAS_MAG:
-            innov, H, _ = mag_heading(X[X_Q:X_Q + 4], data, self.decl)
-            ratio, var, _ = fuse(X, P, H, innov, (p.EKF2_MAG_NOISE / self.mag_h) ** 2, p.EKF2_HDG_GATE, self.k, HEADING_MASK)
-            st.hdg_test_ratio = ratio
-            self._record("heading", innov, var, ratio)
-        elif kind == MEAS_RNG:
-            r22 = rot(X[X_Q:X_Q + 4])[2, 2]
-            if r22 < 0.7 or -X[X_P + 2] > p.EKF2_RNG_A_HMAX:
-                return
-            H[E_P + 2] = -1.0 / r22
-            innov = data - (max(-X[X_P + 2], 0.0) / r22 + p.EKF2_MIN_RNG)
-            ratio, var, _ = fuse(X, P, H, innov, p.EKF2_RNG_NOISE ** 2, p.EKF2_RNG_GATE, self.k, ALL_STATES)
-            st.rng_test_ratio = ratio
-            self._record("range", innov, var, ratio)
-        else:
+        if kind == MEAS_GNSS:
             self._fuse_gnss(data)
+            return
+        d = (data[0], data[1], data[2]) if kind == MEAS_MAG else (data, 0.0, 0.0)
+        fused, innov, var, ratio = fuse_scalar(kind, *d, self.X, self.P, self.k, self.fk)
+        if fused:
+            self.record_scalar(kind, innov, var, ratio)
+
+    def record_scalar(self, kind: int, innov: float, var: float, ratio: float) -> None:
+        """The status of a barometer, compass or range fusion (vfc.estimator.core.fuse_scalar's result)."""
+        setattr(self.status, SCALAR_RATIO[kind], ratio)
+        self._record(SCALAR_NAME[kind], innov, var, ratio)
 
     def _fuse_gnss(self, z) -> None:
         p, X, P, st = self.prm, self.X, self.P, self.status

@@ -8,6 +8,7 @@ the trace, the logs and the reports. Parameters are re-read whenever one changes
 
 from __future__ import annotations
 
+import heapq
 import math
 
 import numpy as np
@@ -19,10 +20,13 @@ from sim.sensors.layout import (
     G_ALT, G_EPH, G_EPV, G_FIX, G_HDOP, G_LAT, G_LON, G_SACC, G_SATS, G_TARR, G_VDOP, G_VEL,
 )
 
-from .core import X_BA, X_BG
+from .core import MEAS_BARO, MEAS_GNSS, MEAS_MAG, MEAS_RNG, X_BA, X_BG
 from .ekf import GPS_FAIL_TEXT, Ekf
 from .params import EkfParams
 from .replay import feed
+
+
+_NO_QUEUE = np.zeros((0, 5))
 
 
 class Sensing:
@@ -47,6 +51,9 @@ class Sensing:
         self._ni = np.zeros(1, np.int64)
         self._sample = np.zeros(N_IMU)
         self._gyro = np.zeros(3)
+        self._qi = np.zeros(1, np.int64)
+        self._rec = np.zeros((4, 5))  # the last fusion of each scalar kind there (imu_predict)
+        self._queue = _NO_QUEUE
 
     def _reread(self, name: str) -> None:
         if name.startswith(("EKF2_", "VFC_EKF_")):
@@ -90,9 +97,24 @@ class Sensing:
         other = min(nt["baro"], nt["mag"], nt["gnss"], nt["rng"] if sn.cfg.rng.enabled else math.inf,
                     sn.gnss_queue[0][G_TARR] if sn.gnss_queue else math.inf)
         q = e.queue
+        if q:  # the pending measurements in the heap's order: t, kind, values
+            rows = sorted(q)
+            queue = np.zeros((len(rows), 5))
+            for i, (t, _, kind, data) in enumerate(rows):
+                queue[i, 0], queue[i, 1] = t, kind
+                if kind == MEAS_MAG:
+                    queue[i, 2:5] = data
+                elif kind != MEAS_GNSS:
+                    queue[i, 2] = data
+        else:
+            queue = _NO_QUEUE
+        self._queue = queue
+        self._qi[0] = 0
+        self._rec[:, 4] = 0.0
+        can_fuse = e.status.gnss_fusing and e.innovation_log is None  # (else: zero-velocity fusion, every innovation kept)
         return (self._imu, self.imu_hz, self.x_prev, sn.g, sn.imu_bias, sn.imu_walk, sn.imu_prm, st.buf, self._ni,
-                other, self._sample, self._gyro, e.X, e.P, e.out, e.buf, e.idx, e._acc, e.horizon,
-                q[0][0] if q else math.inf, e.k, e.g)
+                other, self._sample, self._gyro, e.X, e.P, e.out, e.buf, e.idx, e._acc, e.horizon, queue, self._qi,
+                can_fuse, e.k, e.fk, e.g, self._rec)
 
     def compiled_done(self) -> None:
         """Bring the Python side up to date after run_between_sensing flew IMU ticks (what `update` keeps)."""
@@ -110,6 +132,13 @@ class Sensing:
         e.t = float(imu[I_T])
         e.status.at_rest = bool(self._imu[3])
         e.gyro = self._gyro.copy()
+        for _ in range(int(self._qi[0])):  # the measurements fused there
+            heapq.heappop(e.queue)
+        for kind in (MEAS_BARO, MEAS_MAG, MEAS_RNG):
+            r = self._rec[kind]
+            if r[4]:
+                e.t_delayed = r[0]  # (the horizon time the fusion recorded)
+                e.record_scalar(kind, float(r[1]), float(r[2]), float(r[3]))
         e.t_delayed = e._acc[4]
         self.fixes.clear()
 
