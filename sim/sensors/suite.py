@@ -14,6 +14,7 @@ from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from logs.geodesy import EARTH_RADIUS_M, local_to_global  # noqa: F401 (EARTH_RADIUS_M for fault offsets)
 
@@ -27,6 +28,65 @@ from .layout import (
 from .models import baro_sample, gauss_markov, imu_tick, mag_sample, random_walk, range_sample
 
 SENSOR_IDS = {"imu": 1, "baro": 2, "gnss": 3, "mag": 4, "rng": 5}
+
+# the slower sensors' schedule and the barometer's drift: one float array (Sensors.sched), which poll()
+# and the compiled IMU ticks (vfc.control.inner.run_between_sensing) both update through the functions below
+SC_BARO, SC_MAG, SC_GNSS, SC_RNG = 0, 1, 2, 3  # next sample time of each, s
+SC_LAST_BARO, SC_LAST_GNSS, SC_DRIFT = 4, 5, 6  # last sample times, s; baro drift, m
+N_SCHED = 7
+# the barometer's figures (Sensors.baro_prm)
+BP_RATE, BP_DRIFT_RW, BP_OFFSET, BP_NOISE, BP_HOME_ALT = 0, 1, 2, 3, 4
+
+
+@njit(cache=True)
+def due(sched, i: int, t: float, rate: float) -> bool:
+    """Whether sensor i samples at t (and if so its next time: one period on, at least half a period from t)."""
+    if t + 1e-9 < sched[i]:
+        return False
+    period = 1.0 / rate
+    a, b = sched[i] + period, t + 0.5 * period
+    sched[i] = b if b > a else a  # Python's max(a, b)
+    return True
+
+
+@njit(cache=True)
+def baro_step(t: float, down: float, sched, bp, w_drift: float, w_noise: float):
+    """A barometer sample at t (vehicle at NED down), its drift walked since the last one first."""
+    dt = t - sched[SC_LAST_BARO]
+    sched[SC_LAST_BARO] = t
+    w = np.empty(1)
+    w[0] = w_drift
+    drift = np.empty(1)
+    drift[0] = sched[SC_DRIFT]
+    sched[SC_DRIFT] = random_walk(drift, bp[BP_DRIFT_RW], dt, w)[0]
+    return baro_sample(t, bp[BP_HOME_ALT] - down, sched[SC_DRIFT], bp[BP_OFFSET], bp[BP_NOISE], w_noise)
+
+
+@njit(cache=True)
+def poll_scalar(x, sched, mag_rate: float, rng_rate: float, bp, bnoise, bi, earth, moff, mnoise, mbuf, mi, rp, rbuf,
+                ri, baro_out, mag_out, rng_out, got) -> bool:
+    """Sensors.poll's barometer, compass and range finder (rng_rate 0: none) at x's time, compiled: the same
+    calls in the same order, with the deviates taken from each stream's block (buffer, [index]). The
+    samples go into *_out, and got[i] counts the samples of each. Returns False, having done nothing, when a block has
+    too few deviates left (poll() then draws a new block, as take() does)."""
+    t = x[S_TIME]
+    if ((t + 1e-9 >= sched[SC_BARO] and bi[0] + 2 > bnoise.shape[0])
+            or (t + 1e-9 >= sched[SC_MAG] and mi[0] + 3 > mbuf.shape[0])
+            or (rng_rate > 0.0 and t + 1e-9 >= sched[SC_RNG] and ri[0] + 1 > rbuf.shape[0])):
+        return False
+    if due(sched, SC_BARO, t, bp[BP_RATE]):
+        baro_out[:] = baro_step(t, x[S_POS + 2], sched, bp, bnoise[bi[0]], bnoise[bi[0] + 1])
+        bi[0] += 2
+        got[0] += 1
+    if due(sched, SC_MAG, t, mag_rate):
+        mag_out[:] = mag_sample(t, x[S_QUAT:S_QUAT + 4], earth, moff, mnoise, mbuf[mi[0]:mi[0] + 3])
+        mi[0] += 3
+        got[1] += 1
+    if rng_rate > 0.0 and due(sched, SC_RNG, t, rng_rate):
+        rng_out[:] = range_sample(t, x[S_QUAT:S_QUAT + 4], x[S_POS + 2], rp[0], rp[1], rp[2], rp[3], rbuf[ri[0]])
+        ri[0] += 1
+        got[2] += 1
+    return True
 
 
 class NoiseStream:
@@ -84,7 +144,9 @@ class Sensors:
         self.imu_walk = np.array([imu.gyro_bias_rw, imu.accel_bias_rw])
         w = self.streams["imu"].take(6)
         self.imu_bias = np.concatenate([imu.gyro_bias_init * w[:3], imu.accel_bias_init * w[3:]])
-        self.baro_drift = 0.0
+        self.sched = np.zeros(N_SCHED)
+        b = cfg.baro
+        self.baro_prm = np.array([b.rate_hz, b.drift_rw, b.offset_pa, b.noise_pa, home[2]], float)
         gn = cfg.gnss
         self.gnss_sigma = np.array([gn.pos_gm_sigma_h, gn.pos_gm_sigma_h, gn.pos_gm_sigma_v])
         self.gnss_err = self.gnss_sigma * self.streams["gnss"].take(3)  # stationary at switch-on
@@ -92,8 +154,8 @@ class Sensors:
         self.earth_field = earth_field(home[0], home[1], home[2], cfg.mag.epoch)
         self.mag_offset = np.array(cfg.mag.offset, float)
         self.mag_noise = np.array(cfg.mag.noise, float)
-        self.next_t = {"baro": 0.0, "mag": 0.0, "gnss": 0.0, "rng": 0.0}
-        self.last_t = {"baro": 0.0, "gnss": 0.0}
+        r = cfg.rng
+        self.rng_prm = np.array([r.noise, r.min_m, r.max_m, r.ground_offset], float)
 
     # ---- IMU (every control tick) -------------------------------------------------
     def imu(self, x0: np.ndarray, x1: np.ndarray) -> np.ndarray | None:
@@ -108,35 +170,28 @@ class Sensors:
         return self.faults.apply("imu", out, IMU_VALUES)
 
     # ---- the slower sensors -------------------------------------------------------
-    def _due(self, name: str, t: float, rate: float) -> bool:
-        if t + 1e-9 < self.next_t[name]:
-            return False
-        period = 1.0 / rate
-        self.next_t[name] = max(self.next_t[name] + period, t + 0.5 * period)
-        return True
+    @property
+    def baro_drift(self) -> float:
+        return float(self.sched[SC_DRIFT])
 
     def poll(self, x: np.ndarray) -> Samples:
         t = float(x[S_TIME])
         out = Samples()
-        cfg = self.cfg
-        if self._due("baro", t, cfg.baro.rate_hz):
-            dt = t - self.last_t["baro"]
-            self.last_t["baro"] = t
-            self.baro_drift = random_walk(np.array([self.baro_drift]), cfg.baro.drift_rw, dt,
-                                          self.streams["baro"].take(1))[0]
-            s = baro_sample(t, self.home[2] - x[S_POS + 2], self.baro_drift, cfg.baro.offset_pa,
-                            cfg.baro.noise_pa, self.streams["baro"].take(1)[0])
+        cfg, sc = self.cfg, self.sched
+        if due(sc, SC_BARO, t, cfg.baro.rate_hz):
+            w_drift = self.streams["baro"].take(1)[0]
+            s = baro_step(t, x[S_POS + 2], sc, self.baro_prm, w_drift, self.streams["baro"].take(1)[0])
             out.baro = self.faults.apply("baro", s, BARO_VALUES)
-        if self._due("mag", t, cfg.mag.rate_hz):
+        if due(sc, SC_MAG, t, cfg.mag.rate_hz):
             s = mag_sample(t, x[S_QUAT:S_QUAT + 4], self.earth_field, self.mag_offset, self.mag_noise,
                            self.streams["mag"].take(3))
             out.mag = self.faults.apply("mag", s, MAG_VALUES)
-        if cfg.rng.enabled and self._due("rng", t, cfg.rng.rate_hz):
-            r = cfg.rng
-            s = range_sample(t, x[S_QUAT:S_QUAT + 4], x[S_POS + 2], r.noise, r.min_m, r.max_m, r.ground_offset,
+        if cfg.rng.enabled and due(sc, SC_RNG, t, cfg.rng.rate_hz):
+            r = self.rng_prm
+            s = range_sample(t, x[S_QUAT:S_QUAT + 4], x[S_POS + 2], r[0], r[1], r[2], r[3],
                              self.streams["rng"].take(1)[0])
             out.rng = self.faults.apply("rng", s, RNG_VALUES)
-        if self._due("gnss", t, cfg.gnss.rate_hz):
+        if due(sc, SC_GNSS, t, cfg.gnss.rate_hz):
             self.gnss_queue.append(self._gnss_fix(x, t))
         if self.gnss_queue and self.gnss_queue[0][G_TARR] <= t + 1e-9:
             fixes = []
@@ -151,8 +206,8 @@ class Sensors:
         """The fix valid at t (truth at t), delivered delay_s later; before lock: no fix."""
         gn = self.cfg.gnss
         s = self.streams["gnss"]
-        dt = t - self.last_t["gnss"]
-        self.last_t["gnss"] = t
+        dt = t - self.sched[SC_LAST_GNSS]
+        self.sched[SC_LAST_GNSS] = t
         self.gnss_err = gauss_markov(self.gnss_err, self.gnss_sigma, gn.pos_gm_tau, dt, s.take(3))
         w = s.take(6)
         out = np.zeros(N_GNSS)

@@ -20,14 +20,18 @@ from numba import njit
 
 import sim.core
 import sim.layout
+import sim.sensors.layout
 import sim.sensors.models
+import sim.sensors.suite
 from sim.core import rk4_run
 from sim.layout import MODE_MOTOR, S_LANDED, S_QUAT, S_RATE, S_TIME, S_VOLT
+from sim.sensors.layout import B_ALT, B_T, M_FIELD, M_T, R_DIST, R_T, R_VALID
+from sim.sensors.suite import poll_scalar
 
 from .. import clock
 from ..clock import due_tick
 from ..estimator import core as ekf_core
-from ..estimator.core import MEAS_GNSS, X_Q, horizon_reach, imu_predict
+from ..estimator.core import MEAS_BARO, MEAS_GNSS, MEAS_MAG, MEAS_RNG, X_Q, horizon_reach, imu_predict
 from . import attitude, mixer, position, rate
 from .attitude import AttitudeGains, rate_setpoint
 from .mixer import MixerConfig, mix_saturation
@@ -225,20 +229,23 @@ def run_between(x, buf, prm, dt, tick, end, physics_hz, att, att_hz, rate, rate_
 
 @njit(cache=True)
 def run_between_sensing(x, buf, prm, dt, tick, end, physics_hz, att, att_hz, rate, rate_hz, s, armed, idling,
-                        landed, g, imu, imu_hz, x_prev, g_true, bias, walk, imu_prm, noise, ni, other_due_t,
+                        landed, g, imu, imu_hz, x_prev, g_true, bias, walk, imu_prm, noise, ni, gnss_due_t,
+                        sched, mag_rate, rng_rate, bp, bnoise, bi, earth, moff, mnoise, mbuf, mi, rp, rbuf, ri,
+                        baro_out, mag_out, rng_out, got, baro_ref,
                         sample, gyro_est, X, P, out, ebuf, idx, acc, horizon, queue, qi, can_fuse, kprm, fk, g_ekf,
                         rec):
-    """run_between on simulated sensors: on every IMU tick the IMU sample and the EKF's step with the
-    barometer, compass and range fusions the horizon reaches (vfc.estimator.core.imu_predict), and the
-    inner loops on the estimate (EKF output attitude, bias-corrected rates), as the Python tick would run
-    them. It stops early, physics done but nothing else, at the first IMU tick that needs the Python
-    path: another sensor due (its next sample time or a GNSS fix's arrival, other_due_t), a GNSS fix
-    reaching the horizon (or any measurement, unless can_fuse), the noise block used up (noise, ni =
-    [deviates used]) or the IMU buffer full. imu: [count, next_tick] of the IMU schedule, and imu[2]: the
-    IMU ticks flown here, imu[3]: the last one's at-rest flag. queue, qi, rec: see imu_predict.
+    """run_between on simulated sensors: on every IMU tick, as the Python tick would run it (replay.feed),
+    the barometer, compass and range samples due (sim.sensors.suite.poll_scalar) queued for the filter,
+    the IMU sample and the EKF's step with the fusions the horizon reaches (vfc.estimator.core.imu_predict),
+    then the inner loops on the estimate (EKF output attitude, bias-corrected rates); at `end` only the IMU
+    tick, which the Python tick would run first (its first est() call). It stops early,
+    physics done but nothing else, at the first IMU tick that needs the Python path: a GNSS fix due or
+    arriving (gnss_due_t) or reaching the horizon, any fusion unless can_fuse, a noise block used up
+    (noise, ni = [deviates used] for the IMU; poll_scalar's for the others), the IMU buffer or the queue
+    full. imu: [count, next_tick] of the IMU schedule, and imu[2]: the IMU ticks flown here, imu[3]: the last
+    one's at-rest flag. queue, qi, rec: see imu_predict (new measurements are appended at qi[1]).
     Returns (plant status, the tick reached)."""
     u = np.empty(4)
-    nq = queue.shape[0]
     while True:
         k = min(att[1], rate[1], imu[1], end)
         if k > tick:
@@ -246,18 +253,28 @@ def run_between_sensing(x, buf, prm, dt, tick, end, physics_hz, att, att_hz, rat
             if status != 0:
                 return status, k
             tick = k
-        if k >= end:
-            return 0, end
-        if imu[1] == k:
+        if imu[1] == k:  # (at `end` too: the Python tick's first est() would sample it before any task runs)
             t = x[S_TIME]
-            if t + 1e-9 >= other_due_t or ni[0] + 12 > noise.shape[0] or idx[1] >= ebuf.shape[0] - 1:
+            if (t + 1e-9 >= gnss_due_t or ni[0] + 12 > noise.shape[0] or idx[1] >= ebuf.shape[0] - 1
+                    or qi[1] + 3 > queue.shape[0]):
                 return 0, k
             latest = horizon_reach(ebuf, idx, t - horizon)
             j = qi[0]
-            while j < nq and queue[j, 0] <= latest:  # the measurements this tick fuses
+            while j < qi[1] and queue[j, 0] <= latest:  # the measurements this tick fuses
                 if not can_fuse or queue[j, 1] == MEAS_GNSS:
                     return 0, k
                 j += 1
+            n_baro, n_mag, n_rng = got[0], got[1], got[2]
+            if not poll_scalar(x, sched, mag_rate, rng_rate, bp, bnoise, bi, earth, moff, mnoise, mbuf, mi, rp, rbuf,
+                               ri, baro_out, mag_out, rng_out, got):
+                return 0, k
+            if got[0] != n_baro:  # Ekf.baro, .mag, .rng (aligned): into the queue, in that order
+                _queue_row(queue, qi, baro_out[B_T], MEAS_BARO, baro_out[B_ALT] - baro_ref, 0.0, 0.0)
+            if got[1] != n_mag:
+                _queue_row(queue, qi, mag_out[M_T], MEAS_MAG, mag_out[M_FIELD], mag_out[M_FIELD + 1],
+                           mag_out[M_FIELD + 2])
+            if got[2] != n_rng and rng_out[R_VALID] > 0:
+                _queue_row(queue, qi, rng_out[R_T], MEAS_RNG, rng_out[R_DIST], 0.0, 0.0)
             at_rest = imu_predict(x_prev, x, g_true, bias, walk, imu_prm, noise[ni[0]:ni[0] + 12], x[S_LANDED] != 0.0,
                                   sample, gyro_est, X, P, out, ebuf, idx, acc, horizon, queue, qi, kprm, fk, g_ekf,
                                   rec)
@@ -267,8 +284,17 @@ def run_between_sensing(x, buf, prm, dt, tick, end, physics_hz, att, att_hz, rat
             imu[1] = due_tick(imu[0], physics_hz, imu_hz)
             imu[2] += 1
             imu[3] = 1 if at_rest else 0
+        if k >= end:
+            return 0, end
         _inner_tasks(s, g, k, att, att_hz, rate, rate_hz, physics_hz, _t4(out, X_Q), _t3(gyro_est, 0), x[S_TIME],
                      x[S_VOLT], armed, idling, landed)
+
+
+@njit(cache=True)
+def _queue_row(queue, qi, t, kind, d0, d1, d2):
+    n = qi[1]
+    queue[n, 0], queue[n, 1], queue[n, 2], queue[n, 3], queue[n, 4] = t, kind, d0, d1, d2
+    qi[1] = n + 1
 
 
 def _drop_stale_cache() -> None:
@@ -276,7 +302,8 @@ def _drop_stale_cache() -> None:
     attitude/rate/mixer, the schedule of vfc.clock and the plant of sim.core into their own machine code: when any of those
     files changes, drop this module's cache so that it is compiled afresh (once)."""
     digest = hashlib.sha1()
-    for module in (sim.core, sim.layout, sim.sensors.models, clock, ekf_core, attitude, mixer, position, rate):
+    for module in (sim.core, sim.layout, sim.sensors.layout, sim.sensors.models, sim.sensors.suite, clock, ekf_core,
+                   attitude, mixer, position, rate):
         digest.update(Path(module.__file__).read_bytes())
     compiled = [f for f in globals().values()
                 if getattr(getattr(f, "py_func", None), "__module__", None) == __name__]

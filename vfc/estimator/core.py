@@ -370,7 +370,7 @@ def imu_predict(x0, x1, g_true, bias, walk, imu_prm, w, landed, sample, gyro_est
     """One IMU tick: the sensor's sample for the interval between the true states x0 and x1
     (sim.sensors.suite.Sensors.imu with 12 deviates w), then the aligned filter's step (vfc.estimator.ekf.
     Ekf.imu): prediction, the fusion of every queued barometer, compass and range measurement the horizon
-    reaches (queue: rows t, kind, d0, d1, d2 in the heap's order from row qi[0] on, which is advanced; no
+    reaches (queue: rows t, kind, d0, d1, d2 in the heap's order, rows qi[0] to qi[1] pending: qi[0] advances; no
     GNSS fix among them, no zero-velocity fusion due), the output recomputed after a correction. The same
     calls in the same order. The sample goes into `sample`, the bias-corrected rates into gyro_est, each
     fusion's (horizon time, innovation, variance, test ratio, 1) into rec[kind]. Returns the at-rest flag."""
@@ -382,7 +382,7 @@ def imu_predict(x0, x1, g_true, bias, walk, imu_prm, w, landed, sample, gyro_est
     for i in range(3):
         gyro_est[i] = s[I_GYRO + i] - X[X_BG + i]
     horizon_t = t - horizon
-    n = queue.shape[0]
+    n = qi[1]
     due = imu_step(X, P, out, buf, idx, acc, s[I_GYRO:I_GYRO + 3], s[I_ACC:I_ACC + 3], t, s[I_DT], horizon_t,
                    queue[qi[0], 0] if qi[0] < n else math.inf, prm, g)
     corrected = False

@@ -15,7 +15,8 @@ import numpy as np
 
 from sim.layout import S_LANDED, S_POS, S_QUAT, S_RATE, S_TIME, S_VEL
 from sim.sensors import SensorConfig, Sensors
-from sim.sensors.layout import B_ALT, B_PRESS, B_TEMP, I_ACC, I_GYRO, I_T, M_FIELD, N_IMU
+from sim.sensors.suite import SC_GNSS
+from sim.sensors.layout import B_ALT, B_PRESS, B_TEMP, I_ACC, I_GYRO, I_T, M_FIELD, N_BARO, N_IMU, N_MAG, N_RNG
 from sim.sensors.layout import (
     G_ALT, G_EPH, G_EPV, G_FIX, G_HDOP, G_LAT, G_LON, G_SACC, G_SATS, G_TARR, G_VDOP, G_VEL,
 )
@@ -26,7 +27,7 @@ from .params import EkfParams
 from .replay import feed
 
 
-_NO_QUEUE = np.zeros((0, 5))
+QUEUE_ROOM = 16  # rows for the measurements a compiled stretch queues
 
 
 class Sensing:
@@ -48,12 +49,15 @@ class Sensing:
         self._sent = {"mag": None, "baro": None}  # samples already reported in HIGHRES_IMU
         self.last_fix: np.ndarray | None = None
         self._imu = np.zeros(4, np.int64)  # the compiled path's IMU schedule and counters (compiled_args)
-        self._ni = np.zeros(1, np.int64)
+        self._ni = np.zeros(4, np.int64)  # deviates used of the imu, baro, mag and rng blocks
+        self._baro, self._mag, self._rng = np.zeros(N_BARO), np.zeros(N_MAG), np.zeros(N_RNG)
+        self._got = np.zeros(3, np.int64)
+        self._n_queued = 0
         self._sample = np.zeros(N_IMU)
         self._gyro = np.zeros(3)
-        self._qi = np.zeros(1, np.int64)
+        self._qi = np.zeros(2, np.int64)  # [next row to fuse, rows] of the queue array
         self._rec = np.zeros((4, 5))  # the last fusion of each scalar kind there (imu_predict)
-        self._queue = _NO_QUEUE
+        self._queue = np.zeros((QUEUE_ROOM, 5))
 
     def _reread(self, name: str) -> None:
         if name.startswith(("EKF2_", "VFC_EKF_")):
@@ -86,34 +90,36 @@ class Sensing:
                 and self.next_tick == rate_next_tick)
 
     def compiled_args(self) -> tuple:
-        """The arrays and figures run_between_sensing reads and updates in place (after `imu`, its
-        [count, next_tick, ticks flown, at rest] array)."""
+        """The arrays and figures run_between_sensing reads and updates in place, from `imu` on."""
         sn, e = self.sensors, self.ekf
-        st = sn.streams["imu"]
+        st, sb, sm, sr = (sn.streams[k] for k in ("imu", "baro", "mag", "rng"))
         self._imu[0], self._imu[1], self._imu[2] = self.count, self.next_tick, 0
-        self._ni[0] = st.i
+        ni = self._ni
+        ni[0], ni[1], ni[2], ni[3] = st.i, sb.i, sm.i, sr.i
         self._gyro[:] = e.gyro
-        nt = sn.next_t
-        other = min(nt["baro"], nt["mag"], nt["gnss"], nt["rng"] if sn.cfg.rng.enabled else math.inf,
-                    sn.gnss_queue[0][G_TARR] if sn.gnss_queue else math.inf)
+        gnss_due = min(sn.sched[SC_GNSS], sn.gnss_queue[0][G_TARR] if sn.gnss_queue else math.inf)
         q = e.queue
-        if q:  # the pending measurements in the heap's order: t, kind, values
-            rows = sorted(q)
-            queue = np.zeros((len(rows), 5))
-            for i, (t, _, kind, data) in enumerate(rows):
-                queue[i, 0], queue[i, 1] = t, kind
-                if kind == MEAS_MAG:
-                    queue[i, 2:5] = data
-                elif kind != MEAS_GNSS:
-                    queue[i, 2] = data
-        else:
-            queue = _NO_QUEUE
-        self._queue = queue
-        self._qi[0] = 0
+        n = len(q)
+        if self._queue.shape[0] < n + QUEUE_ROOM:
+            self._queue = np.zeros((n + QUEUE_ROOM, 5))
+        queue = self._queue
+        for i, (t, _, kind, data) in enumerate(sorted(q)):  # the pending measurements in the heap's order
+            queue[i, 0], queue[i, 1] = t, kind
+            if kind == MEAS_MAG:
+                queue[i, 2:5] = data
+            elif kind != MEAS_GNSS:
+                queue[i, 2] = data
+        self._qi[0], self._qi[1] = 0, n
+        self._n_queued = n
         self._rec[:, 4] = 0.0
+        self._got[:] = 0
         can_fuse = e.status.gnss_fusing and e.innovation_log is None  # (else: zero-velocity fusion, every innovation kept)
-        return (self._imu, self.imu_hz, self.x_prev, sn.g, sn.imu_bias, sn.imu_walk, sn.imu_prm, st.buf, self._ni,
-                other, self._sample, self._gyro, e.X, e.P, e.out, e.buf, e.idx, e._acc, e.horizon, queue, self._qi,
+        cfg = sn.cfg
+        return (self._imu, self.imu_hz, self.x_prev, sn.g, sn.imu_bias, sn.imu_walk, sn.imu_prm, st.buf, ni[0:1],
+                gnss_due, sn.sched, cfg.mag.rate_hz, cfg.rng.rate_hz if cfg.rng.enabled else 0.0, sn.baro_prm,
+                sb.buf, ni[1:2], sn.earth_field, sn.mag_offset, sn.mag_noise, sm.buf, ni[2:3], sn.rng_prm, sr.buf,
+                ni[3:4], self._baro, self._mag, self._rng, self._got, e.baro_ref,
+                self._sample, self._gyro, e.X, e.P, e.out, e.buf, e.idx, e._acc, e.horizon, queue, self._qi,
                 can_fuse, e.k, e.fk, e.g, self._rec)
 
     def compiled_done(self) -> None:
@@ -122,18 +128,35 @@ class Sensing:
         if n == 0:
             return
         self.count, self.next_tick = int(self._imu[0]), int(self._imu[1])
-        self.sensors.streams["imu"].i = int(self._ni[0])
+        sn = self.sensors
+        for name, i in zip(("imu", "baro", "mag", "rng"), self._ni.tolist()):
+            sn.streams[name].i = i
+        last = sn.faults.last  # what the fault table keeps of an unfaulted sample
         imu = self._sample.copy()
         self.last_imu = imu
-        last = self.sensors.faults.last
-        last["imu"] = last["gyro"] = last["accel"] = imu  # what the fault table keeps of an unfaulted sample
+        last["imu"] = last["gyro"] = last["accel"] = imu
+        got = self._got
+        if got[0]:
+            self.last_baro = last["baro"] = self._baro.copy()
+        if got[1]:
+            self.last_mag = last["mag"] = self._mag.copy()
+        if got[2]:
+            last["rng"] = self._rng.copy()
         e = self.ekf
         e.landed = bool(self.x_prev[S_LANDED])
         e.t = float(imu[I_T])
         e.status.at_rest = bool(self._imu[3])
         e.gyro = self._gyro.copy()
-        for _ in range(int(self._qi[0])):  # the measurements fused there
+        head, end, n0 = int(self._qi[0]), int(self._qi[1]), self._n_queued
+        for _ in range(min(head, n0)):  # the measurements fused there
             heapq.heappop(e.queue)
+        for i in range(n0, end):  # and those queued there (Ekf._push's entries)
+            if i >= head:
+                row = self._queue[i]
+                kind = int(row[1])
+                data = row[2:5].copy() if kind == MEAS_MAG else np.float64(row[2])
+                heapq.heappush(e.queue, (float(row[0]), e._seq, kind, data))
+            e._seq += 1
         for kind in (MEAS_BARO, MEAS_MAG, MEAS_RNG):
             r = self._rec[kind]
             if r[4]:

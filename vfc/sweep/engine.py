@@ -79,7 +79,10 @@ def run_on_dask(tasks: list[Task], batch: int, on_rows: Callable[[list[dict]], N
     # assigned to the worker; its default 1.1 queues a second one on each 1-thread worker)
     quiet = {"distributed.scheduler.allowed-failures": MAX_WORKER_DEATHS,
              "distributed.scheduler.worker-saturation": 1.0,
-             "distributed.admin.system-monitor.gil.enabled": False}
+             "distributed.admin.system-monitor.gil.enabled": False,
+             # no statistical profiler in the workers: it takes the GIL to walk the flying thread's stack
+             # every 10 ms (the dashboard's profile page is all it feeds, and the sweep has no dashboard)
+             "distributed.worker.profile.enabled": False}
     with dask.config.set(quiet):
         if scheduler:
             kw = ({"scheduler_file": scheduler} if scheduler.endswith(".json") else {"address": scheduler})
