@@ -384,7 +384,7 @@ class Ekf:
 
     def sigmas(self) -> dict[str, float]:
         """1-sigma accuracies (EKF2's pos_horiz_accuracy is sqrt(P_nn + P_ee))."""
-        d = np.diag(self.P)
+        d = self.P.diagonal().tolist()  # (floats: cheaper than numpy scalars here, the same values)
         return {"pos_h": math.sqrt(d[E_P] + d[E_P + 1]), "pos_v": math.sqrt(d[E_P + 2]),
                 "vel_h": math.sqrt(d[E_V] + d[E_V + 1]), "vel_v": math.sqrt(d[E_V + 2]),
                 "att": math.sqrt(d[E_TH] + d[E_TH + 1] + d[E_TH + 2])}

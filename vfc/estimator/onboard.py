@@ -58,6 +58,7 @@ class Sensing:
         self._qi = np.zeros(2, np.int64)  # [next row to fuse, rows] of the queue array
         self._rec = np.zeros((4, 5))  # the last fusion of each scalar kind there (imu_predict)
         self._queue = np.zeros((QUEUE_ROOM, 5))
+        self._queue_key: tuple[int, int] | None = None  # (len, seq) of the heap when the array last mirrored it
 
     def _reread(self, name: str) -> None:
         if name.startswith(("EKF2_", "VFC_EKF_")):
@@ -100,15 +101,17 @@ class Sensing:
         gnss_due = min(sn.sched[SC_GNSS], sn.gnss_queue[0][G_TARR] if sn.gnss_queue else math.inf)
         q = e.queue
         n = len(q)
-        if self._queue.shape[0] < n + QUEUE_ROOM:
-            self._queue = np.zeros((n + QUEUE_ROOM, 5))
+        if (n, e._seq) != self._queue_key:  # the heap changed since the array mirrored it: copy it again
+            if self._queue.shape[0] < n + QUEUE_ROOM:
+                self._queue = np.zeros((n + QUEUE_ROOM, 5))
+            queue = self._queue
+            for i, (t, _, kind, data) in enumerate(sorted(q)):  # the pending measurements in the heap's order
+                queue[i, 0], queue[i, 1] = t, kind
+                if kind == MEAS_MAG:
+                    queue[i, 2:5] = data
+                elif kind != MEAS_GNSS:
+                    queue[i, 2] = data
         queue = self._queue
-        for i, (t, _, kind, data) in enumerate(sorted(q)):  # the pending measurements in the heap's order
-            queue[i, 0], queue[i, 1] = t, kind
-            if kind == MEAS_MAG:
-                queue[i, 2:5] = data
-            elif kind != MEAS_GNSS:
-                queue[i, 2] = data
         self._qi[0], self._qi[1] = 0, n
         self._n_queued = n
         self._rec[:, 4] = 0.0
@@ -157,11 +160,15 @@ class Sensing:
                 data = row[2:5].copy() if kind == MEAS_MAG else np.float64(row[2])
                 heapq.heappush(e.queue, (float(row[0]), e._seq, kind, data))
             e._seq += 1
-        for kind in (MEAS_BARO, MEAS_MAG, MEAS_RNG):
-            r = self._rec[kind]
-            if r[4]:
-                e.t_delayed = r[0]  # (the horizon time the fusion recorded)
-                e.record_scalar(kind, float(r[1]), float(r[2]), float(r[3]))
+        rows = self._queue
+        rows[0:end - head] = rows[head:end]  # the array mirrors the heap again: rows 0 .. len - 1
+        self._queue_key = (len(e.queue), e._seq)
+        if self._rec[:, 4].any():
+            for kind in (MEAS_BARO, MEAS_MAG, MEAS_RNG):
+                r = self._rec[kind].tolist()
+                if r[4]:
+                    e.t_delayed = r[0]  # (the horizon time the fusion recorded)
+                    e.record_scalar(kind, r[1], r[2], r[3])
         e.t_delayed = e._acc[4]
         self.fixes.clear()
 
