@@ -85,10 +85,15 @@ class Sensing:
 
     # ---- the compiled path: IMU ticks between Python ticks (vfc.control.inner.run_between_sensing) ----
     def compiled_ok(self, rate_next_tick: int) -> bool:
-        """Whether IMU ticks may run compiled: the filter aligned, no sensor fault set, and the IMU on
-        the rate loop's schedule (every other case takes the Python path, tick by tick)."""
+        """Whether IMU ticks may run compiled: the filter aligned, no sensor fault set, the IMU on the rate
+        loop's schedule, the sensors' and the filter's own methods (every other case takes the Python
+        path, tick by tick)."""
+        sn, e = vars(self.sensors), vars(self.ekf)
         return (self.ekf.status.tilt_aligned and not self.sensors.faults.faults and self.x_prev is not None
-                and self.next_tick == rate_next_tick)
+                and self.next_tick == rate_next_tick
+                # and nobody has tapped the sensors or the filter (a test recording every sample)
+                and not any(name in sn for name in ("imu", "poll"))
+                and not any(name in e for name in ("imu", "baro", "mag", "rng", "gnss")))
 
     def compiled_args(self) -> tuple:
         """The arrays and figures run_between_sensing reads and updates in place, from `imu` on."""

@@ -82,7 +82,11 @@ def run_on_dask(tasks: list[Task], batch: int, on_rows: Callable[[list[dict]], N
              "distributed.admin.system-monitor.gil.enabled": False,
              # no statistical profiler in the workers: it takes the GIL to walk the flying thread's stack
              # every 10 ms (the dashboard's profile page is all it feeds, and the sweep has no dashboard)
-             "distributed.worker.profile.enabled": False}
+             "distributed.worker.profile.enabled": False,
+             # the nannies' memory checks and every process's system monitor (psutil, for the dashboard) run
+             # on event loops that share the GIL or the cores with the flights: a few times a second is enough
+             "distributed.worker.memory.monitor-interval": "1s",
+             "distributed.admin.system-monitor.interval": "2s"}
     with dask.config.set(quiet):
         if scheduler:
             kw = ({"scheduler_file": scheduler} if scheduler.endswith(".json") else {"address": scheduler})
