@@ -21,7 +21,7 @@ from sim.sensors.layout import (
     G_ALT, G_EPH, G_EPV, G_FIX, G_HDOP, G_LAT, G_LON, G_SACC, G_SATS, G_TARR, G_VDOP, G_VEL,
 )
 
-from .core import MEAS_BARO, MEAS_GNSS, MEAS_MAG, MEAS_RNG, X_BA, X_BG
+from .core import MEAS_BARO, MEAS_GNSS, MEAS_MAG, MEAS_RNG, X_BA, X_BG, X_P, X_Q, X_V
 from .ekf import GPS_FAIL_TEXT, Ekf
 from .params import EkfParams
 from .replay import feed
@@ -48,6 +48,7 @@ class Sensing:
         self.last_mag: np.ndarray | None = None
         self._sent = {"mag": None, "baro": None}  # samples already reported in HIGHRES_IMU
         self.last_fix: np.ndarray | None = None
+        self._streams = tuple(self.sensors.streams[k] for k in ("imu", "baro", "mag", "rng"))
         self._imu = np.zeros(4, np.int64)  # the compiled path's IMU schedule and counters (compiled_args)
         self._ni = np.zeros(4, np.int64)  # deviates used of the imu, baro, mag and rng blocks
         self._baro, self._mag, self._rng = np.zeros(N_BARO), np.zeros(N_MAG), np.zeros(N_RNG)
@@ -98,7 +99,7 @@ class Sensing:
     def compiled_args(self) -> tuple:
         """The arrays and figures run_between_sensing reads and updates in place, from `imu` on."""
         sn, e = self.sensors, self.ekf
-        st, sb, sm, sr = (sn.streams[k] for k in ("imu", "baro", "mag", "rng"))
+        st, sb, sm, sr = self._streams
         self._imu[0], self._imu[1], self._imu[2] = self.count, self.next_tick, 0
         ni = self._ni
         ni[0], ni[1], ni[2], ni[3] = st.i, sb.i, sm.i, sr.i
@@ -199,7 +200,8 @@ class Sensing:
     def trace_row(self) -> tuple:
         """The estimate and its 1-sigma for the trace's EST_COLUMNS (vfc.flight)."""
         e = self.ekf
-        p, v, q = e.pos, e.vel, e.q
+        o = e.out.tolist()  # (floats: the same values, cheaper than numpy scalars at the trace rate)
+        p, v, q = o[X_P:X_P + 3], o[X_V:X_V + 3], o[X_Q:X_Q + 4]
         w, x, y, z = q
         roll = math.atan2(2 * (y * z + w * x), 1 - 2 * (x * x + y * y))
         pitch = -math.asin(max(-1.0, min(1.0, 2 * (x * z - w * y))))
