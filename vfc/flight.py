@@ -127,6 +127,8 @@ MODE_CODES = {m: i for i, m in enumerate(Mode)}
 
 
 class Flight:
+    compiled = True  # False: every tick through the Python tasks (the same flight, slower: tests compare them)
+
     def __init__(self, vehicle, params, home=(47.397742, 8.545594, 488.0), env: Environment = Environment(),
                  rates: LoopRates = LoopRates(), trace_hz: float = 50.0, link_clock: Callable[[], float] | None = None,
                  sensors=None, sensor_seed: int = 0):
@@ -244,7 +246,7 @@ class Flight:
         flight's own (nobody replaced them). With perfect sensing nothing but the plant changes the
         estimate between ticks; on sensors the IMU ticks run compiled too (Sensing.compiled_ok says when)."""
         tasks = self.scheduler.tasks
-        return tasks[2].fn is self._inner_fns[0] and tasks[3].fn is self._inner_fns[1]
+        return self.compiled and tasks[2].fn is self._inner_fns[0] and tasks[3].fn is self._inner_fns[1]
 
     def run(self, until: Callable[["Flight"], bool] | None = None, t_max: float = math.inf,
             progress: Callable[[float], None] | None = None, pacer: Pacer | None = None) -> None:
