@@ -191,8 +191,7 @@ class Sensors:
             s = range_sample(t, x[S_QUAT:S_QUAT + 4], x[S_POS + 2], r[0], r[1], r[2], r[3],
                              self.streams["rng"].take(1)[0])
             out.rng = self.faults.apply("rng", s, RNG_VALUES)
-        if due(sc, SC_GNSS, t, cfg.gnss.rate_hz):
-            self.gnss_queue.append(self._gnss_fix(x, t))
+        self.sample_gnss(x, t)
         if self.gnss_queue and self.gnss_queue[0][G_TARR] <= t + 1e-9:
             fixes = []
             while self.gnss_queue and self.gnss_queue[0][G_TARR] <= t + 1e-9:
@@ -201,6 +200,12 @@ class Sensors:
                     fixes.append(fix)
             out.gnss = fixes or None
         return out
+
+    def sample_gnss(self, x: np.ndarray, t: float) -> None:
+        """The receiver's fix valid at t, if one is due, queued for its delivery (poll() does this after the
+        other sensors; nothing else reads the GNSS stream or the queue in between)."""
+        if due(self.sched, SC_GNSS, t, self.cfg.gnss.rate_hz):
+            self.gnss_queue.append(self._gnss_fix(x, t))
 
     def _gnss_fix(self, x: np.ndarray, t: float) -> np.ndarray:
         """The fix valid at t (truth at t), delivered delay_s later; before lock: no fix."""

@@ -26,7 +26,7 @@ import sim.sensors.suite
 from sim.core import rk4_run
 from sim.layout import MODE_MOTOR, S_LANDED, S_QUAT, S_RATE, S_TIME, S_VOLT
 from sim.sensors.layout import B_ALT, B_T, M_FIELD, M_T, R_DIST, R_T, R_VALID
-from sim.sensors.suite import poll_scalar
+from sim.sensors.suite import SC_GNSS, poll_scalar
 
 from .. import clock
 from ..clock import due_tick
@@ -239,8 +239,9 @@ def run_between_sensing(x, buf, prm, dt, tick, end, physics_hz, att, att_hz, rat
     the IMU sample and the EKF's step with the fusions the horizon reaches (vfc.estimator.core.imu_predict),
     then the inner loops on the estimate (EKF output attitude, bias-corrected rates); at `end` only the IMU
     tick, which the Python tick would run first (its first est() call). It stops early,
-    physics done but nothing else, at the first IMU tick that needs the Python path: a GNSS fix due or
-    arriving (gnss_due_t) or reaching the horizon, any fusion unless can_fuse, a noise block used up
+    physics done but nothing else, at the first IMU tick that needs the Python path: a GNSS fix arriving
+    (gnss_due_t), due at a tick but `end` (at `end` the caller samples it after: Sensors.sample_gnss) or
+    reaching the horizon, any fusion unless can_fuse, a noise block used up
     (noise, ni = [deviates used] for the IMU; poll_scalar's for the others), the IMU buffer or the queue
     full. imu: [count, next_tick] of the IMU schedule, and imu[2]: the IMU ticks flown here, imu[3]: the last
     one's at-rest flag. queue, qi, rec: see imu_predict (new measurements are appended at qi[1]).
@@ -255,8 +256,8 @@ def run_between_sensing(x, buf, prm, dt, tick, end, physics_hz, att, att_hz, rat
             tick = k
         if imu[1] == k:  # (at `end` too: the Python tick's first est() would sample it before any task runs)
             t = x[S_TIME]
-            if (t + 1e-9 >= gnss_due_t or ni[0] + 12 > noise.shape[0] or idx[1] >= ebuf.shape[0] - 1
-                    or qi[1] + 3 > queue.shape[0]):
+            if (t + 1e-9 >= gnss_due_t or (k != end and t + 1e-9 >= sched[SC_GNSS]) or ni[0] + 12 > noise.shape[0]
+                    or idx[1] >= ebuf.shape[0] - 1 or qi[1] + 3 > queue.shape[0]):
                 return 0, k
             latest = horizon_reach(ebuf, idx, t - horizon)
             j = qi[0]

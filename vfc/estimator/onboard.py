@@ -15,7 +15,6 @@ import numpy as np
 
 from sim.layout import S_LANDED, S_POS, S_QUAT, S_RATE, S_TIME, S_VEL
 from sim.sensors import SensorConfig, Sensors
-from sim.sensors.suite import SC_GNSS
 from sim.sensors.layout import B_ALT, B_PRESS, B_TEMP, I_ACC, I_GYRO, I_T, M_FIELD, N_BARO, N_IMU, N_MAG, N_RNG
 from sim.sensors.layout import (
     G_ALT, G_EPH, G_EPV, G_FIX, G_HDOP, G_LAT, G_LON, G_SACC, G_SATS, G_TARR, G_VDOP, G_VEL,
@@ -104,7 +103,7 @@ class Sensing:
         ni = self._ni
         ni[0], ni[1], ni[2], ni[3] = st.i, sb.i, sm.i, sr.i
         self._gyro[:] = e.gyro
-        gnss_due = min(sn.sched[SC_GNSS], sn.gnss_queue[0][G_TARR] if sn.gnss_queue else math.inf)
+        gnss_due = sn.gnss_queue[0][G_TARR] if sn.gnss_queue else math.inf  # the next fix's arrival
         q = e.queue
         n = len(q)
         if (n, e._seq) != self._queue_key:  # the heap changed since the array mirrored it: copy it again
@@ -138,6 +137,7 @@ class Sensing:
             return
         self.count, self.next_tick = int(self._imu[0]), int(self._imu[1])
         sn = self.sensors
+        sn.sample_gnss(self.x_prev, float(self.x_prev[S_TIME]))  # (due only when the last IMU tick was `end`'s)
         for name, i in zip(("imu", "baro", "mag", "rng"), self._ni.tolist()):
             sn.streams[name].i = i
         last = sn.faults.last  # what the fault table keeps of an unfaulted sample
