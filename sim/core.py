@@ -159,6 +159,16 @@ def rotor_power(prm, x):
 @njit(cache=_CACHE)
 def derivative(x, u, mode, prm, out):
     """dx/dt of the integrated slots 0..23 for input u held at this instant."""
+    if windy(prm):
+        t = x[S_TIME]
+        derivative_in_wind(x, u, mode, prm, out, wind_at(prm, t, 0), wind_at(prm, t, 1), wind_at(prm, t, 2))
+    else:
+        derivative_in_wind(x, u, mode, prm, out, 0.0, 0.0, 0.0)
+
+
+@njit(cache=_CACHE)
+def derivative_in_wind(x, u, mode, prm, out, wx, wy, wz):
+    """derivative() with the wind at this instant given (RK4's two mid-point stages share theirs)."""
     qw = x[S_QUAT]
     qx = x[S_QUAT + 1]
     qy = x[S_QUAT + 2]
@@ -172,10 +182,9 @@ def derivative(x, u, mode, prm, out):
     vay = x[S_VEL + 1]
     vaz = x[S_VEL + 2]
     if windy(prm):
-        t = x[S_TIME]
-        vax -= wind_at(prm, t, 0)
-        vay -= wind_at(prm, t, 1)
-        vaz -= wind_at(prm, t, 2)
+        vax -= wx
+        vay -= wy
+        vaz -= wz
     vc = -(vax * r02 + vay * r12 + vaz * r22)
 
     has_batt = prm[P_HAS_BATT] > 0.0
@@ -497,10 +506,14 @@ def rk4_step(x, u0, um, u1, mode, prm, dt, xn, outputs=True):
     for k in range(n):
         xs[k] = xn[k] + 0.5 * dt * k1[k]
     xs[S_TIME] = t0 + 0.5 * dt
-    derivative(xs, um, mode, prm, k2)
+    wx = wy = wz = 0.0
+    if windy(prm):  # the wind at the mid-point, once for both mid-point stages
+        tm = xs[S_TIME]
+        wx, wy, wz = wind_at(prm, tm, 0), wind_at(prm, tm, 1), wind_at(prm, tm, 2)
+    derivative_in_wind(xs, um, mode, prm, k2, wx, wy, wz)
     for k in range(n):
         xs[k] = xn[k] + 0.5 * dt * k2[k]
-    derivative(xs, um, mode, prm, k3)
+    derivative_in_wind(xs, um, mode, prm, k3, wx, wy, wz)
     for k in range(n):
         xs[k] = xn[k] + dt * k3[k]
     xs[S_TIME] = t0 + dt
