@@ -300,14 +300,17 @@ def _queue_row(queue, qi, t, kind, d0, d1, d2):
 
 def _drop_stale_cache() -> None:
     """numba keys a cached function on its own file only, but these loops compile the laws of
-    attitude/rate/mixer, the schedule of vfc.clock and the plant of sim.core into their own machine code: when any of those
-    files changes, drop this module's cache so that it is compiled afresh (once)."""
+    attitude/rate/mixer/position, the schedule of vfc.clock, the plant of sim.core, the sensor models and
+    the estimator into their own machine code (and the estimator's and the sensor suite's compiled ticks
+    compile the sensor models into theirs): when any of those files changes, drop those modules' caches so
+    that they are compiled afresh (once)."""
     digest = hashlib.sha1()
     for module in (sim.core, sim.layout, sim.sensors.layout, sim.sensors.models, sim.sensors.suite, clock, ekf_core,
                    attitude, mixer, position, rate):
         digest.update(Path(module.__file__).read_bytes())
-    compiled = [f for f in globals().values()
-                if getattr(getattr(f, "py_func", None), "__module__", None) == __name__]
+    owners = {__name__: globals(), ekf_core.__name__: vars(ekf_core), sim.sensors.suite.__name__: vars(sim.sensors.suite)}
+    compiled = [f for name, space in owners.items() for f in space.values()
+                if getattr(getattr(f, "py_func", None), "__module__", None) == name]
     try:
         stamp = Path(run_between._cache._cache_path) / "inner.depends"
         if stamp.exists() and stamp.read_text() == digest.hexdigest():

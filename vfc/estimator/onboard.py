@@ -121,7 +121,8 @@ class Sensing:
         self._n_queued = n
         self._rec[:, 4] = 0.0
         self._got[:] = 0
-        can_fuse = e.status.gnss_fusing and e.innovation_log is None  # (else: zero-velocity fusion, every innovation kept)
+        # fusions compiled only once GNSS aids (before: zero-velocity fusion) and with no innovation log kept
+        can_fuse = e.status.gnss_fusing and e.innovation_log is None
         cfg = sn.cfg
         return (self._imu, self.imu_hz, self.x_prev, sn.g, sn.imu_bias, sn.imu_walk, sn.imu_prm, st.buf, ni[0:1],
                 gnss_due, sn.sched, cfg.mag.rate_hz, cfg.rng.rate_hz if cfg.rng.enabled else 0.0, sn.baro_prm,
