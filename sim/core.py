@@ -487,6 +487,13 @@ def rk4_step(x, u0, um, u1, mode, prm, dt, xn, outputs=True):
     Returns a status code (layout.OK, ERR_INPUT, ERR_STATE); on an error xn is
     left equal to x so nothing is poisoned.
     """
+    return rk4_step_wind(x, u0, um, u1, mode, prm, dt, xn, outputs, np.empty(3), False)
+
+
+@njit(cache=_CACHE)
+def rk4_step_wind(x, u0, um, u1, mode, prm, dt, xn, outputs, wind, known):
+    """rk4_step, with wind = the wind at the step's start when `known` (a batch's previous step ended
+    there), and on return the wind at its end (the wind is a pure function of t: the same values)."""
     for i in range(4):
         if not (math.isfinite(u0[i]) and math.isfinite(um[i]) and math.isfinite(u1[i])):
             for k in range(x.shape[0]):
@@ -502,12 +509,18 @@ def rk4_step(x, u0, um, u1, mode, prm, dt, xn, outputs=True):
     k4 = np.empty(n)
     xs = xn.copy()
     t0 = x[S_TIME]
-    derivative(xn, u0, mode, prm, k1)
+    blows = windy(prm)
+    if blows and not known:
+        for i in range(3):
+            wind[i] = wind_at(prm, t0, i)
+    elif not blows:
+        wind[0] = wind[1] = wind[2] = 0.0
+    derivative_in_wind(xn, u0, mode, prm, k1, wind[0], wind[1], wind[2])
     for k in range(n):
         xs[k] = xn[k] + 0.5 * dt * k1[k]
     xs[S_TIME] = t0 + 0.5 * dt
     wx = wy = wz = 0.0
-    if windy(prm):  # the wind at the mid-point, once for both mid-point stages
+    if blows:  # the wind at the mid-point, once for both mid-point stages
         tm = xs[S_TIME]
         wx, wy, wz = wind_at(prm, tm, 0), wind_at(prm, tm, 1), wind_at(prm, tm, 2)
     derivative_in_wind(xs, um, mode, prm, k2, wx, wy, wz)
@@ -517,7 +530,11 @@ def rk4_step(x, u0, um, u1, mode, prm, dt, xn, outputs=True):
     for k in range(n):
         xs[k] = xn[k] + dt * k3[k]
     xs[S_TIME] = t0 + dt
-    derivative(xs, u1, mode, prm, k4)
+    if blows:  # the wind at the end: this step's last stage, and the next step's first
+        t1 = xs[S_TIME]
+        for i in range(3):
+            wind[i] = wind_at(prm, t1, i)
+    derivative_in_wind(xs, u1, mode, prm, k4, wind[0], wind[1], wind[2])
     for k in range(n):
         xn[k] = xn[k] + dt / 6.0 * (k1[k] + 2.0 * k2[k] + 2.0 * k3[k] + k4[k])
     xn[S_TIME] = t0 + dt
@@ -555,8 +572,9 @@ def rk4_run(x, u, mode, prm, dt, steps, xn):
     cur = x.copy()
     for k in range(x.shape[0]):
         xn[k] = x[k]
-    for _ in range(steps):
-        status = rk4_step(cur, u, u, u, mode, prm, dt, xn, False)
+    wind = np.empty(3)
+    for j in range(steps):
+        status = rk4_step_wind(cur, u, u, u, mode, prm, dt, xn, False, wind, j > 0)
         if status != OK:
             for k in range(x.shape[0]):
                 xn[k] = cur[k]
