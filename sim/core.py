@@ -159,6 +159,16 @@ def rotor_power(prm, x):
 @njit(cache=_CACHE)
 def derivative(x, u, mode, prm, out):
     """dx/dt of the integrated slots 0..23 for input u held at this instant."""
+    if windy(prm):
+        t = x[S_TIME]
+        derivative_in_wind(x, u, mode, prm, out, wind_at(prm, t, 0), wind_at(prm, t, 1), wind_at(prm, t, 2))
+    else:
+        derivative_in_wind(x, u, mode, prm, out, 0.0, 0.0, 0.0)
+
+
+@njit(cache=_CACHE)
+def derivative_in_wind(x, u, mode, prm, out, wx, wy, wz):
+    """derivative() with the wind at this instant given (RK4's two mid-point stages share theirs)."""
     qw = x[S_QUAT]
     qx = x[S_QUAT + 1]
     qy = x[S_QUAT + 2]
@@ -172,10 +182,9 @@ def derivative(x, u, mode, prm, out):
     vay = x[S_VEL + 1]
     vaz = x[S_VEL + 2]
     if windy(prm):
-        t = x[S_TIME]
-        vax -= wind_at(prm, t, 0)
-        vay -= wind_at(prm, t, 1)
-        vaz -= wind_at(prm, t, 2)
+        vax -= wx
+        vay -= wy
+        vaz -= wz
     vc = -(vax * r02 + vay * r12 + vaz * r22)
 
     has_batt = prm[P_HAS_BATT] > 0.0
@@ -478,6 +487,13 @@ def rk4_step(x, u0, um, u1, mode, prm, dt, xn, outputs=True):
     Returns a status code (layout.OK, ERR_INPUT, ERR_STATE); on an error xn is
     left equal to x so nothing is poisoned.
     """
+    return rk4_step_wind(x, u0, um, u1, mode, prm, dt, xn, outputs, np.empty(3), False)
+
+
+@njit(cache=_CACHE)
+def rk4_step_wind(x, u0, um, u1, mode, prm, dt, xn, outputs, wind, known):
+    """rk4_step, with wind = the wind at the step's start when `known` (a batch's previous step ended
+    there), and on return the wind at its end (the wind is a pure function of t: the same values)."""
     for i in range(4):
         if not (math.isfinite(u0[i]) and math.isfinite(um[i]) and math.isfinite(u1[i])):
             for k in range(x.shape[0]):
@@ -493,18 +509,32 @@ def rk4_step(x, u0, um, u1, mode, prm, dt, xn, outputs=True):
     k4 = np.empty(n)
     xs = xn.copy()
     t0 = x[S_TIME]
-    derivative(xn, u0, mode, prm, k1)
+    blows = windy(prm)
+    if blows and not known:
+        for i in range(3):
+            wind[i] = wind_at(prm, t0, i)
+    elif not blows:
+        wind[0] = wind[1] = wind[2] = 0.0
+    derivative_in_wind(xn, u0, mode, prm, k1, wind[0], wind[1], wind[2])
     for k in range(n):
         xs[k] = xn[k] + 0.5 * dt * k1[k]
     xs[S_TIME] = t0 + 0.5 * dt
-    derivative(xs, um, mode, prm, k2)
+    wx = wy = wz = 0.0
+    if blows:  # the wind at the mid-point, once for both mid-point stages
+        tm = xs[S_TIME]
+        wx, wy, wz = wind_at(prm, tm, 0), wind_at(prm, tm, 1), wind_at(prm, tm, 2)
+    derivative_in_wind(xs, um, mode, prm, k2, wx, wy, wz)
     for k in range(n):
         xs[k] = xn[k] + 0.5 * dt * k2[k]
-    derivative(xs, um, mode, prm, k3)
+    derivative_in_wind(xs, um, mode, prm, k3, wx, wy, wz)
     for k in range(n):
         xs[k] = xn[k] + dt * k3[k]
     xs[S_TIME] = t0 + dt
-    derivative(xs, u1, mode, prm, k4)
+    if blows:  # the wind at the end: this step's last stage, and the next step's first
+        t1 = xs[S_TIME]
+        for i in range(3):
+            wind[i] = wind_at(prm, t1, i)
+    derivative_in_wind(xs, u1, mode, prm, k4, wind[0], wind[1], wind[2])
     for k in range(n):
         xn[k] = xn[k] + dt / 6.0 * (k1[k] + 2.0 * k2[k] + 2.0 * k3[k] + k4[k])
     xn[S_TIME] = t0 + dt
@@ -542,8 +572,9 @@ def rk4_run(x, u, mode, prm, dt, steps, xn):
     cur = x.copy()
     for k in range(x.shape[0]):
         xn[k] = x[k]
-    for _ in range(steps):
-        status = rk4_step(cur, u, u, u, mode, prm, dt, xn, False)
+    wind = np.empty(3)
+    for j in range(steps):
+        status = rk4_step_wind(cur, u, u, u, mode, prm, dt, xn, False, wind, j > 0)
         if status != OK:
             for k in range(x.shape[0]):
                 xn[k] = cur[k]

@@ -20,14 +20,25 @@ from numba import njit
 
 import sim.core
 import sim.layout
+import sim.sensors.layout
+import sim.sensors.models
+import sim.sensors.suite
 from sim.core import rk4_run
 from sim.layout import MODE_MOTOR, S_QUAT, S_RATE, S_TIME, S_VOLT
+from sim.sensors.layout import B_ALT, B_T, M_FIELD, M_T, R_DIST, R_T, R_VALID
+from sim.sensors.suite import SC_GNSS, poll_scalar
 
 from .. import clock
 from ..clock import due_tick
-from . import attitude, mixer, rate
+from ..estimator import core as ekf_core
+from ..estimator.core import MEAS_BARO, MEAS_MAG, MEAS_RNG, X_Q, horizon_reach, imu_predict
+from . import attitude, mixer, position, rate
 from .attitude import AttitudeGains, rate_setpoint
 from .mixer import MixerConfig, mix_saturation
+from .position import (
+    ST_HAS_F, ST_LAST_F, ST_SAT, attitude_from_thrust, collective_thrust, position_control, rate_feedforward,
+    unpack_gains,
+)
 from .rate import RateGains, torque_command
 
 # the inner-loop state vector
@@ -109,6 +120,30 @@ def mixer_config(g) -> MixerConfig:
 
 
 @njit(cache=True)
+def position_step(s, st, sp, pos, vel, q, has_load: bool, load_rel_vel, yaw: float, yaw_rate: float, dt: float,
+                  integrate: bool, pg) -> None:
+    """The 50 Hz task in flight: the thrust vector for set-point sp = (p, v, a), then the inner loops'
+    set-points (attitude, tilt-rate and yaw-rate feed-forward, collective thrust) into s.
+    st: the position loop's state vector (vfc.control.position ST_*); pg: its packed gains."""
+    f = position_control(sp, pos, vel, unpack_gains(pg), st, dt, integrate, has_load, load_rel_vel)
+    q_sp = attitude_from_thrust(f, yaw)
+    s[L_QSP], s[L_QSP + 1], s[L_QSP + 2], s[L_QSP + 3] = q_sp
+    s[L_YAW_FF] = yaw_rate
+    # tilt-rate feed-forward from the commanded thrust vector itself (its change since the last
+    # position tick): it turns the attitude as fast as the tilt- and thrust-limited set-point turns,
+    # never faster, so it cannot push past MPC_TILTMAX_AIR (a feed-forward of the trajectory's jerk
+    # would, whenever the feedback or a limit makes the command differ from the trajectory)
+    if st[ST_HAS_F] != 0.0 and dt > 0.0 and st[ST_SAT] == 0.0:
+        f_dot = ((f[0] - st[ST_LAST_F]) / dt, (f[1] - st[ST_LAST_F + 1]) / dt, (f[2] - st[ST_LAST_F + 2]) / dt)
+        s[L_RATE_FF], s[L_RATE_FF + 1] = rate_feedforward(f, f_dot, q_sp)
+    else:
+        s[L_RATE_FF] = s[L_RATE_FF + 1] = 0.0
+    st[ST_LAST_F], st[ST_LAST_F + 1], st[ST_LAST_F + 2] = f
+    st[ST_HAS_F] = 1.0
+    s[L_THRUST] = collective_thrust(f, q)
+
+
+@njit(cache=True)
 def attitude_step(s, q, idling: bool, g) -> None:
     """The 250 Hz task: body-rate set-point from the attitude (q, a float 4-tuple); g: the gains vector."""
     if idling:
@@ -149,6 +184,28 @@ def rate_step(s, rates, t: float, voltage: float, dt: float, armed: bool, idling
 
 
 @njit(cache=True)
+def _inner_tasks(s, g, k, att, att_hz, rate, rate_hz, physics_hz, q, rates, t, voltage, armed, idling, landed):
+    """The attitude and rate tasks due at tick k, in that order, on the attitude q and the rates given."""
+    if att[1] == k:
+        attitude_step(s, q, idling, g)
+        att[0] += 1
+        att[1] = due_tick(att[0], physics_hz, att_hz)
+    if rate[1] == k:
+        rate_step(s, rates, t, voltage, 1.0 / rate_hz, armed, idling, landed, g)
+        rate[0] += 1
+        rate[1] = due_tick(rate[0], physics_hz, rate_hz)
+
+
+@njit(cache=True)
+def _physics(x, buf, u, s, prm, dt, steps):
+    for i in range(4):
+        u[i] = s[L_MOTOR + i]
+    status = rk4_run(x, u, MODE_MOTOR, prm, dt, steps, buf)
+    x[:] = buf
+    return status
+
+
+@njit(cache=True)
 def run_between(x, buf, prm, dt, tick, end, physics_hz, att, att_hz, rate, rate_hz, s, armed, idling, landed,
                 g):
     """Fly from tick `tick` (its tasks done) to tick `end` (physics only: its tasks are the caller's):
@@ -160,34 +217,100 @@ def run_between(x, buf, prm, dt, tick, end, physics_hz, att, att_hz, rate, rate_
     while True:
         k = min(att[1], rate[1], end)
         if k > tick:
-            for i in range(4):
-                u[i] = s[L_MOTOR + i]
-            status = rk4_run(x, u, MODE_MOTOR, prm, dt, k - tick, buf)
-            x[:] = buf
+            status = _physics(x, buf, u, s, prm, dt, k - tick)
             if status != 0:
                 return status
             tick = k
         if k >= end:
             return 0
-        if att[1] == k:
-            attitude_step(s, _t4(x, S_QUAT), idling, g)
-            att[0] += 1
-            att[1] = due_tick(att[0], physics_hz, att_hz)
-        if rate[1] == k:
-            rate_step(s, _t3(x, S_RATE), x[S_TIME], x[S_VOLT], 1.0 / rate_hz, armed, idling, landed, g)
-            rate[0] += 1
-            rate[1] = due_tick(rate[0], physics_hz, rate_hz)
+        _inner_tasks(s, g, k, att, att_hz, rate, rate_hz, physics_hz, _t4(x, S_QUAT), _t3(x, S_RATE), x[S_TIME],
+                     x[S_VOLT], armed, idling, landed)
+
+
+@njit(cache=True)
+def run_between_sensing(x, buf, prm, dt, tick, end, physics_hz, att, att_hz, rate, rate_hz, s, armed, idling,
+                        landed, g, imu, imu_hz, x_prev, g_true, bias, walk, imu_prm, noise, ni, gnss_due_t,
+                        sched, mag_rate, rng_rate, bp, bnoise, bi, earth, moff, mnoise, mbuf, mi, rp, rbuf, ri,
+                        baro_out, mag_out, rng_out, got, baro_ref,
+                        sample, gyro_est, X, P, out, ebuf, idx, acc, horizon, queue, qi, can_fuse, kprm, fk, g_ekf,
+                        rec):
+    """run_between on simulated sensors: on every IMU tick, as the Python tick would run it (replay.feed),
+    the barometer, compass and range samples due (sim.sensors.suite.poll_scalar) queued for the filter,
+    the IMU sample and the EKF's step with the fusions the horizon reaches (vfc.estimator.core.imu_predict),
+    then the inner loops on the estimate (EKF output attitude, bias-corrected rates); at `end` only the IMU
+    tick, which the Python tick would run first (its first est() call). It stops early,
+    physics done but nothing else, at the first IMU tick that needs the Python path: a GNSS fix arriving
+    (gnss_due_t), due at a tick but `end` (at `end` the caller samples it after: Sensors.sample_gnss) or
+    reaching the horizon, any fusion unless can_fuse, a noise block used up
+    (noise, ni = [deviates used] for the IMU; poll_scalar's for the others), the IMU buffer or the queue
+    full. imu: [count, next_tick] of the IMU schedule, and imu[2]: the IMU ticks flown here, imu[3]: the last
+    one's at-rest flag. queue, qi, rec: see imu_predict (new measurements are appended at qi[1]).
+    Returns (plant status, the tick reached)."""
+    u = np.empty(4)
+    while True:
+        k = min(att[1], rate[1], imu[1], end)
+        if k > tick:
+            status = _physics(x, buf, u, s, prm, dt, k - tick)
+            if status != 0:
+                return status, k
+            tick = k
+        if imu[1] == k:  # (at `end` too: the Python tick's first est() would sample it before any task runs)
+            t = x[S_TIME]
+            if (t + 1e-9 >= gnss_due_t or (k != end and t + 1e-9 >= sched[SC_GNSS]) or ni[0] + 12 > noise.shape[0]
+                    or idx[1] >= ebuf.shape[0] - 1 or qi[1] + 3 > queue.shape[0]):
+                return 0, k
+            latest = horizon_reach(ebuf, idx, t - horizon)
+            j = qi[0]
+            while j < qi[1] and queue[j, 0] <= latest:  # the measurements this tick fuses
+                if not can_fuse or queue[j, 1] != MEAS_MAG:  # GNSS, and the height references: their
+                    return 0, k  # fusions feed EKF2's height timeout and bad-accelerometer checks (Python)
+                j += 1
+            n_baro, n_mag, n_rng = got[0], got[1], got[2]
+            if not poll_scalar(x, sched, mag_rate, rng_rate, bp, bnoise, bi, earth, moff, mnoise, mbuf, mi, rp, rbuf,
+                               ri, baro_out, mag_out, rng_out, got):
+                return 0, k
+            if got[0] != n_baro:  # Ekf.baro, .mag, .rng (aligned): into the queue, in that order
+                _queue_row(queue, qi, baro_out[B_T], MEAS_BARO, baro_out[B_ALT] - baro_ref, 0.0, 0.0)
+            if got[1] != n_mag:
+                _queue_row(queue, qi, mag_out[M_T], MEAS_MAG, mag_out[M_FIELD], mag_out[M_FIELD + 1],
+                           mag_out[M_FIELD + 2])
+            if got[2] != n_rng and rng_out[R_VALID] > 0:
+                _queue_row(queue, qi, rng_out[R_T], MEAS_RNG, rng_out[R_DIST], 0.0, 0.0)
+            at_rest = imu_predict(x_prev, x, g_true, bias, walk, imu_prm, noise[ni[0]:ni[0] + 12], landed,
+                                  sample, gyro_est, X, P, out, ebuf, idx, acc, horizon, queue, qi, kprm, fk, g_ekf,
+                                  rec)
+            ni[0] += 12
+            x_prev[:] = x
+            imu[0] += 1
+            imu[1] = due_tick(imu[0], physics_hz, imu_hz)
+            imu[2] += 1
+            imu[3] = 1 if at_rest else 0
+        if k >= end:
+            return 0, end
+        _inner_tasks(s, g, k, att, att_hz, rate, rate_hz, physics_hz, _t4(out, X_Q), _t3(gyro_est, 0), x[S_TIME],
+                     x[S_VOLT], armed, idling, landed)
+
+
+@njit(cache=True)
+def _queue_row(queue, qi, t, kind, d0, d1, d2):
+    n = qi[1]
+    queue[n, 0], queue[n, 1], queue[n, 2], queue[n, 3], queue[n, 4] = t, kind, d0, d1, d2
+    qi[1] = n + 1
 
 
 def _drop_stale_cache() -> None:
     """numba keys a cached function on its own file only, but these loops compile the laws of
-    attitude/rate/mixer, the schedule of vfc.clock and the plant of sim.core into their own machine code: when any of those
-    files changes, drop this module's cache so that it is compiled afresh (once)."""
+    attitude/rate/mixer/position, the schedule of vfc.clock, the plant of sim.core, the sensor models and
+    the estimator into their own machine code (and the estimator's and the sensor suite's compiled ticks
+    compile the sensor models into theirs): when any of those files changes, drop those modules' caches so
+    that they are compiled afresh (once)."""
     digest = hashlib.sha1()
-    for module in (sim.core, sim.layout, clock, attitude, mixer, rate):
+    for module in (sim.core, sim.layout, sim.sensors.layout, sim.sensors.models, sim.sensors.suite, clock, ekf_core,
+                   attitude, mixer, position, rate):
         digest.update(Path(module.__file__).read_bytes())
-    compiled = [f for f in globals().values()
-                if getattr(getattr(f, "py_func", None), "__module__", None) == __name__]
+    owners = {__name__: globals(), ekf_core.__name__: vars(ekf_core), sim.sensors.suite.__name__: vars(sim.sensors.suite)}
+    compiled = [f for name, space in owners.items() for f in space.values()
+                if getattr(getattr(f, "py_func", None), "__module__", None) == name]
     try:
         stamp = Path(run_between._cache._cache_path) / "inner.depends"
         if stamp.exists() and stamp.read_text() == digest.hexdigest():

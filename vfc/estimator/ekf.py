@@ -23,8 +23,10 @@ from sim.sensors.layout import (
 
 from .core import (
     E_BA, E_BB, E_BG, E_BN, E_P, E_TH, E_V, K_ACC_B_LIM, K_ACC_B_NOISE, K_ACC_NOISE, K_G, K_GPSB_SD, K_GPSB_TAU,
-    K_BARO_BRW, K_GYR_B_LIM, K_GYR_B_NOISE, K_GYR_NOISE, K_PREDICT_DT, N_E, N_K, N_X, X_BA, X_BB, X_BG, X_BN, X_P, X_Q, X_V, fuse,
-    ALL_STATES, HEADING_MASK, advance, imu_step, mag_heading, predict_cov, reintegrate, rot,
+    K_BARO_BRW, K_GYR_B_LIM, K_GYR_B_NOISE, K_GYR_NOISE, K_PREDICT_DT, N_E, N_K, N_X, X_BB, X_BG, X_BN, X_P, X_Q, X_V, fuse,
+    ALL_STATES, F_BARO_GATE, F_BARO_R, F_DECL, F_HDG_GATE, F_MAG_R, F_MIN_RNG, F_RNG_GATE, F_RNG_HMAX, F_RNG_R,
+    MEAS_BARO, MEAS_GNSS, MEAS_MAG, MEAS_RNG, N_F, advance, fuse_scalar, imu_step, predict_cov, reintegrate, rot,
+    still,
 )
 from .params import EkfParams
 
@@ -46,7 +48,6 @@ GPS_FAIL_TEXT = {
 # EKF2_GPS_CHECK bit -> fail flag (bit 0 sats ... bit 8 vertical speed)
 _CHECK_BITS = (GPS_FAIL_NSATS, GPS_FAIL_PDOP, GPS_FAIL_HACC, GPS_FAIL_VACC, GPS_FAIL_SACC, GPS_FAIL_HDRIFT,
                GPS_FAIL_VDRIFT, GPS_FAIL_HSPD, GPS_FAIL_VSPD)
-MEAS_BARO, MEAS_MAG, MEAS_GNSS, MEAS_RNG = 0, 1, 2, 3
 # EKF2's aiding timeouts (constants in PX4's ekf, not parameters)
 GNSS_DATA_TIMEOUT_S = 1.0   # no fix for 2 x GNSS_MAX_INTERVAL: "GNSS data stopped", fusion ends
 HGT_FUSION_TIMEOUT_S = 5.0  # hgt_fusion_timeout_max: every height source rejected this long -> reset to baro
@@ -65,6 +66,8 @@ BADACC_PROBATION_S = 10.0
 BAD_ACC_RESET_DELAY_S = 0.5
 VERT_SOURCES = {"baro": ("pressure", 1.0), "gps_pos2": ("gnss", -1.0), "gps_vel2": ("gnss", -1.0),
                 "range": ("ground", 1.0)}  # innovation -> (reference kind, sign making "up" positive)
+SCALAR_NAME = {MEAS_BARO: "baro", MEAS_MAG: "heading", MEAS_RNG: "range"}
+SCALAR_RATIO = {MEAS_BARO: "hgt_test_ratio", MEAS_MAG: "hdg_test_ratio", MEAS_RNG: "rng_test_ratio"}
 
 
 def geo_field(lat: float, lon: float, alt_m: float, epoch: float = 2026.0) -> tuple[float, float, float]:
@@ -110,6 +113,7 @@ class Ekf:
         self.home = home
         self.g = gravity
         self.k = np.zeros(N_K)
+        self.fk = np.zeros(N_F)
         self.set_params(prm)
         self.X = np.zeros(N_X)
         self.X[X_Q] = 1.0
@@ -126,6 +130,7 @@ class Ekf:
         self.innovation_log: list[tuple] | None = None  # set to a list to keep every innovation
         self.landed = True  # the land detector's verdict, set by the vehicle (EKF2's in_air from land_detected)
         self.decl, self.mag_h, self._mag_v = geo_field(*home)
+        self._set_fusion_figures()
         self.gyro = np.zeros(3)
         self._align: dict[str, list] = {"acc": [], "gyro": [], "mag": [], "baro": []}
         self.baro_ref = math.nan
@@ -150,7 +155,7 @@ class Ekf:
         H = np.zeros(N_E)
         H[E_P + 2] = 1.0
         fuse(X, P, H, 0.0, 1.0, 5.0, self.k, ALL_STATES)
-        mag_heading(X[X_Q:X_Q + 4], np.array([0.2, 0.0, 0.4]), 0.0)
+        fuse_scalar(MEAS_MAG, 0.2, 0.0, 0.4, X, P, self.k, self.fk)
         reintegrate(X, buf, 0, 0, buf.shape[0], self.g, out)
 
     def set_params(self, prm: EkfParams) -> None:
@@ -166,6 +171,16 @@ class Ekf:
         k[K_GYR_B_LIM], k[K_ACC_B_LIM] = prm.EKF2_GYR_B_LIM, prm.EKF2_ABL_LIM
         k[K_BARO_BRW] = prm.VFC_EKF_BARO_BRW
         self.horizon = prm.EKF2_GPS_DELAY * 1e-3 + 0.005
+        if hasattr(self, "mag_h"):
+            self._set_fusion_figures()
+
+    def _set_fusion_figures(self) -> None:
+        """The scalar fusions' noise variances and gates (vfc.estimator.core.fuse_scalar), computed here."""
+        p, fk = self.prm, self.fk
+        fk[F_BARO_R], fk[F_BARO_GATE] = p.EKF2_BARO_NOISE ** 2, p.EKF2_BARO_GATE
+        fk[F_MAG_R], fk[F_HDG_GATE] = (p.EKF2_MAG_NOISE / self.mag_h) ** 2, p.EKF2_HDG_GATE
+        fk[F_RNG_R], fk[F_RNG_GATE] = p.EKF2_RNG_NOISE ** 2, p.EKF2_RNG_GATE
+        fk[F_RNG_HMAX], fk[F_MIN_RNG], fk[F_DECL] = p.EKF2_RNG_A_HMAX, p.EKF2_MIN_RNG, self.decl
 
     # ---- measurements in -----------------------------------------------------------
     def _push(self, t: float, kind: int, data) -> None:
@@ -249,8 +264,7 @@ class Ekf:
     def imu(self, s: np.ndarray) -> None:
         gyro, acc, dt, t = s[I_GYRO:I_GYRO + 3], s[I_ACC:I_ACC + 3], s[I_DT], s[I_T]
         self.t = t
-        self.status.at_rest = self.landed and bool(np.dot(gyro, gyro) < 0.05 ** 2
-                                                   and abs(math.sqrt(np.dot(acc, acc)) - self.g) < 0.5)
+        self.status.at_rest = self.landed and bool(still(gyro, acc, self.g))
         if not self.status.tilt_aligned:
             self._try_align(s)
             return
@@ -283,40 +297,26 @@ class Ekf:
             self.innovation_log.append((kind, self.t_delayed, innov, var, ratio))
 
     def _fuse(self, kind: int, data) -> None:
-        p, X, P, st = self.prm, self.X, self.P, self.status
-        H = np.zeros(N_E)
-        if kind == MEAS_BARO:
-            H[E_P + 2] = -1.0
-            H[E_BB] = 1.0
-            innov = data + X[X_P + 2] - X[X_BB]
-            ratio, var, ok = fuse(X, P, H, innov, p.EKF2_BARO_NOISE ** 2, p.EKF2_BARO_GATE, self.k, ALL_STATES)
-            st.hgt_test_ratio = ratio
-            self._record("baro", innov, var, ratio)
-            self._height_fused(ok)
-            self._check_vertical_accel()
-            if (self.t_delayed - self._fused_t["hgt"] > HGT_FUSION_TIMEOUT_S
-                    or self.t_delayed - self._vert_accel_t[1] > BAD_ACC_RESET_DELAY_S):
-                self._reset_height(data)
-        elif kind == MEAS_MAG:
-            innov, H, _ = mag_heading(X[X_Q:X_Q + 4], data, self.decl)
-            ratio, var, _ = fuse(X, P, H, innov, (p.EKF2_MAG_NOISE / self.mag_h) ** 2, p.EKF2_HDG_GATE, self.k, HEADING_MASK)
-            st.hdg_test_ratio = ratio
-            self._record("heading", innov, var, ratio)
-        elif kind == MEAS_RNG:
-            r22 = rot(X[X_Q:X_Q + 4])[2, 2]
-            if r22 < 0.7 or -X[X_P + 2] > p.EKF2_RNG_A_HMAX:
-                return
-            H[E_P + 2] = -1.0 / r22
-            # flat ground at the home height; no clamp at the ground: an estimate below it must be pulled up
-            # (a clamped prediction agreed with every on-ground reading while the height sank away)
-            innov = data - (-X[X_P + 2] / r22 + p.EKF2_MIN_RNG)
-            ratio, var, ok = fuse(X, P, H, innov, p.EKF2_RNG_NOISE ** 2, p.EKF2_RNG_GATE, self.k, ALL_STATES)
-            st.rng_test_ratio = ratio
-            self._record("range", innov, var, ratio)
-            self._height_fused(ok)
-            self._check_vertical_accel()
-        else:
+        if kind == MEAS_GNSS:
             self._fuse_gnss(data)
+            return
+        d = (data[0], data[1], data[2]) if kind == MEAS_MAG else (data, 0.0, 0.0)
+        fused, innov, var, ratio, ok = fuse_scalar(kind, *d, self.X, self.P, self.k, self.fk)
+        if not fused:
+            return
+        self.record_scalar(kind, innov, var, ratio)
+        if kind == MEAS_MAG:
+            return
+        self._height_fused(ok)  # a height reference: EKF2's height timeout and bad vertical accelerometer check
+        self._check_vertical_accel()
+        if kind == MEAS_BARO and (self.t_delayed - self._fused_t["hgt"] > HGT_FUSION_TIMEOUT_S
+                                  or self.t_delayed - self._vert_accel_t[1] > BAD_ACC_RESET_DELAY_S):
+            self._reset_height(data)
+
+    def record_scalar(self, kind: int, innov: float, var: float, ratio: float) -> None:
+        """The status of a barometer, compass or range fusion (vfc.estimator.core.fuse_scalar's result)."""
+        setattr(self.status, SCALAR_RATIO[kind], ratio)
+        self._record(SCALAR_NAME[kind], innov, var, ratio)
 
     def _fuse_gnss(self, z) -> None:
         p, X, P, st = self.prm, self.X, self.P, self.status
@@ -525,7 +525,7 @@ class Ekf:
 
     def sigmas(self) -> dict[str, float]:
         """1-sigma accuracies (EKF2's pos_horiz_accuracy is sqrt(P_nn + P_ee))."""
-        d = np.diag(self.P)
+        d = self.P.diagonal().tolist()  # (floats: cheaper than numpy scalars here, the same values)
         return {"pos_h": math.sqrt(d[E_P] + d[E_P + 1]), "pos_v": math.sqrt(d[E_P + 2]),
                 "vel_h": math.sqrt(d[E_V] + d[E_V + 1]), "vel_v": math.sqrt(d[E_V + 2]),
                 "att": math.sqrt(d[E_TH] + d[E_TH + 1] + d[E_TH + 2])}

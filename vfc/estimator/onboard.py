@@ -8,19 +8,25 @@ the trace, the logs and the reports. Parameters are re-read whenever one changes
 
 from __future__ import annotations
 
+import heapq
 import math
 
 import numpy as np
 
 from sim.layout import S_POS, S_QUAT, S_RATE, S_TIME, S_VEL
 from sim.sensors import SensorConfig, Sensors
-from sim.sensors.layout import B_ALT, B_PRESS, B_TEMP, I_ACC, I_GYRO, I_T, M_FIELD
-from sim.sensors.layout import G_ALT, G_EPH, G_EPV, G_FIX, G_HDOP, G_LAT, G_LON, G_SACC, G_SATS, G_VDOP, G_VEL
+from sim.sensors.layout import B_ALT, B_PRESS, B_TEMP, I_ACC, I_GYRO, I_T, M_FIELD, N_BARO, N_IMU, N_MAG, N_RNG
+from sim.sensors.layout import (
+    G_ALT, G_EPH, G_EPV, G_FIX, G_HDOP, G_LAT, G_LON, G_SACC, G_SATS, G_TARR, G_VDOP, G_VEL,
+)
 
-from .core import E_BG, E_P, E_TH, E_V, X_BA, X_BG, rot
+from .core import E_BG, E_P, E_TH, E_V, MEAS_BARO, MEAS_GNSS, MEAS_MAG, MEAS_RNG, X_BA, X_BG, X_P, X_Q, X_V, rot
 from .ekf import GPS_FAIL_TEXT, Ekf
 from .params import EkfParams
 from .replay import feed
+
+
+QUEUE_ROOM = 16  # rows for the measurements a compiled stretch queues
 
 
 class Sensing:
@@ -41,6 +47,18 @@ class Sensing:
         self.last_mag: np.ndarray | None = None
         self._sent = {"mag": None, "baro": None}  # samples already reported in HIGHRES_IMU
         self.last_fix: np.ndarray | None = None
+        self._streams = tuple(self.sensors.streams[k] for k in ("imu", "baro", "mag", "rng"))
+        self._imu = np.zeros(4, np.int64)  # the compiled path's IMU schedule and counters (compiled_args)
+        self._ni = np.zeros(4, np.int64)  # deviates used of the imu, baro, mag and rng blocks
+        self._baro, self._mag, self._rng = np.zeros(N_BARO), np.zeros(N_MAG), np.zeros(N_RNG)
+        self._got = np.zeros(3, np.int64)
+        self._n_queued = 0
+        self._sample = np.zeros(N_IMU)
+        self._gyro = np.zeros(3)
+        self._qi = np.zeros(2, np.int64)  # [next row to fuse, rows] of the queue array
+        self._rec = np.zeros((4, 5))  # the last fusion of each scalar kind there (imu_predict)
+        self._queue = np.zeros((QUEUE_ROOM, 5))
+        self._queue_key: tuple[int, int] | None = None  # (len, seq) of the heap when the array last mirrored it
 
     def _reread(self, name: str) -> None:
         if name.startswith(("EKF2_", "VFC_EKF_")):
@@ -65,6 +83,101 @@ class Sensing:
             self.last_fix = self.fixes[-1]
         self.x_prev = x.copy()
 
+    # ---- the compiled path: IMU ticks between Python ticks (vfc.control.inner.run_between_sensing) ----
+    def compiled_ok(self, rate_next_tick: int) -> bool:
+        """Whether IMU ticks may run compiled: the filter aligned, no sensor fault set, the IMU on the rate
+        loop's schedule, the sensors' and the filter's own methods (every other case takes the Python
+        path, tick by tick)."""
+        sn, e = vars(self.sensors), vars(self.ekf)
+        return (self.ekf.status.tilt_aligned and not self.sensors.faults.faults and self.x_prev is not None
+                and self.next_tick == rate_next_tick
+                # and nobody has tapped the sensors or the filter (a test recording every sample)
+                and not any(name in sn for name in ("imu", "poll"))
+                and not any(name in e for name in ("imu", "baro", "mag", "rng", "gnss")))
+
+    def compiled_args(self) -> tuple:
+        """The arrays and figures run_between_sensing reads and updates in place, from `imu` on."""
+        sn, e = self.sensors, self.ekf
+        st, sb, sm, sr = self._streams
+        self._imu[0], self._imu[1], self._imu[2] = self.count, self.next_tick, 0
+        ni = self._ni
+        ni[0], ni[1], ni[2], ni[3] = st.i, sb.i, sm.i, sr.i
+        self._gyro[:] = e.gyro
+        gnss_due = sn.gnss_queue[0][G_TARR] if sn.gnss_queue else math.inf  # the next fix's arrival
+        q = e.queue
+        n = len(q)
+        if (n, e._seq) != self._queue_key:  # the heap changed since the array mirrored it: copy it again
+            if self._queue.shape[0] < n + QUEUE_ROOM:
+                self._queue = np.zeros((n + QUEUE_ROOM, 5))
+            queue = self._queue
+            for i, (t, _, kind, data) in enumerate(sorted(q)):  # the pending measurements in the heap's order
+                queue[i, 0], queue[i, 1] = t, kind
+                if kind == MEAS_MAG:
+                    queue[i, 2:5] = data
+                elif kind != MEAS_GNSS:
+                    queue[i, 2] = data
+        queue = self._queue
+        self._qi[0], self._qi[1] = 0, n
+        self._n_queued = n
+        self._rec[:, 4] = 0.0
+        self._got[:] = 0
+        # fusions compiled only once GNSS aids (before: zero-velocity fusion) and with no innovation log kept
+        can_fuse = e.status.gnss_fusing and e.innovation_log is None
+        cfg = sn.cfg
+        return (self._imu, self.imu_hz, self.x_prev, sn.g, sn.imu_bias, sn.imu_walk, sn.imu_prm, st.buf, ni[0:1],
+                gnss_due, sn.sched, cfg.mag.rate_hz, cfg.rng.rate_hz if cfg.rng.enabled else 0.0, sn.baro_prm,
+                sb.buf, ni[1:2], sn.earth_field, sn.mag_offset, sn.mag_noise, sm.buf, ni[2:3], sn.rng_prm, sr.buf,
+                ni[3:4], self._baro, self._mag, self._rng, self._got, e.baro_ref,
+                self._sample, self._gyro, e.X, e.P, e.out, e.buf, e.idx, e._acc, e.horizon, queue, self._qi,
+                can_fuse, e.k, e.fk, e.g, self._rec)
+
+    def compiled_done(self) -> None:
+        """Bring the Python side up to date after run_between_sensing flew IMU ticks (what `update` keeps)."""
+        n = int(self._imu[2])
+        if n == 0:
+            return
+        self.count, self.next_tick = int(self._imu[0]), int(self._imu[1])
+        sn = self.sensors
+        sn.sample_gnss(self.x_prev, float(self.x_prev[S_TIME]))  # (due only when the last IMU tick was `end`'s)
+        for name, i in zip(("imu", "baro", "mag", "rng"), self._ni.tolist()):
+            sn.streams[name].i = i
+        last = sn.faults.last  # what the fault table keeps of an unfaulted sample
+        imu = self._sample.copy()
+        self.last_imu = imu
+        last["imu"] = last["gyro"] = last["accel"] = imu
+        got = self._got
+        if got[0]:
+            self.last_baro = last["baro"] = self._baro.copy()
+        if got[1]:
+            self.last_mag = last["mag"] = self._mag.copy()
+        if got[2]:
+            last["rng"] = self._rng.copy()
+        e = self.ekf
+        e.t = float(imu[I_T])
+        e.status.at_rest = bool(self._imu[3])
+        e.gyro = self._gyro.copy()
+        head, end, n0 = int(self._qi[0]), int(self._qi[1]), self._n_queued
+        for _ in range(min(head, n0)):  # the measurements fused there
+            heapq.heappop(e.queue)
+        for i in range(n0, end):  # and those queued there (Ekf._push's entries)
+            if i >= head:
+                row = self._queue[i]
+                kind = int(row[1])
+                data = row[2:5].copy() if kind == MEAS_MAG else np.float64(row[2])
+                heapq.heappush(e.queue, (float(row[0]), e._seq, kind, data))
+            e._seq += 1
+        rows = self._queue
+        rows[0:end - head] = rows[head:end]  # the array mirrors the heap again: rows 0 .. len - 1
+        self._queue_key = (len(e.queue), e._seq)
+        if self._rec[:, 4].any():
+            for kind in (MEAS_BARO, MEAS_MAG, MEAS_RNG):
+                r = self._rec[kind].tolist()
+                if r[4]:
+                    e.t_delayed = r[0]  # (the horizon time the fusion recorded)
+                    e.record_scalar(kind, r[1], r[2], r[3])
+        e.t_delayed = e._acc[4]
+        self.fixes.clear()
+
     # ---- what the autopilot reads ------------------------------------------------------
     def state(self) -> tuple[tuple, tuple, tuple, tuple]:
         """(position NED, velocity NED, quaternion, bias-corrected body rates) of the output predictor."""
@@ -87,7 +200,8 @@ class Sensing:
     def trace_row(self) -> tuple:
         """The estimate and its 1-sigma for the trace's EST_COLUMNS (vfc.flight)."""
         e = self.ekf
-        p, v, q = e.pos, e.vel, e.q
+        o = e.out.tolist()  # (floats: the same values, cheaper than numpy scalars at the trace rate)
+        p, v, q = o[X_P:X_P + 3], o[X_V:X_V + 3], o[X_Q:X_Q + 4]
         w, x, y, z = q
         roll = math.atan2(2 * (y * z + w * x), 1 - 2 * (x * x + y * y))
         pitch = -math.asin(max(-1.0, min(1.0, 2 * (x * z - w * y))))
