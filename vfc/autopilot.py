@@ -9,7 +9,7 @@ Gains are re-read from the parameter registry whenever a parameter changes.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 from sim.vehicle import RHO_DEFAULT, isa_density
 
@@ -100,8 +100,8 @@ class Autopilot:
             drag_z=self.drag_z)
         self.pos_gain_vec = pack_position_gains(self.pos_gains)
         # the load lies on the ground (its landing): the airframe's own hover thrust
-        self.pos_gain_vec_unloaded = pack_position_gains(replace(
-            self.pos_gains, hover_thrust=self.pos_gains.hover_thrust * (1.0 - self.nav.load_share)))
+        self.pos_gain_vec_unloaded = pack_position_gains(self.pos_gains._replace(
+            hover_thrust=self.pos_gains.hover_thrust * (1.0 - self.nav.load_share)))
         self.att_gains = AttitudeGains(
             roll_p=p("MC_ROLL_P"), pitch_p=p("MC_PITCH_P"), yaw_p=p("MC_YAW_P"),
             rate_max=(math.radians(p("MC_ROLLRATE_MAX")), math.radians(p("MC_PITCHRATE_MAX")),
