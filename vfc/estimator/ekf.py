@@ -17,8 +17,8 @@ import numpy as np
 
 from ground.missionfile import global_to_local
 from sim.sensors.layout import (
-    B_ALT, G_EPH, G_EPV, G_FIX, G_HDOP, G_LAT, G_LON, G_ALT, G_SACC, G_SATS, G_VDOP, G_VEL, I_ACC, I_DT, I_GYRO,
-    I_T, M_FIELD, R_DIST, R_VALID,
+    B_ALT, G_EPH, G_EPV, G_FIX, G_HDOP, G_LAT, G_LON, G_ALT, G_SACC, G_SATS, G_VDOP, G_VEL, I_ACC, I_CLIP, I_DT,
+    I_GYRO, I_T, M_FIELD, R_DIST, R_VALID,
 )
 
 from .core import (
@@ -47,6 +47,7 @@ GPS_FAIL_TEXT = {
 _CHECK_BITS = (GPS_FAIL_NSATS, GPS_FAIL_PDOP, GPS_FAIL_HACC, GPS_FAIL_VACC, GPS_FAIL_SACC, GPS_FAIL_HDRIFT,
                GPS_FAIL_VDRIFT, GPS_FAIL_HSPD, GPS_FAIL_VSPD)
 MEAS_BARO, MEAS_MAG, MEAS_GNSS, MEAS_RNG = 0, 1, 2, 3
+MEAS_CLIP = 4  # not a measurement: an accelerometer sample that clipped, handled when the horizon reaches it
 # EKF2's aiding timeouts (constants in PX4's ekf, not parameters)
 GNSS_DATA_TIMEOUT_S = 1.0   # no fix for 2 x GNSS_MAX_INTERVAL: "GNSS data stopped", fusion ends
 HGT_FUSION_TIMEOUT_S = 5.0  # hgt_fusion_timeout_max: every height source rejected this long -> reset to baro
@@ -63,6 +64,15 @@ BADACC_PERSIST_S = 0.5
 BADACC_BIAS_PNOISE = 4.9      # m/s^2
 BADACC_PROBATION_S = 10.0
 BAD_ACC_RESET_DELAY_S = 0.5
+# EKF2's accelerometer clipping (imuSample.delta_vel_clipping): the clipped axis's delta velocity gets
+# BADACC_BIAS_PNOISE instead of EKF2_ACC_NOISE for that sample, and that axis's accel bias is not learned
+# during its filter step (nor any axis while bad_acc_vertical: EKF2's do_inhibit_all_accel_axes). A clip
+# counter (+1 per clipped filter step, -1 per clean one, at most one second's worth) sets bad_acc_clipping
+# above half of it. Clipping is the evidence that lets EKF2 declare a bad vertical accelerometer without
+# independent height references; vfc also lets it skip BADACC_PERSIST_S (a clip is not noise) while the
+# latest clip is under CLIP_RECENT_S old (EKF2's counter spans 1 s). A snatch of a slung load (the cable
+# going taut: tens of g for milliseconds) is such a case: the accelerometer misses most of the velocity step.
+CLIP_RECENT_S = 1.0
 VERT_SOURCES = {"baro": ("pressure", 1.0), "gps_pos2": ("gnss", -1.0), "gps_vel2": ("gnss", -1.0),
                 "range": ("ground", 1.0)}  # innovation -> (reference kind, sign making "up" positive)
 
@@ -94,6 +104,8 @@ class EkfStatus:
     resets: int = 0            # EKF2-style resets to GNSS/baro after a fusion timeout (PX4's reset counters)
     last_reset: str = ""       # what the latest one reset
     bad_acc_vertical: bool = False  # EKF2 fault_status bad_acc_vertical (ESTIMATOR_STATUS ACCEL_ERROR)
+    bad_acc_clipping: bool = False  # EKF2 fault_status bad_acc_clipping (also ACCEL_ERROR)
+    clipped: int = 0                # accelerometer samples that clipped (any axis) since the start
     innovations: dict = field(default_factory=dict)  # kind -> (t, innovation, variance, ratio)
 
     @property
@@ -136,6 +148,9 @@ class Ekf:
         self._gnss_t = -math.inf  # time of validity of the newest fix queued
         self._gnss_z: tuple | None = None  # the newest fix fused (n, e, d, vn, ve, vd)
         self._vert_accel_t = [-math.inf, math.inf]  # last time judged bad, good (none yet: not bad)
+        self._clip_t = np.full(3, -math.inf)  # horizon time of each body axis's latest clipped sample
+        self._clip_count = [0, -math.inf]     # EKF2's clip counter and the filter step it last counted
+        self._mask = ALL_STATES               # fusion gain mask (accel bias axes out while inhibited)
 
     def set_params(self, prm: EkfParams) -> None:
         self.prm = prm
@@ -231,6 +246,8 @@ class Ekf:
     def imu(self, s: np.ndarray) -> None:
         gyro, acc, dt, t = s[I_GYRO:I_GYRO + 3], s[I_ACC:I_ACC + 3], s[I_DT], s[I_T]
         self.t = t
+        if s[I_CLIP] and self.status.tilt_aligned:
+            self._push(t, MEAS_CLIP, (int(s[I_CLIP]), dt))
         self.status.at_rest = self.landed and bool(np.dot(gyro, gyro) < 0.05 ** 2
                                                    and abs(math.sqrt(np.dot(acc, acc)) - self.g) < 0.5)
         if not self.status.tilt_aligned:
@@ -249,7 +266,7 @@ class Ekf:
             while q and q[0][0] <= self.t_delayed:
                 _, _, kind, data = heapq.heappop(q)
                 self._fuse(kind, data)
-                corrected = True
+                corrected = corrected or kind != MEAS_CLIP
             due = advance(self.X, self.P, self.buf, self.idx, self._acc, horizon_t, q[0][0] if q else math.inf,
                           self.k, self.g)
         self.t_delayed = self._acc[4]
@@ -266,12 +283,14 @@ class Ekf:
 
     def _fuse(self, kind: int, data) -> None:
         p, X, P, st = self.prm, self.X, self.P, self.status
+        if self._mask is not ALL_STATES or st.clipped:
+            self._update_clip_status()  # the clip inhibition lasts one filter step
         H = np.zeros(N_E)
         if kind == MEAS_BARO:
             H[E_P + 2] = -1.0
             H[E_BB] = 1.0
             innov = data + X[X_P + 2] - X[X_BB]
-            ratio, var, ok = fuse(X, P, H, innov, p.EKF2_BARO_NOISE ** 2, p.EKF2_BARO_GATE, self.k, ALL_STATES)
+            ratio, var, ok = fuse(X, P, H, innov, p.EKF2_BARO_NOISE ** 2, p.EKF2_BARO_GATE, self.k, self._mask)
             st.hgt_test_ratio = ratio
             self._record("baro", innov, var, ratio)
             self._height_fused(ok)
@@ -290,11 +309,13 @@ class Ekf:
                 return
             H[E_P + 2] = -1.0 / r22
             innov = data - (max(-X[X_P + 2], 0.0) / r22 + p.EKF2_MIN_RNG)
-            ratio, var, ok = fuse(X, P, H, innov, p.EKF2_RNG_NOISE ** 2, p.EKF2_RNG_GATE, self.k, ALL_STATES)
+            ratio, var, ok = fuse(X, P, H, innov, p.EKF2_RNG_NOISE ** 2, p.EKF2_RNG_GATE, self.k, self._mask)
             st.rng_test_ratio = ratio
             self._record("range", innov, var, ratio)
             self._height_fused(ok)
             self._check_vertical_accel()
+        elif kind == MEAS_CLIP:
+            self._accel_clipped(*data)
         else:
             self._fuse_gnss(data)
 
@@ -311,7 +332,7 @@ class Ekf:
             H[E_V + i] = 1.0
             innov = z[3 + i] - X[X_V + i]
             r = p.EKF2_GPS_V_NOISE * (1.6 if i == 2 else 1.0)
-            ratio, var, ok = fuse(X, P, H, innov, r * r, p.EKF2_GPS_V_GATE, self.k, ALL_STATES)
+            ratio, var, ok = fuse(X, P, H, innov, r * r, p.EKF2_GPS_V_GATE, self.k, self._mask)
             vel_ratio = max(vel_ratio, ratio)
             used |= ok > 0
             fused[i] = ok > 0
@@ -322,7 +343,7 @@ class Ekf:
             H[E_BN + i] = 1.0
             innov = z[i] - X[X_P + i] - X[X_BN + i]
             r = p.EKF2_GPS_P_NOISE * (2.0 if i == 2 else 1.0)
-            ratio, var, ok = fuse(X, P, H, innov, r * r, p.EKF2_GPS_P_GATE, self.k, ALL_STATES)
+            ratio, var, ok = fuse(X, P, H, innov, r * r, p.EKF2_GPS_P_GATE, self.k, self._mask)
             if i < 2:
                 pos_ratio = max(pos_ratio, ratio)
             used |= ok > 0
@@ -359,16 +380,55 @@ class Ekf:
                 r = sign * rec[1] / math.sqrt(rec[2])
                 seen.append((kind, r))
                 beyond_lim = beyond_lim or abs(r) > VERT_INNOV_TEST_LIM
-        bad = beyond_lim and any(ka != kb and abs(ra) > VERT_INNOV_TEST_LIM and abs(rb) > VERT_INNOV_TEST_MIN
-                                 and ra * rb > 0 for ka, ra in seen for kb, rb in seen)
+        clipping = now - float(np.max(self._clip_t)) < CLIP_RECENT_S
+        bad = beyond_lim and (clipping or any(ka != kb and abs(ra) > VERT_INNOV_TEST_LIM
+                                              and abs(rb) > VERT_INNOV_TEST_MIN and ra * rb > 0
+                                              for ka, ra in seen for kb, rb in seen))
         self._vert_accel_t[0 if bad else 1] = now
         was = st.bad_acc_vertical
         if was:
             st.bad_acc_vertical = now - self._vert_accel_t[0] < BADACC_PROBATION_S
         else:
-            st.bad_acc_vertical = now - self._vert_accel_t[1] >= BADACC_PERSIST_S
+            st.bad_acc_vertical = (bad and clipping) or now - self._vert_accel_t[1] >= BADACC_PERSIST_S
         if st.bad_acc_vertical != was:
             self.k[K_ACC_NOISE] = BADACC_BIAS_PNOISE if st.bad_acc_vertical else self.prm.EKF2_ACC_NOISE
+        self._update_clip_status()
+
+    def _accel_clipped(self, axes: int, dt: float) -> None:
+        """A sample (of length dt, now at the fusion horizon) whose accelerometer clipped on the body axes
+        set in `axes`: its delta velocity along each such axis gets BADACC_BIAS_PNOISE (the prediction just
+        gave it EKF2_ACC_NOISE: the difference is added, in the same per-filter-step convention as
+        predict_cov), and the axis's accel bias is kept out of the fusions of this filter step."""
+        now, h, st = self.t_delayed, self.k[K_PREDICT_DT], self.status
+        st.clipped += 1
+        extra = max(BADACC_BIAS_PNOISE ** 2 - self.k[K_ACC_NOISE] ** 2, 0.0) * h * dt
+        r = rot(self.X[X_Q:X_Q + 4])
+        for i in range(3):
+            if axes & (1 << i):
+                self._clip_t[i] = now
+                self.P[E_V:E_V + 3, E_V:E_V + 3] += extra * np.outer(r[:, i], r[:, i])
+        n, t_step = self._clip_count
+        steps = int((now - t_step) / h + 0.5) if t_step > -math.inf else 1 << 30
+        if steps >= 1:  # a new clipped filter step: the clean steps since the last one count down
+            self._clip_count = [min(max(n - (steps - 1), 0) + 1, round(1.0 / h)), now]
+        self._update_clip_status()
+
+    def _update_clip_status(self) -> None:
+        """bad_acc_clipping (more than half of the past second's filter steps clipped) and the fusion gain mask:
+        the accel bias of an axis that clipped in this filter step, and every axis while bad_acc_vertical,
+        is not learned (EKF2's _accel_bias_inhibit; the Joseph update keeps the covariance honest)."""
+        now, h, st = self.t_delayed, self.k[K_PREDICT_DT], self.status
+        n, t_step = self._clip_count
+        left = n - int((now - t_step) / h) if t_step > -math.inf else 0
+        st.bad_acc_clipping = left > 0.5 * round(1.0 / h)
+        inhibit = [st.bad_acc_vertical or now - self._clip_t[i] < h for i in range(3)]
+        if any(inhibit):
+            self._mask = ALL_STATES.copy()
+            for i in range(3):
+                if inhibit[i]:
+                    self._mask[E_BA + i] = 0.0
+        else:
+            self._mask = ALL_STATES
 
     def _reset_states(self, states, values, variances) -> None:
         """Set error states' nominal values and make them uncorrelated with variance `variances`
@@ -410,7 +470,7 @@ class Ekf:
         for i in range(3):
             H = np.zeros(N_E)
             H[E_V + i] = 1.0
-            fuse(self.X, self.P, H, -self.X[X_V + i], 0.01, 5.0, self.k, ALL_STATES)
+            fuse(self.X, self.P, H, -self.X[X_V + i], 0.01, 5.0, self.k, self._mask)
 
     # ---- alignment ------------------------------------------------------------------
     def _try_align(self, s: np.ndarray) -> None:

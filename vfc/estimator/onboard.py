@@ -184,7 +184,7 @@ class Sensing:
         flags = ((1 if aligned else 0) | (2 if local else 0) | (4 if aligned else 0) | (8 if local else 0)
                  | (16 if local else 0) | (32 if aligned else 0) | (64 if agl else 0) | (128 if st.at_rest else 0)
                  | (256 if st.gnss_fusing else 0) | (512 if st.gnss_fusing else 0) | (1024 if glitch else 0)
-                 | (2048 if st.bad_acc_vertical else 0))
+                 | (2048 if st.bad_acc_vertical or st.bad_acc_clipping else 0))
         sd = e.sigmas() if st.tilt_aligned else {"pos_h": 0.0, "pos_v": 0.0}
         t_us = int(round(self.x_prev[S_TIME] * 1e6)) if self.x_prev is not None else 0
         return (t_us, flags, st.vel_test_ratio, st.pos_test_ratio, st.hgt_test_ratio, st.hdg_test_ratio,
