@@ -25,13 +25,13 @@ import sim.sensors.models
 import sim.sensors.suite
 from sim.core import rk4_run
 from sim.layout import MODE_MOTOR, S_QUAT, S_RATE, S_TIME, S_VOLT
-from sim.sensors.layout import B_ALT, B_T, M_FIELD, M_T, R_DIST, R_T, R_VALID
+from sim.sensors.layout import B_ALT, B_T, I_CLIP, I_DT, I_T, M_FIELD, M_T, R_DIST, R_T, R_VALID
 from sim.sensors.suite import SC_GNSS, poll_scalar
 
 from .. import clock
 from ..clock import due_tick
 from ..estimator import core as ekf_core
-from ..estimator.core import MEAS_BARO, MEAS_MAG, MEAS_RNG, X_Q, horizon_reach, imu_predict
+from ..estimator.core import MEAS_BARO, MEAS_CLIP, MEAS_MAG, MEAS_RNG, X_Q, horizon_reach, imu_predict
 from . import attitude, mixer, position, rate
 from .attitude import AttitudeGains, rate_setpoint
 from .mixer import MixerConfig, mix_saturation
@@ -257,7 +257,7 @@ def run_between_sensing(x, buf, prm, dt, tick, end, physics_hz, att, att_hz, rat
         if imu[1] == k:  # (at `end` too: the Python tick's first est() would sample it before any task runs)
             t = x[S_TIME]
             if (t + 1e-9 >= gnss_due_t or (k != end and t + 1e-9 >= sched[SC_GNSS]) or ni[0] + 12 > noise.shape[0]
-                    or idx[1] >= ebuf.shape[0] - 1 or qi[1] + 3 > queue.shape[0]):
+                    or idx[1] >= ebuf.shape[0] - 1 or qi[1] + 4 > queue.shape[0]):
                 return 0, k
             latest = horizon_reach(ebuf, idx, t - horizon)
             j = qi[0]
@@ -279,6 +279,8 @@ def run_between_sensing(x, buf, prm, dt, tick, end, physics_hz, att, att_hz, rat
             at_rest = imu_predict(x_prev, x, g_true, bias, walk, imu_prm, noise[ni[0]:ni[0] + 12], landed,
                                   sample, gyro_est, X, P, out, ebuf, idx, acc, horizon, queue, qi, kprm, fk, g_ekf,
                                   rec)
+            if sample[I_CLIP] != 0.0:  # Ekf.imu's clipped-sample entry, handled (in Python) at the horizon
+                _queue_row(queue, qi, sample[I_T], MEAS_CLIP, sample[I_CLIP], sample[I_DT], 0.0)
             ni[0] += 12
             x_prev[:] = x
             imu[0] += 1

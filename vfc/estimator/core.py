@@ -324,21 +324,24 @@ def horizon_reach(buf, idx, horizon_t):
 
 # measurement kinds (the estimator's queue) and the scalar fusions' figures (fk, set by Ekf.set_params)
 MEAS_BARO, MEAS_MAG, MEAS_GNSS, MEAS_RNG = 0, 1, 2, 3
+MEAS_CLIP = 4  # not a measurement: an accelerometer sample that clipped, handled when the horizon reaches it
 F_BARO_R, F_BARO_GATE, F_MAG_R, F_HDG_GATE, F_RNG_R, F_RNG_GATE, F_RNG_HMAX, F_MIN_RNG, F_DECL = range(9)
 N_F = 9
 
 
 @njit(cache=_CACHE)
-def fuse_scalar(kind, d0, d1, d2, X, P, prm, fk):
+def fuse_scalar(kind, d0, d1, d2, X, P, prm, fk, mask):
     """Fuse one barometer height (d0, m above the datum), compass field (d0..d2, body, gauss) or range
     finder distance (d0, m) at the fusion horizon. Returns (fused, innovation, its variance, test ratio,
-    passed the gate); fused is False only for a range reading the filter does not use (too tilted, too high)."""
+    passed the gate); fused is False only for a range reading the filter does not use (too tilted, too high).
+    mask: the states a height fusion may correct (Ekf._mask: accel bias axes out while their learning is
+    inhibited); the compass corrects the heading only."""
     H = np.zeros(N_E)
     if kind == MEAS_BARO:
         H[E_P + 2] = -1.0
         H[E_BB] = 1.0
         innov = d0 + X[X_P + 2] - X[X_BB]
-        ratio, var, ok = fuse(X, P, H, innov, fk[F_BARO_R], fk[F_BARO_GATE], prm, ALL_STATES)
+        ratio, var, ok = fuse(X, P, H, innov, fk[F_BARO_R], fk[F_BARO_GATE], prm, mask)
         return True, innov, var, ratio, ok
     if kind == MEAS_MAG:
         m = np.empty(3)
@@ -353,7 +356,7 @@ def fuse_scalar(kind, d0, d1, d2, X, P, prm, fk):
     # flat ground at the home height; no clamp at the ground: an estimate below it must be pulled up
     # (a clamped prediction agreed with every on-ground reading while the height sank away)
     innov = d0 - (-X[X_P + 2] / r22 + fk[F_MIN_RNG])
-    ratio, var, ok = fuse(X, P, H, innov, fk[F_RNG_R], fk[F_RNG_GATE], prm, ALL_STATES)
+    ratio, var, ok = fuse(X, P, H, innov, fk[F_RNG_R], fk[F_RNG_GATE], prm, mask)
     return True, innov, var, ratio, ok
 
 
@@ -393,7 +396,8 @@ def imu_predict(x0, x1, g_true, bias, walk, imu_prm, w, landed, sample, gyro_est
             j = qi[0]
             qi[0] += 1
             kind = int(queue[j, 1])
-            fused, innov, var, ratio, _ = fuse_scalar(kind, queue[j, 2], queue[j, 3], queue[j, 4], X, P, prm, fk)
+            fused, innov, var, ratio, _ = fuse_scalar(kind, queue[j, 2], queue[j, 3], queue[j, 4], X, P, prm, fk,
+                                                      ALL_STATES)  # (the compass only: see inner.py)
             if fused:
                 rec[kind, 0], rec[kind, 1], rec[kind, 2], rec[kind, 3], rec[kind, 4] = td, innov, var, ratio, 1.0
             corrected = True

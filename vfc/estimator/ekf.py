@@ -17,15 +17,15 @@ import numpy as np
 
 from ground.missionfile import global_to_local
 from sim.sensors.layout import (
-    B_ALT, G_EPH, G_EPV, G_FIX, G_HDOP, G_LAT, G_LON, G_ALT, G_SACC, G_SATS, G_VDOP, G_VEL, I_ACC, I_DT, I_GYRO,
-    I_T, M_FIELD, R_DIST, R_VALID,
+    B_ALT, G_EPH, G_EPV, G_FIX, G_HDOP, G_LAT, G_LON, G_ALT, G_SACC, G_SATS, G_VDOP, G_VEL, I_ACC, I_CLIP, I_DT,
+    I_GYRO, I_T, M_FIELD, R_DIST, R_VALID,
 )
 
 from .core import (
     E_BA, E_BB, E_BG, E_BN, E_P, E_TH, E_V, K_ACC_B_LIM, K_ACC_B_NOISE, K_ACC_NOISE, K_G, K_GPSB_SD, K_GPSB_TAU,
     K_BARO_BRW, K_GYR_B_LIM, K_GYR_B_NOISE, K_GYR_NOISE, K_PREDICT_DT, N_E, N_K, N_X, X_BB, X_BG, X_BN, X_P, X_Q, X_V, fuse,
     ALL_STATES, F_BARO_GATE, F_BARO_R, F_DECL, F_HDG_GATE, F_MAG_R, F_MIN_RNG, F_RNG_GATE, F_RNG_HMAX, F_RNG_R,
-    MEAS_BARO, MEAS_GNSS, MEAS_MAG, MEAS_RNG, N_F, advance, fuse_scalar, imu_step, predict_cov, reintegrate, rot,
+    MEAS_BARO, MEAS_CLIP, MEAS_GNSS, MEAS_MAG, MEAS_RNG, N_F, advance, fuse_scalar, imu_step, predict_cov, reintegrate, rot,
     still,
 )
 from .params import EkfParams
@@ -64,6 +64,15 @@ BADACC_PERSIST_S = 0.5
 BADACC_BIAS_PNOISE = 4.9      # m/s^2
 BADACC_PROBATION_S = 10.0
 BAD_ACC_RESET_DELAY_S = 0.5
+# EKF2's accelerometer clipping (imuSample.delta_vel_clipping): the clipped axis's delta velocity gets
+# BADACC_BIAS_PNOISE instead of EKF2_ACC_NOISE for that sample, and that axis's accel bias is not learned
+# during its filter step (nor any axis while bad_acc_vertical: EKF2's do_inhibit_all_accel_axes). A clip
+# counter (+1 per clipped filter step, -1 per clean one, at most one second's worth) sets bad_acc_clipping
+# above half of it. Clipping is the evidence that lets EKF2 declare a bad vertical accelerometer without
+# independent height references; vfc also lets it skip BADACC_PERSIST_S (a clip is not noise) while the
+# latest clip is under CLIP_RECENT_S old (EKF2's counter spans 1 s). A snatch of a slung load (the cable
+# going taut: tens of g for milliseconds) is such a case: the accelerometer misses most of the velocity step.
+CLIP_RECENT_S = 1.0
 VERT_SOURCES = {"baro": ("pressure", 1.0), "gps_pos2": ("gnss", -1.0), "gps_vel2": ("gnss", -1.0),
                 "range": ("ground", 1.0)}  # innovation -> (reference kind, sign making "up" positive)
 SCALAR_NAME = {MEAS_BARO: "baro", MEAS_MAG: "heading", MEAS_RNG: "range"}
@@ -98,6 +107,8 @@ class EkfStatus:
     last_reset: str = ""       # what the latest one reset
     bad_acc_vertical: bool = False  # EKF2 fault_status bad_acc_vertical (ESTIMATOR_STATUS ACCEL_ERROR)
     last_range: tuple[float, float] | None = None  # (t, distance m) of the range finder's last valid reading
+    bad_acc_clipping: bool = False  # EKF2 fault_status bad_acc_clipping (also ACCEL_ERROR)
+    clipped: int = 0                # accelerometer samples that clipped (any axis) since the start
     innovations: dict = field(default_factory=dict)  # kind -> (t, innovation, variance, ratio)
 
     @property
@@ -142,6 +153,9 @@ class Ekf:
         self._gnss_t = -math.inf  # time of validity of the newest fix queued
         self._gnss_z: tuple | None = None  # the newest fix fused (n, e, d, vn, ve, vd)
         self._vert_accel_t = [-math.inf, math.inf]  # last time judged bad, good (none yet: not bad)
+        self._clip_t = np.full(3, -math.inf)  # horizon time of each body axis's latest clipped sample
+        self._clip_count = [0, -math.inf]     # EKF2's clip counter and the filter step it last counted
+        self._mask = ALL_STATES               # fusion gain mask (accel bias axes out while inhibited)
         self._warm_up()
 
     def _warm_up(self) -> None:
@@ -155,7 +169,7 @@ class Ekf:
         H = np.zeros(N_E)
         H[E_P + 2] = 1.0
         fuse(X, P, H, 0.0, 1.0, 5.0, self.k, ALL_STATES)
-        fuse_scalar(MEAS_MAG, 0.2, 0.0, 0.4, X, P, self.k, self.fk)
+        fuse_scalar(MEAS_MAG, 0.2, 0.0, 0.4, X, P, self.k, self.fk, ALL_STATES)
         reintegrate(X, buf, 0, 0, buf.shape[0], self.g, out)
 
     def set_params(self, prm: EkfParams) -> None:
@@ -264,6 +278,8 @@ class Ekf:
     def imu(self, s: np.ndarray) -> None:
         gyro, acc, dt, t = s[I_GYRO:I_GYRO + 3], s[I_ACC:I_ACC + 3], s[I_DT], s[I_T]
         self.t = t
+        if s[I_CLIP] and self.status.tilt_aligned:
+            self._push(t, MEAS_CLIP, (int(s[I_CLIP]), dt))
         self.status.at_rest = self.landed and bool(still(gyro, acc, self.g))
         if not self.status.tilt_aligned:
             self._try_align(s)
@@ -281,7 +297,7 @@ class Ekf:
             while q and q[0][0] <= self.t_delayed:
                 _, _, kind, data = heapq.heappop(q)
                 self._fuse(kind, data)
-                corrected = True
+                corrected = corrected or kind != MEAS_CLIP
             due = advance(self.X, self.P, self.buf, self.idx, self._acc, horizon_t, q[0][0] if q else math.inf,
                           self.k, self.g)
         self.t_delayed = self._acc[4]
@@ -297,11 +313,16 @@ class Ekf:
             self.innovation_log.append((kind, self.t_delayed, innov, var, ratio))
 
     def _fuse(self, kind: int, data) -> None:
+        if self._mask is not ALL_STATES or self.status.clipped:
+            self._update_clip_status()  # the clip inhibition lasts one filter step
+        if kind == MEAS_CLIP:
+            self._accel_clipped(*data)
+            return
         if kind == MEAS_GNSS:
             self._fuse_gnss(data)
             return
         d = (data[0], data[1], data[2]) if kind == MEAS_MAG else (data, 0.0, 0.0)
-        fused, innov, var, ratio, ok = fuse_scalar(kind, *d, self.X, self.P, self.k, self.fk)
+        fused, innov, var, ratio, ok = fuse_scalar(kind, *d, self.X, self.P, self.k, self.fk, self._mask)
         if not fused:
             return
         self.record_scalar(kind, innov, var, ratio)
@@ -331,7 +352,7 @@ class Ekf:
             H[E_V + i] = 1.0
             innov = z[3 + i] - X[X_V + i]
             r = p.EKF2_GPS_V_NOISE * (1.6 if i == 2 else 1.0)
-            ratio, var, ok = fuse(X, P, H, innov, r * r, p.EKF2_GPS_V_GATE, self.k, ALL_STATES)
+            ratio, var, ok = fuse(X, P, H, innov, r * r, p.EKF2_GPS_V_GATE, self.k, self._mask)
             vel_ratio = max(vel_ratio, ratio)
             used |= ok > 0
             fused[i] = ok > 0
@@ -342,7 +363,7 @@ class Ekf:
             H[E_BN + i] = 1.0
             innov = z[i] - X[X_P + i] - X[X_BN + i]
             r = p.EKF2_GPS_P_NOISE * (2.0 if i == 2 else 1.0)
-            ratio, var, ok = fuse(X, P, H, innov, r * r, p.EKF2_GPS_P_GATE, self.k, ALL_STATES)
+            ratio, var, ok = fuse(X, P, H, innov, r * r, p.EKF2_GPS_P_GATE, self.k, self._mask)
             if i < 2:
                 pos_ratio = max(pos_ratio, ratio)
             used |= ok > 0
@@ -379,16 +400,55 @@ class Ekf:
                 r = sign * rec[1] / math.sqrt(rec[2])
                 seen.append((kind, r))
                 beyond_lim = beyond_lim or abs(r) > VERT_INNOV_TEST_LIM
-        bad = beyond_lim and any(ka != kb and abs(ra) > VERT_INNOV_TEST_LIM and abs(rb) > VERT_INNOV_TEST_MIN
-                                 and ra * rb > 0 for ka, ra in seen for kb, rb in seen)
+        clipping = now - float(np.max(self._clip_t)) < CLIP_RECENT_S
+        bad = beyond_lim and (clipping or any(ka != kb and abs(ra) > VERT_INNOV_TEST_LIM
+                                              and abs(rb) > VERT_INNOV_TEST_MIN and ra * rb > 0
+                                              for ka, ra in seen for kb, rb in seen))
         self._vert_accel_t[0 if bad else 1] = now
         was = st.bad_acc_vertical
         if was:
             st.bad_acc_vertical = now - self._vert_accel_t[0] < BADACC_PROBATION_S
         else:
-            st.bad_acc_vertical = now - self._vert_accel_t[1] >= BADACC_PERSIST_S
+            st.bad_acc_vertical = (bad and clipping) or now - self._vert_accel_t[1] >= BADACC_PERSIST_S
         if st.bad_acc_vertical != was:
             self.k[K_ACC_NOISE] = BADACC_BIAS_PNOISE if st.bad_acc_vertical else self.prm.EKF2_ACC_NOISE
+        self._update_clip_status()
+
+    def _accel_clipped(self, axes: int, dt: float) -> None:
+        """A sample (of length dt, now at the fusion horizon) whose accelerometer clipped on the body axes
+        set in `axes`: its delta velocity along each such axis gets BADACC_BIAS_PNOISE (the prediction just
+        gave it EKF2_ACC_NOISE: the difference is added, in the same per-filter-step convention as
+        predict_cov), and the axis's accel bias is kept out of the fusions of this filter step."""
+        now, h, st = self.t_delayed, self.k[K_PREDICT_DT], self.status
+        st.clipped += 1
+        extra = max(BADACC_BIAS_PNOISE ** 2 - self.k[K_ACC_NOISE] ** 2, 0.0) * h * dt
+        r = rot(self.X[X_Q:X_Q + 4])
+        for i in range(3):
+            if axes & (1 << i):
+                self._clip_t[i] = now
+                self.P[E_V:E_V + 3, E_V:E_V + 3] += extra * np.outer(r[:, i], r[:, i])
+        n, t_step = self._clip_count
+        steps = int((now - t_step) / h + 0.5) if t_step > -math.inf else 1 << 30
+        if steps >= 1:  # a new clipped filter step: the clean steps since the last one count down
+            self._clip_count = [min(max(n - (steps - 1), 0) + 1, round(1.0 / h)), now]
+        self._update_clip_status()
+
+    def _update_clip_status(self) -> None:
+        """bad_acc_clipping (more than half of the past second's filter steps clipped) and the fusion gain mask:
+        the accel bias of an axis that clipped in this filter step, and every axis while bad_acc_vertical,
+        is not learned (EKF2's _accel_bias_inhibit; the Joseph update keeps the covariance honest)."""
+        now, h, st = self.t_delayed, self.k[K_PREDICT_DT], self.status
+        n, t_step = self._clip_count
+        left = n - int((now - t_step) / h) if t_step > -math.inf else 0
+        st.bad_acc_clipping = left > 0.5 * round(1.0 / h)
+        inhibit = [st.bad_acc_vertical or now - self._clip_t[i] < h for i in range(3)]
+        if any(inhibit):
+            self._mask = ALL_STATES.copy()
+            for i in range(3):
+                if inhibit[i]:
+                    self._mask[E_BA + i] = 0.0
+        else:
+            self._mask = ALL_STATES
 
     def _reset_states(self, states, values, variances) -> None:
         """Set error states' nominal values and make them uncorrelated with variance `variances`
@@ -430,7 +490,7 @@ class Ekf:
         for i in range(3):
             H = np.zeros(N_E)
             H[E_V + i] = 1.0
-            fuse(self.X, self.P, H, -self.X[X_V + i], 0.01, 5.0, self.k, ALL_STATES)
+            fuse(self.X, self.P, H, -self.X[X_V + i], 0.01, 5.0, self.k, self._mask)
 
     # ---- alignment ------------------------------------------------------------------
     def _try_align(self, s: np.ndarray) -> None:

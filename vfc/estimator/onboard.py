@@ -20,7 +20,7 @@ from sim.sensors.layout import (
     G_ALT, G_EPH, G_EPV, G_FIX, G_HDOP, G_LAT, G_LON, G_SACC, G_SATS, G_TARR, G_VDOP, G_VEL,
 )
 
-from .core import E_BG, E_P, E_TH, E_V, MEAS_BARO, MEAS_GNSS, MEAS_MAG, MEAS_RNG, X_BA, X_BG, X_P, X_Q, X_V, rot
+from .core import E_BG, E_P, E_TH, E_V, MEAS_BARO, MEAS_CLIP, MEAS_GNSS, MEAS_MAG, MEAS_RNG, X_BA, X_BG, X_P, X_Q, X_V, rot
 from .ekf import GPS_FAIL_TEXT, Ekf
 from .params import EkfParams
 from .replay import feed
@@ -114,6 +114,8 @@ class Sensing:
                 queue[i, 0], queue[i, 1] = t, kind
                 if kind == MEAS_MAG:
                     queue[i, 2:5] = data
+                elif kind == MEAS_CLIP:
+                    queue[i, 2], queue[i, 3] = data
                 elif kind != MEAS_GNSS:
                     queue[i, 2] = data
         queue = self._queue
@@ -163,7 +165,12 @@ class Sensing:
             if i >= head:
                 row = self._queue[i]
                 kind = int(row[1])
-                data = row[2:5].copy() if kind == MEAS_MAG else np.float64(row[2])
+                if kind == MEAS_MAG:
+                    data = row[2:5].copy()
+                elif kind == MEAS_CLIP:
+                    data = (int(row[2]), float(row[3]))
+                else:
+                    data = np.float64(row[2])
                 heapq.heappush(e.queue, (float(row[0]), e._seq, kind, data))
             e._seq += 1
         rows = self._queue
@@ -344,7 +351,7 @@ class Sensing:
         flags = ((1 if aligned else 0) | (2 if local else 0) | (4 if aligned else 0) | (8 if local else 0)
                  | (16 if local else 0) | (32 if aligned else 0) | (64 if agl else 0) | (128 if st.at_rest else 0)
                  | (256 if st.gnss_fusing else 0) | (512 if st.gnss_fusing else 0) | (1024 if glitch else 0)
-                 | (2048 if st.bad_acc_vertical else 0))
+                 | (2048 if st.bad_acc_vertical or st.bad_acc_clipping else 0))
         sd = e.sigmas() if st.tilt_aligned else {"pos_h": 0.0, "pos_v": 0.0}
         t_us = int(round(self.x_prev[S_TIME] * 1e6)) if self.x_prev is not None else 0
         return (t_us, flags, st.vel_test_ratio, st.pos_test_ratio, st.hgt_test_ratio, st.hdg_test_ratio,
