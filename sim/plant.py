@@ -23,8 +23,8 @@ from .layout import (
     P_CP, P_CRASH_V, P_DRAG, P_ECAP, P_FM, P_G, P_GROUND, P_GUST, P_HAS_BATT, P_HOLD, P_INV2RA,
     P_J, P_JINV, P_JROT, P_KD, P_KT, P_KV, P_LOAD_L, P_LOAD_M, P_LOAD_MU, P_MASS, P_NCELL, P_OCV,
     P_RDRAG, P_RHO, P_RINT, P_RX, P_RY, P_SPIN, P_TAU, P_TAU_DN, P_WIND, P_WMAX, P_WMIN,
-    S_ENERGY, S_LANDED, S_LOAD_R, S_LOAD_REST, S_LOAD_V, S_HOP, S_POS, S_POWER, S_QUAT, S_RATE,
-    S_ROTOR, S_TIME, S_TOUCHDOWN_V, S_VEL, S_VOLT,
+    S_ENERGY, S_LANDED, S_LOAD_R, S_LOAD_REST, S_LOAD_V, S_HOP, S_POS, S_QUAT, S_RATE,
+    S_ROTOR, S_TIME, S_TOUCHDOWN_V, S_VEL,
 )
 from .vehicle import (
     G_DEFAULT, LIPO_OCV, RHO_DEFAULT, Vehicle, allocation_matrix, isa_density, power_coefficient,

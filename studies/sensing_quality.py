@@ -35,7 +35,6 @@ def _args(mission: str, profile: str, seed: int):
 def fly_one(job: tuple[str, str, int]) -> dict:
     """One flight: its verdicts by name and the extra figures."""
     import vfc.fly as vf
-    from sim.layout import S_POS, S_TIME
     from sim.sensors.layout import G_NED, G_T
 
     mission, profile, seed = job

@@ -1,6 +1,5 @@
 """Issue 12: every parameter in the table has a reader; the ones this issue brought to life do what PX4 says."""
 
-import math
 import re
 from pathlib import Path
 

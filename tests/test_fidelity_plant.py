@@ -5,12 +5,11 @@ import math
 import numpy as np
 import pytest
 
-from conftest import failed, fly_args
-from fidelity_flights import climb30, tilt_deg, write
+from conftest import fly_args
+from fidelity_flights import tilt_deg, write
 from sim import Environment, Plant, load_vehicle
 from sim import core
-from sim.layout import P_KT, S_ENERGY, S_ROTOR
-from sim.plant import load_offset
+from sim.layout import P_KT, S_ROTOR
 from vfc.flight import Flight
 from vfc.fly import fly
 from vfc.params import ParamRegistry

@@ -14,18 +14,11 @@ import pytest
 
 os.environ["MAVLINK20"] = "1"
 from pymavlink import mavutil
+from vehicle_proc import free_udp_port
 
 from logs import synthetic
 from logs.reader import LogReader
 
-
-def _free_port() -> int:
-    import socket
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
-    return port
 
 
 @pytest.fixture(scope="module")
@@ -46,7 +39,7 @@ def test_replay_sends_the_same_frames_on_schedule(flight_log, speed, start, unti
     with LogReader(flight_log) as r:
         t0 = r.start_ns
         want = r.vehicle_frames(t0 + int(start * 1e9), t0 + int(until * 1e9))
-    port = _free_port()
+    port = free_udp_port()
     conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=255, source_component=190)
     proc = _replay(flight_log, port, "--speed", str(speed), "--from", str(start), "--until", str(until))
     got: list[tuple[float, bytes]] = []
@@ -74,7 +67,7 @@ def test_replay_sends_the_same_frames_on_schedule(flight_log, speed, start, unti
 
 
 def test_qgc_style_handshake_completes(flight_log):
-    port = _free_port()
+    port = free_udp_port()
     conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=255, source_component=190)
     proc = _replay(flight_log, port, "--until", "20", "--linger", "5")
     try:
@@ -163,7 +156,7 @@ def test_replay_on_the_wall_schedule_or_the_vehicle_clock(fast_log, vehicle_time
         assert r.duration_s == pytest.approx(60.0, abs=0.05)  # log_time is the vehicle's clock
         want = r.vehicle_frames(t0 + int(start * 1e9), t0 + int(until * 1e9),
                                 "vehicle" if vehicle_time else "arrival")
-    port = _free_port()
+    port = free_udp_port()
     conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=255, source_component=190)
     proc = _replay(fast_log, port, "--from", str(start), "--until", str(until),
                    *(["--vehicle-time"] if vehicle_time else []))

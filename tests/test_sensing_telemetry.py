@@ -9,11 +9,11 @@ sensor samples and the EKF state on every service tick, keyed by the message's o
 from __future__ import annotations
 
 import math
-import socket
 
 import numpy as np
 import pytest
 from pymavlink import mavutil
+from vehicle_proc import free_udp_port
 
 from sim import load_vehicle
 from sim.layout import S_TIME
@@ -36,13 +36,6 @@ IDS = {"GPS_RAW_INT": 24, "SYS_STATUS": 1, "ESTIMATOR_STATUS": 230, "HIGHRES_IMU
        "ODOMETRY": 331}
 
 
-def _free_port() -> int:
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
-    return port
-
 
 @pytest.fixture(scope="module")
 def session():
@@ -50,7 +43,7 @@ def session():
     through arming and the first seconds of a take-off, so every flag has changed at least once."""
     flight = Flight(load_vehicle("f450"), ParamRegistry(), HOME, trace_hz=0.0, sensors=profile("default"),
                     sensor_seed=3)
-    client_port = _free_port()
+    client_port = free_udp_port()
     link = Link("api", ("127.0.0.1", 0), [("127.0.0.1", client_port)], SYS, link_id=1)
     client = mavutil.mavlink_connection(f"udpin:127.0.0.1:{client_port}", source_system=255, source_component=190)
     ep = Endpoint(flight, [link], SYS)
