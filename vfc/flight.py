@@ -345,3 +345,21 @@ class Flight:
     @property
     def battery_empty(self) -> bool:
         return bool(self.x[S_EMPTY])
+
+
+def warm_up(vehicle=None, sensors=None) -> None:
+    """Load the compiled code a flight calls (plant, control loops, sensors, estimator) from the numba
+    cache now, on scratch flights, not on the first paced ticks: loading takes a few tenths of a second,
+    and a `vfc run` vehicle would answer its first commands that late (a sweep worker, run its first
+    flight that slowly). A short hover in Hold, then a stretch on the ground on `sensors` if given (the
+    filter aligns after 1 s, then its compiled IMU ticks run)."""
+    from sim import load_vehicle
+
+    from .params import ParamRegistry
+
+    vehicle = vehicle if vehicle is not None else load_vehicle("f450")
+    f = Flight(vehicle, ParamRegistry(), trace_hz=0.0)
+    f.start_airborne(1.0)
+    f.run(t_max=0.5)
+    if sensors is not None:
+        Flight(vehicle, ParamRegistry(), trace_hz=0.0, sensors=sensors).run(t_max=1.5)

@@ -10,6 +10,7 @@ stop it cleanly.
 from __future__ import annotations
 
 import argparse
+import copy
 import json
 import math
 import signal
@@ -97,6 +98,7 @@ def prepare_run(args: argparse.Namespace):
 
 
 def _cmd(args: argparse.Namespace) -> int:
+    from .flight import warm_up
     from .link.connection import Link
     from .link.endpoint import Endpoint
 
@@ -108,6 +110,7 @@ def _cmd(args: argparse.Namespace) -> int:
     n = args.instance
     sysid = 1 + n
     vehicle = flight.vehicle
+    warm_up(vehicle, copy.deepcopy(flight.sensing.cfg) if flight.sensing is not None else None)  # link not up yet
     try:
         links = [
             Link("gcs", ("0.0.0.0", GCS_BIND_BASE + n), gcs, sysid, signing_key=key, link_id=0),

@@ -145,16 +145,9 @@ def run_batch(tasks: list[Task]) -> list[dict]:
 
 
 def warm_up() -> None:
-    """Import the flight code and load its compiled code (plant, control loops, sensors and estimator) once
-    per worker process, not in its first run: a short hover on perfect sensing, and a short stretch on
-    the ground on simulated sensors (the filter aligns after 1 s, then its compiled IMU ticks run)."""
+    """Import the flight code and load its compiled code once per worker process, not in its first run."""
     import vfc.fly  # noqa: F401
-    from sim import load_vehicle
     from sim.sensors import profile
-    from vfc.flight import Flight
-    from vfc.params import ParamRegistry
+    from vfc.flight import warm_up as warm_flight
 
-    f = Flight(load_vehicle("f450"), ParamRegistry())
-    f.start_airborne(1.0)
-    f.run(t_max=0.5)
-    Flight(load_vehicle("f450"), ParamRegistry(), sensors=profile("default")).run(t_max=1.5)
+    warm_flight(sensors=profile("default"))
