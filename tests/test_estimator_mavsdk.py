@@ -6,7 +6,7 @@ import time
 from test_mavsdk_grpc import connect, run
 from vehicle_proc import VehicleProcess
 
-INSTANCE = 200  # vfc run accepts 0-200; tests/test_estimator_telemetry.py uses it too, one at a time
+INSTANCE = 200
 SPEED = 2.0
 
 

@@ -9,7 +9,7 @@ from pymavlink import mavutil
 
 from tests.vehicle_proc import VehicleProcess
 
-INSTANCE = 200
+INSTANCE = 241  # every test file has its own instances (the suite runs files in parallel)
 SYS = 1 + INSTANCE
 SPEED = 2.0
 
