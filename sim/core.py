@@ -28,8 +28,8 @@ from .layout import (
     ERR_INPUT, ERR_STATE, MODE_MOTOR, N_GUST, N_INTEGRATED, N_OCV, OK, P_AINV, P_CP,
     P_CRASH_V, P_DRAG, P_ECAP, P_FM, P_G, P_GROUND, P_GUST, P_HAS_BATT, P_HOLD, P_INV2RA, P_J,
     P_JINV, P_JROT, P_KD, P_KT, P_KV, P_LOAD_L, P_LOAD_M, P_LOAD_MU, P_MASS, P_NCELL, P_OCV,
-    P_RDRAG, P_RINT, P_RX, P_RY, P_SPIN, P_TAU, P_TAU_DN, P_WIND, P_WMAX, P_WMIN, S_CRASHED,
-    S_EMPTY, S_ENERGY, S_HOP, S_LANDED, S_LOAD_R, S_LOAD_REST, S_LOAD_V, S_POS, S_POWER, S_QUAT,
+    P_RDRAG, P_RINT, P_RX, P_RY, P_SPIN, P_TAU, P_TAU_DN, P_WIND, P_WIND_NOW, P_WIND_T, P_WMAX, P_WMIN,
+    S_CRASHED, S_EMPTY, S_ENERGY, S_HOP, S_LANDED, S_LOAD_R, S_LOAD_REST, S_LOAD_V, S_POS, S_POWER, S_QUAT,
     S_RATE, S_ROTOR, S_TIME, S_TOUCHDOWN_V, S_VEL, S_VOLT,
 )
 
@@ -72,6 +72,33 @@ def battery_terminal(prm, energy, power):
     return ocv, v, i
 
 
+# 2 pi in three parts for the gusts' range reduction (Cody and Waite): the first two have 27 significant bits,
+# so k * part is exact for |k| < 2^26 (t up to two years at the gusts' top frequency, 1 Hz)
+_TWO_PI_A = 6.283185303211212
+_TWO_PI_B = 3.968374295837407e-09
+_TWO_PI_C = 2.2884754904439327e-17
+_INV_TWO_PI = 0.15915494309189535
+# sin r = sum (-1)^k r^(2k+1) / (2k+1)!: 11 terms leave ~1e-18 of truncation on [-pi/2, pi/2]
+_SIN_TAYLOR = tuple((-1) ** k / math.factorial(2 * k + 1) for k in range(11))
+
+
+@njit(cache=_CACHE, fastmath={"contract"})
+def gust_sin(a):
+    """sin(a) within ~1e-15 of libm's, branch-free and inlined: the gusts take twelve at every RK4 stage,
+    where libm's calls were a third of the plant's cost (the twelve polynomials run side by side). a is
+    reduced to [-pi, pi] by the nearest multiple of 2 pi, folded onto [-pi/2, pi/2] (sin r = sin(pi - r)),
+    then a Taylor polynomial in Horner form (fused multiply-adds where the machine has them)."""
+    k = math.floor(a * _INV_TWO_PI + 0.5)
+    r = ((a - k * _TWO_PI_A) - k * _TWO_PI_B) - k * _TWO_PI_C
+    ar = abs(r)
+    r = math.copysign(min(ar, math.pi - ar), r)
+    r2 = r * r
+    c0, c1, c2, c3, c4, c5, c6, c7, c8, c9, c10 = _SIN_TAYLOR
+    p = ((((((((((c10 * r2 + c9) * r2 + c8) * r2 + c7) * r2 + c6) * r2 + c5) * r2 + c4) * r2 + c3) * r2 + c2)
+          * r2 + c1) * r2 + c0)
+    return r * p
+
+
 @njit(cache=_CACHE)
 def wind_at(prm, t, axis):
     """Constant wind plus a seeded sum of sinusoidal gusts (a pure function of t)."""
@@ -80,8 +107,27 @@ def wind_at(prm, t, axis):
     for k in range(N_GUST):
         a = prm[base + 3 * k]
         if a != 0.0:
-            w += a * math.sin(prm[base + 3 * k + 1] * t + prm[base + 3 * k + 2])
+            w += a * gust_sin(prm[base + 3 * k + 1] * t + prm[base + 3 * k + 2])
     return w
+
+
+@njit(cache=_CACHE)
+def wind_now(prm, t):
+    """The wind (N, E, D) at t, remembered in prm's memo slots for the last t asked: RK4 asks for the same
+    instant again where a step ends and the next begins (across batches too) and where the outputs are set.
+    The memo changes no value (the wind is a pure function of t); it makes prm per plant, per thread."""
+    if not windy(prm):
+        return 0.0, 0.0, 0.0
+    if prm[P_WIND_T] == t:
+        return prm[P_WIND_NOW], prm[P_WIND_NOW + 1], prm[P_WIND_NOW + 2]
+    wx = wind_at(prm, t, 0)
+    wy = wind_at(prm, t, 1)
+    wz = wind_at(prm, t, 2)
+    prm[P_WIND_NOW] = wx
+    prm[P_WIND_NOW + 1] = wy
+    prm[P_WIND_NOW + 2] = wz
+    prm[P_WIND_T] = t
+    return wx, wy, wz
 
 
 @njit(cache=_CACHE)
@@ -140,14 +186,11 @@ def climb_speed(prm, x):
     qx = x[S_QUAT + 1]
     qy = x[S_QUAT + 2]
     qz = x[S_QUAT + 3]
-    t = x[S_TIME]
     r02 = 2.0 * (qx * qz + qw * qy)
     r12 = 2.0 * (qy * qz - qw * qx)
     r22 = 1.0 - 2.0 * (qx * qx + qy * qy)
-    if not windy(prm):
-        return -(x[S_VEL] * r02 + x[S_VEL + 1] * r12 + x[S_VEL + 2] * r22)
-    return -((x[S_VEL] - wind_at(prm, t, 0)) * r02 + (x[S_VEL + 1] - wind_at(prm, t, 1)) * r12
-             + (x[S_VEL + 2] - wind_at(prm, t, 2)) * r22)
+    wx, wy, wz = wind_now(prm, x[S_TIME])
+    return -((x[S_VEL] - wx) * r02 + (x[S_VEL + 1] - wy) * r12 + (x[S_VEL + 2] - wz) * r22)
 
 
 @njit(cache=_CACHE)
@@ -159,11 +202,8 @@ def rotor_power(prm, x):
 @njit(cache=_CACHE)
 def derivative(x, u, mode, prm, out):
     """dx/dt of the integrated slots 0..23 for input u held at this instant."""
-    if windy(prm):
-        t = x[S_TIME]
-        derivative_in_wind(x, u, mode, prm, out, wind_at(prm, t, 0), wind_at(prm, t, 1), wind_at(prm, t, 2))
-    else:
-        derivative_in_wind(x, u, mode, prm, out, 0.0, 0.0, 0.0)
+    wx, wy, wz = wind_now(prm, x[S_TIME])
+    derivative_in_wind(x, u, mode, prm, out, wx, wy, wz)
 
 
 @njit(cache=_CACHE)
@@ -487,13 +527,13 @@ def rk4_step(x, u0, um, u1, mode, prm, dt, xn, outputs=True):
     Returns a status code (layout.OK, ERR_INPUT, ERR_STATE); on an error xn is
     left equal to x so nothing is poisoned.
     """
-    return rk4_step_wind(x, u0, um, u1, mode, prm, dt, xn, outputs, np.empty(3), False)
+    return _rk4_step(x, u0, um, u1, mode, prm, dt, xn, outputs, np.empty((5, x.shape[0])))
 
 
 @njit(cache=_CACHE)
-def rk4_step_wind(x, u0, um, u1, mode, prm, dt, xn, outputs, wind, known):
-    """rk4_step, with wind = the wind at the step's start when `known` (a batch's previous step ended
-    there), and on return the wind at its end (the wind is a pure function of t: the same values)."""
+def _rk4_step(x, u0, um, u1, mode, prm, dt, xn, outputs, work):
+    """rk4_step with its scratch given (work: 5 state-sized rows, the four stages and the stage state), so a
+    batch allocates it once, not at every step."""
     for i in range(4):
         if not (math.isfinite(u0[i]) and math.isfinite(um[i]) and math.isfinite(u1[i])):
             for k in range(x.shape[0]):
@@ -503,26 +543,22 @@ def rk4_step_wind(x, u0, um, u1, mode, prm, dt, xn, outputs, wind, known):
     for k in range(x.shape[0]):
         xn[k] = x[k]
     _set_algebraic_rotors(xn, u0, mode, prm)
-    k1 = np.empty(n)
-    k2 = np.empty(n)
-    k3 = np.empty(n)
-    k4 = np.empty(n)
-    xs = xn.copy()
+    k1 = work[0]
+    k2 = work[1]
+    k3 = work[2]
+    k4 = work[3]
+    xs = work[4]
+    for k in range(x.shape[0]):
+        xs[k] = xn[k]
     t0 = x[S_TIME]
-    blows = windy(prm)
-    if blows and not known:
-        for i in range(3):
-            wind[i] = wind_at(prm, t0, i)
-    elif not blows:
-        wind[0] = wind[1] = wind[2] = 0.0
-    derivative_in_wind(xn, u0, mode, prm, k1, wind[0], wind[1], wind[2])
+    # the wind at the start (a batch's previous step ended there: wind_now remembers it), the mid-point (once
+    # for both mid-point stages) and the end
+    wx, wy, wz = wind_now(prm, t0)
+    derivative_in_wind(xn, u0, mode, prm, k1, wx, wy, wz)
     for k in range(n):
         xs[k] = xn[k] + 0.5 * dt * k1[k]
     xs[S_TIME] = t0 + 0.5 * dt
-    wx = wy = wz = 0.0
-    if blows:  # the wind at the mid-point, once for both mid-point stages
-        tm = xs[S_TIME]
-        wx, wy, wz = wind_at(prm, tm, 0), wind_at(prm, tm, 1), wind_at(prm, tm, 2)
+    wx, wy, wz = wind_now(prm, xs[S_TIME])
     derivative_in_wind(xs, um, mode, prm, k2, wx, wy, wz)
     for k in range(n):
         xs[k] = xn[k] + 0.5 * dt * k2[k]
@@ -530,11 +566,8 @@ def rk4_step_wind(x, u0, um, u1, mode, prm, dt, xn, outputs, wind, known):
     for k in range(n):
         xs[k] = xn[k] + dt * k3[k]
     xs[S_TIME] = t0 + dt
-    if blows:  # the wind at the end: this step's last stage, and the next step's first
-        t1 = xs[S_TIME]
-        for i in range(3):
-            wind[i] = wind_at(prm, t1, i)
-    derivative_in_wind(xs, u1, mode, prm, k4, wind[0], wind[1], wind[2])
+    wx, wy, wz = wind_now(prm, xs[S_TIME])
+    derivative_in_wind(xs, u1, mode, prm, k4, wx, wy, wz)
     for k in range(n):
         xn[k] = xn[k] + dt / 6.0 * (k1[k] + 2.0 * k2[k] + 2.0 * k3[k] + k4[k])
     xn[S_TIME] = t0 + dt
@@ -572,9 +605,9 @@ def rk4_run(x, u, mode, prm, dt, steps, xn):
     cur = x.copy()
     for k in range(x.shape[0]):
         xn[k] = x[k]
-    wind = np.empty(3)
+    work = np.empty((5, x.shape[0]))
     for j in range(steps):
-        status = rk4_step_wind(cur, u, u, u, mode, prm, dt, xn, False, wind, j > 0)
+        status = _rk4_step(cur, u, u, u, mode, prm, dt, xn, False, work)
         if status != OK:
             for k in range(x.shape[0]):
                 xn[k] = cur[k]

@@ -74,4 +74,6 @@ P_RDRAG = 118    # rotor drag, N per (rad/s * m/s) of in-plane air velocity, per
 P_JROT = 119     # rotor + bell inertia about the shaft, kg m^2 (reaction torque J_r w')
 P_TAU_DN = 120   # motor time constant when slowing down, s
 P_LOAD_MU = 121  # friction coefficient of the load on the ground
-N_PARAM = 122
+P_WIND_T = 122   # memo, not a parameter: the time of the wind last evaluated (NaN: none yet; core.wind_now)
+P_WIND_NOW = 123  # 123..125 memo: that wind, NED, m/s
+N_PARAM = 126

@@ -22,7 +22,7 @@ from .layout import (
     ERR_INPUT, MODE_MOTOR, MODE_WRENCH, N_GUST, N_OCV, N_PARAM, N_STATE, OK, P_AINV,
     P_CP, P_CRASH_V, P_DRAG, P_ECAP, P_FM, P_G, P_GROUND, P_GUST, P_HAS_BATT, P_HOLD, P_INV2RA,
     P_J, P_JINV, P_JROT, P_KD, P_KT, P_KV, P_LOAD_L, P_LOAD_M, P_LOAD_MU, P_MASS, P_NCELL, P_OCV,
-    P_RDRAG, P_RHO, P_RINT, P_RX, P_RY, P_SPIN, P_TAU, P_TAU_DN, P_WIND, P_WMAX, P_WMIN,
+    P_RDRAG, P_RHO, P_RINT, P_RX, P_RY, P_SPIN, P_TAU, P_TAU_DN, P_WIND, P_WIND_T, P_WMAX, P_WMIN,
     S_ENERGY, S_LANDED, S_LOAD_R, S_LOAD_REST, S_LOAD_V, S_HOP, S_POS, S_QUAT, S_RATE,
     S_ROTOR, S_TIME, S_TOUCHDOWN_V, S_VEL,
 )
@@ -101,6 +101,7 @@ def build_params(vehicle: Vehicle, env: Environment = Environment()) -> np.ndarr
         prm[P_OCV:P_OCV + N_OCV] = LIPO_OCV
     prm[P_DRAG] = vehicle.linear_drag
     prm[P_WIND:P_WIND + 3] = env.wind
+    prm[P_WIND_T] = math.nan  # (core.wind_now's memo: empty)
     if env.gust_std > 0:
         rng = np.random.default_rng(env.seed)
         for axis in range(3):

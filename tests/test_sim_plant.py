@@ -113,6 +113,52 @@ def test_gusts_are_seeded_and_deterministic():
     assert np.linalg.norm(a[S_POS:S_POS + 3] - c[S_POS:S_POS + 3]) > 1e-3
 
 
+def test_gust_wind_is_its_sum_of_sinusoids_with_the_rms_asked():
+    """The compiled gust sine (sim.core.gust_sin) against numpy's: the seeded sum of sinusoids to 1e-13 m/s
+    over three hours, and each axis's RMS over that time the one asked (vertical: half)."""
+    from sim.core import wind_at
+    from sim.layout import N_GUST, P_GUST
+
+    plant = Plant(F450, Environment(wind=(1.0, -0.5, 0.2), gust_std=0.3, seed=42))
+    prm = plant.params
+    t = np.arange(0.0, 3 * 3600.0, 0.0137)
+    for axis, std in enumerate((0.3, 0.3, 0.15)):
+        g = prm[P_GUST + axis * N_GUST * 3:P_GUST + (axis + 1) * N_GUST * 3].reshape(N_GUST, 3)
+        expected = (1.0, -0.5, 0.2)[axis] + (g[:, 0] * np.sin(np.outer(t, g[:, 1]) + g[:, 2])).sum(axis=1)
+        got = np.array([wind_at(prm, ti, axis) for ti in t])
+        assert np.max(np.abs(got - expected)) < 1e-13
+        assert np.sqrt(np.mean((got - got.mean()) ** 2)) == pytest.approx(std, rel=0.02)
+
+
+def test_gusty_flight_is_the_same_whatever_the_batches():
+    """The wind is a pure function of t (core.wind_now's memo changes no value): 600 RK4 steps in one batch,
+    in batches of 1, 2 and 3, and one at a time through rk4_step give the same state to the bit."""
+    from sim.core import rk4_run, rk4_step
+
+    from dataclasses import replace
+
+    for p in (Plant(F450, Environment(gust_std=0.5, seed=3)),
+              Plant(replace(F450, linear_drag=0.3), Environment(gust_std=0.5, seed=3))):
+        x0 = p.initial_state(position=(0.0, 0.0, -5.0), rotor_speed=None)
+        u = np.full(4, 405.0)
+        one = np.empty_like(x0)
+        assert rk4_run(x0, u, MODE_MOTOR, p.params, 1e-3, 600, one) == 0
+        for sizes in ((1,), (2, 1), (3,)):
+            x, buf, done, i = x0.copy(), np.empty_like(x0), 0, 0
+            while done < 600:
+                n = min(sizes[i % len(sizes)], 600 - done)
+                assert rk4_run(x, u, MODE_MOTOR, p.params, 1e-3, n, buf) == 0
+                x, buf, done, i = buf, x, done + n, i + 1
+            np.testing.assert_array_equal(x, one)
+        x = x0.copy()
+        for _ in range(600):
+            xn = np.empty_like(x)
+            assert rk4_step(x, u, u, u, MODE_MOTOR, p.params, 1e-3, xn) == 0
+            x = xn
+        np.testing.assert_array_equal(x, one)
+        assert np.linalg.norm(one[S_VEL:S_VEL + 2]) > 1e-4  # the gusts pushed it
+
+
 def test_quaternion_passes_pitch_90_deg_without_singularity():
     plant = Plant(load_vehicle("enme408"), Environment(ground=False, gravity=0.0))
     x = plant.initial_state(rates=(0.0, 1.0, 0.0))
