@@ -72,6 +72,21 @@ def test_in_process_table_has_a_row_per_run_matching_a_direct_fly(in_process):
     assert any("6/6 runs  0 failed" in line and "flights/s" in line and "ETA" in line for line in last)
 
 
+def test_each_run_records_the_cpu_time_it_cost_and_sweep_json_sums_it(in_process):
+    """cpu_time_s: the run's own thread CPU time (what a flight costs a core on a shared machine): positive,
+    never above the run's wall time, summed in sweep.json; a timing column, like wall_time_s."""
+    out, _ = in_process
+    rows = [json.loads(line) for line in (out / "runs.jsonl").read_text().splitlines()]
+    assert len(rows) == 6
+    for r in rows:
+        assert 0.0 < r["cpu_time_s"] <= r["wall_time_s"] + 1e-3
+        assert r["sim_time_s"] / r["cpu_time_s"] > 10.0  # flown headless, far faster than real time
+    stats = json.loads((out / "sweep.json").read_text())
+    assert stats["run_cpu_s"] == pytest.approx(sum(r["cpu_time_s"] for r in rows), rel=1e-9)
+    assert "cpu_time_s" not in read_csv(out / "table.csv")[0]
+    assert "cpu_time_s" in read_csv(out / "table.csv", drop_wall=False)[0]
+
+
 def test_embedded_cluster_of_two_workers_gives_the_same_table(spec, in_process, tmp_path):
     out = tmp_path / "out"
     r = subprocess.run([BIN / "vfc", "sweep", spec, "-o", out, "--workers", "2", "--quiet"],

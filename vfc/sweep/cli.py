@@ -149,6 +149,7 @@ def sweep(args: argparse.Namespace, out_stream=sys.stdout) -> int:
              "total_s": time.perf_counter() - t_start}
     now = [r for r in rows if r["key"] in flown_keys]
     stats["run_wall_s"] = sum(r.get("wall_time_s") or 0.0 for r in now)
+    stats["run_cpu_s"] = sum(r.get("cpu_time_s") or 0.0 for r in now)
     stats["run_sim_s"] = sum(r.get("sim_time_s") or 0.0 for r in now if r.get("status") == "ok")
     (out / "sweep.json").write_text(json.dumps(stats, indent=1) + "\n")
     from .summary import write_summary

@@ -15,8 +15,6 @@ import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
-from distributed.diagnostics.plugin import WorkerPlugin
-
 from .run import Task, one_line, run_batch
 
 MAX_WORKER_DEATHS = 2  # distributed.scheduler.allowed-failures for the embedded cluster (Dask's default is 3)
@@ -51,28 +49,18 @@ def run_in_process(tasks: list[Task], batch: int, on_rows: Callable[[list[dict]]
     return info
 
 
-class WarmUp(WorkerPlugin):
-    """Load vfc and the compiled plant when a worker starts (a replacement worker too), not per run."""
-
-    name = "vfc-warm-up"
-    idempotent = True
-
-    def setup(self, worker) -> None:
-        from vfc.sweep.run import warm_up
-
-        warm_up()
-
-
 def run_on_dask(tasks: list[Task], batch: int, on_rows: Callable[[list[dict]], None],
                 workers: int | None = None, scheduler: str | None = None,
                 connect_timeout: float = 30.0) -> EngineInfo:
     """Run the tasks on an embedded LocalCluster (`workers` processes) or on the cluster at `scheduler`
     (tcp://HOST:PORT, or a scheduler JSON file)."""
+    t0 = time.perf_counter()  # (Dask's imports, ~0.5 s, are start-up too; --workers 1 never loads them)
     import dask
     from distributed import Client, LocalCluster, as_completed
 
+    from .plugin import WarmUp
+
     plugin = WarmUp()
-    t0 = time.perf_counter()
     cluster = None
     # worker-saturation 1.0: a worker holds only the task it flies, so a worker that dies is held against
     # that task alone, not against the next one queued on it (Dask counts a death against every task

@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import functools
+import gc
 import io
 import math
 import re
@@ -128,15 +129,16 @@ def one_line(exc: BaseException) -> str:
 
 
 def run_task(task: Task) -> dict:
-    """The table row of one run: index, key, status, error, its outputs, wall time."""
-    t0 = time.perf_counter()
+    """The table row of one run: index, key, status, error, its outputs, wall time and CPU time (this
+    thread's: on a shared machine the wall time counts the other processes' turns on the core too)."""
+    t0, c0 = time.perf_counter(), time.thread_time()
     try:
         out = RUNNERS[task.kind](task.args)
         status, error = "ok", ""
     except Exception as exc:  # a run that raises is recorded, the study goes on
         out, status, error = {}, "error", one_line(exc)
     return {"index": task.index, "key": task.key, "status": status, "error": error, **out,
-            "wall_time_s": time.perf_counter() - t0}
+            "wall_time_s": time.perf_counter() - t0, "cpu_time_s": time.thread_time() - c0}
 
 
 def run_batch(tasks: list[Task]) -> list[dict]:
@@ -145,9 +147,13 @@ def run_batch(tasks: list[Task]) -> list[dict]:
 
 
 def warm_up() -> None:
-    """Import the flight code and load its compiled code once per worker process, not in its first run."""
+    """Import the flight code and load its compiled code once per worker process, not in its first run; then
+    leave what is loaded out of the garbage collector's full passes (gc.freeze): a worker holds some 180 000
+    objects from its imports, and each full pass walked them all (0.1-0.2 s, once every few flights)."""
     import vfc.fly  # noqa: F401
     from sim.sensors import profile
     from vfc.flight import warm_up as warm_flight
 
     warm_flight(sensors=profile("default"))
+    gc.collect()
+    gc.freeze()

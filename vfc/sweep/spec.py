@@ -96,6 +96,7 @@ class Study:
         return cols
 
 
+@functools.lru_cache(maxsize=1)
 def vfc_version() -> str:
     from importlib.metadata import PackageNotFoundError, version
 

@@ -19,7 +19,7 @@ WORST = 10
 SLOWEST = 5
 _GENERIC = {"energy_left_j", "energy_used_j", "sim_time_s", "all_pass", "crashed", "status", "error",
             "failed", "vfc_version", "case"}
-TRIVIAL = {"index", "seed", "sample", "replicate", "n_verdicts", "n_failed", "wall_time_s", "fly_wall_s"}
+TRIVIAL = {"index", "seed", "sample", "replicate", "n_verdicts", "n_failed", "wall_time_s", "fly_wall_s", "cpu_time_s"}
 
 
 def _fmt(v) -> str:

@@ -20,7 +20,7 @@ CSV = "table.csv"
 PARQUET = "table.parquet"
 FIRST = ("status", "error", "all_pass", "n_verdicts", "n_failed", "failed", "sim_time_s", "energy_used_j",
          "energy_left_j", "crashed")
-WALL = ("fly_wall_s", "wall_time_s")  # the columns that differ between two runs of the same study
+WALL = ("fly_wall_s", "wall_time_s", "cpu_time_s")  # the columns that differ between two runs of a study
 
 
 class Journal:
