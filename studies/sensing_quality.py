@@ -4,7 +4,10 @@ For every seed of every seed 001 mission (hover, circle, L) on `ideal`, `rtk` an
 verdicts (vfc fly's), plus the figures the issue asks for that no verdict gives: the hover's altitude and
 horizontal error RMS against the hover point, the receiver's own horizontal position error RMS over the same
 window (each fix against the true position at its time of validity), and the final descent's true vertical
-speed averaged over 1 s. Prints a table per profile (worst seed and median), then one JSON line.
+speed averaged over 1 s (with where in the descent its worst second falls, and the estimate's own worst 1 s
+climb-rate error there: the floor a loop on the estimate cannot beat), and the L mission's settling at each stop
+(acceptance 6, measured as tests/test_tracking_settle.py measures it). Prints a table per profile (worst seed and
+median), then one JSON line.
 
     python studies/sensing_quality.py [--seeds N] [--profiles rtk,default] [--missions l-flight.plan] [--jobs 2]
 """
@@ -93,6 +96,34 @@ def fly_one(job: tuple[str, str, int]) -> dict:
             ta = t[n - 1:]  # each average ends here
             w = (ta - 1.0 >= land[0] - 1e-9) & (ta <= down[-1])
             out["descent_1s_max"] = float(avg[w].max())
+            i = int(np.nonzero(w)[0][np.argmax(avg[w])])
+            out["descent_worst_at_s"] = float(ta[i] - land[0])  # the worst second ends this long into the descent
+            out["descent_worst_height"] = float(-d["z"][i + n - 1])  # at this true height, m
+            if "est_vz" in d:  # the estimate's climb rate, averaged over the same seconds, against the truth
+                err = np.convolve(d["est_vz"] - d["vz"], np.ones(n) / n, mode="valid")
+                out["descent_est_1s_err"] = float(np.abs(err[w]).max())
+        out.update(_settling_figures(d))
+    return out
+
+
+def _settling_figures(d: dict) -> dict:
+    """Acceptance 6 on the true state: at each stop of the L, the settle time after the set-point stops and the
+    fastest speed from 0.5 s after it until the next move (the creep), with tests/test_tracking_settle.py's own
+    measure; and how far the heading overshoots the 90 deg turn within 3 s of the turn's end (that test's window,
+    until the second leg starts, is empty on sensors: the heading is within MIS_YAW_ERR at once and the leg
+    starts as the turn ends)."""
+    sys.path.insert(0, str(ROOT / "tests"))
+    from test_tracking_settle import STOPS, _settling
+
+    out = {}
+    for k, stop in enumerate(STOPS, start=1):
+        _, settle, v_after, d_after = _settling(d, stop)
+        out[f"settle_{k}"], out[f"creep_{k}"], out[f"stop_dist_{k}"] = settle, v_after, d_after
+    t, yaw, sp = d["t"], np.unwrap(d["yaw"]), np.unwrap(d["sp_yaw"])
+    turning = np.nonzero(np.abs(np.diff(sp)) > 1e-9)[0]
+    i0, i1 = turning[0], turning[-1] + 1
+    after = (t >= t[i1]) & (t <= t[i1] + 3.0)
+    out["yaw_overshoot"] = float(np.degrees(np.max(np.sign(sp[i1] - sp[i0]) * (yaw[after] - sp[i1]))))
     return out
 
 
@@ -113,6 +144,16 @@ FIGURES = [  # (label, key or verdict name, how to pick the worst: max / min / m
     ("L descent vz max, m/s", ("l-flight.plan", "final descent: vertical speed, max"), "max"),
     ("L descent vz 1 s avg max", ("l-flight.plan", "descent_1s_max"), "max"),
     ("L touchdown, m/s", ("l-flight.plan", "touchdown vertical speed"), "max"),
+    ("L descent est vz 1 s err max", ("l-flight.plan", "descent_est_1s_err"), "max"),
+    ("L descent worst 1 s at, s", ("l-flight.plan", "descent_worst_at_s"), "max"),
+    ("L descent worst 1 s height, m", ("l-flight.plan", "descent_worst_height"), "min"),
+    ("L stop 1 settle, s", ("l-flight.plan", "settle_1"), "max"),
+    ("L stop 1 creep, m/s", ("l-flight.plan", "creep_1"), "max"),
+    ("L stop 1 dist after, m", ("l-flight.plan", "stop_dist_1"), "max"),
+    ("L stop 2 settle, s", ("l-flight.plan", "settle_2"), "max"),
+    ("L stop 2 creep, m/s", ("l-flight.plan", "creep_2"), "max"),
+    ("L stop 2 dist after, m", ("l-flight.plan", "stop_dist_2"), "max"),
+    ("L yaw overshoot, deg", ("l-flight.plan", "yaw_overshoot"), "max"),
 ]
 OK_NAMES = ("no crash", "mission completed", "landed and disarmed itself")
 

@@ -1,4 +1,4 @@
-"""Issue 8, acceptance 4 and 5, on a few seeds (the 20-seed figures: `python studies/sensing_quality.py`, quoted
+"""Issue 8, acceptance 4, 5 and 6, on a few seeds (the 20-seed figures: `python studies/sensing_quality.py`, quoted
 in the README): flight quality on `rtk` and `default` sensors, measured on the true state, the autopilot flying
 on its estimate only.
 """
@@ -45,9 +45,22 @@ def test_rtk_l_legs_speeds_and_turn(rtk_l):
     assert rtk_l["verdicts"]["landed and disarmed itself"][1] and rtk_l["verdicts"]["no crash"][1]
 
 
-@pytest.mark.xfail(strict=True, reason="the estimate's vertical velocity error (3.6 mm/s RMS: accelerometer noise "
-                   "beside a 1 cm range finder) exceeds the 1 mm/s margin above the plan's 9 mm/s descent; "
-                   "docs/sensing.md")
+@pytest.mark.xfail(strict=True, reason="the estimate's own climb rate, averaged over 1 s, is off by up to 7.8 mm/s in "
+                   "the descent (3.2 mm/s RMS: accelerometer noise beside a 1 cm range finder; below 1 mm/s only over "
+                   ">= 10 s), 8 x the 1 mm/s margin above the plan's 9 mm/s; docs/sensing.md")
 def test_rtk_l_final_descent_at_most_1_cm_s_over_any_second_and_touchdown_at_most_1_5_cm_s(rtk_l):
     assert rtk_l["descent_1s_max"] <= 0.01
     assert verdict(rtk_l, "touchdown vertical speed") <= 0.015
+
+
+def test_rtk_l_heading_overshoots_the_turn_by_at_most_1_deg(rtk_l):
+    assert rtk_l["yaw_overshoot"] <= 1.0
+
+
+@pytest.mark.xfail(strict=True, reason="at rest the estimate's horizontal velocity is off by 7-9 mm/s RMS (RTK's 4 mm "
+                   "fixes at 10 Hz beside the accelerometer), which the loops pass to the vehicle: it never stays "
+                   "below 1 cm/s at a stop; docs/sensing.md")
+def test_rtk_l_settles_at_each_stop_within_0_5_s_without_creep(rtk_l):
+    for k in (1, 2):
+        assert rtk_l[f"settle_{k}"] <= 0.5
+        assert rtk_l[f"creep_{k}"] < 0.01 and rtk_l[f"stop_dist_{k}"] <= 0.02
