@@ -46,7 +46,7 @@ def test_rtk_l_legs_speeds_and_turn(rtk_l):
 
 
 @pytest.mark.xfail(strict=True, reason="the estimate's own climb rate, averaged over 1 s, is off by up to 7.8 mm/s in "
-                   "the descent (3.2 mm/s RMS: accelerometer noise beside a 1 cm range finder; below 1 mm/s only over "
+                   "the descent (1.2 cm/s over 20 seeds; 3.2 mm/s RMS: accelerometer noise beside a 1 cm range finder; below 1 mm/s only over "
                    ">= 10 s), 8 x the 1 mm/s margin above the plan's 9 mm/s; docs/sensing.md")
 def test_rtk_l_final_descent_at_most_1_cm_s_over_any_second_and_touchdown_at_most_1_5_cm_s(rtk_l):
     assert rtk_l["descent_1s_max"] <= 0.01
