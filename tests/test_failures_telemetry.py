@@ -254,10 +254,11 @@ def test_reposition_flies_its_param1_ground_speed():
     assert abs(peaks[1] - cruise) < 0.3
 
 
-@pytest.mark.xfail(strict=False, reason="known shortfall: after this 3 s STUCK the horizontal GNSS position stays "
-                   "rejected (test ratio 1.4-2.2 against rtk's centimetre gate) until EKF2's position-alone reset "
-                   "at 2 x EKF2 reset_timeout_max, 11.95 s after the OK; the in-process runs of every sensor "
-                   "fault (test_failures_sensors) re-converge within 10 s")
+@pytest.mark.xfail(strict=False, reason="known shortfall, a matter of which sample freezes (about 1 fault start in "
+                   "5, any seed, in process too): its horizontal error (~0.15 m/s^2) is learned as tilt (16 mrad, "
+                   "11 sigma), the GNSS position falls out of rtk's centimetre gate while the velocity is fused, "
+                   "and only EKF2's position-alone reset at 2 x reset_timeout_max (11.95 s after the OK) brings it "
+                   "back; PX4's newer per-source 7 s reset would, but it resets onto acceptance 4's 10 s GNSS WRONG")
 def test_accel_stuck_then_ok_as_a_client_sees_it():
     """Acceptance 1's re-convergence through the link: accelerometer STUCK for 3 s on the ground (`vfc run
     --sensors rtk`, every sensor), commanded over MAVLink, then OK. ESTIMATOR_STATUS shows the fault (a test
