@@ -143,6 +143,40 @@ def test_ok_restores_the_unit_and_the_estimator_reconverges(unit, ftype):
     assert not flight.failures.active
 
 
+@pytest.mark.parametrize("seed", [1, 3])
+def test_accel_stuck_then_ok_reconverges_for_good_whatever_sample_freezes(seed):
+    """Accelerometer STUCK for 3 s on the ground, then OK, started at six instants 0.35 s apart: the frozen
+    sample differs each time (one in five, learned as tilt, held the GNSS position out of rtk's gate for 12 s
+    before the filter flagged a stale accelerometer). Flagged stale, and handled as clipped, every test ratio
+    is below 1 for good within 10 s of the OK, and the flag clears with the fault."""
+    from sim import load_vehicle
+    from vfc.estimator.onboard import choose_profile
+    from vfc.flight import Flight
+    from vfc.params import ParamRegistry
+
+    late = []
+    for pre in (0.0, 0.35, 0.7, 1.05, 1.4, 1.75):
+        params = ParamRegistry()
+        params.set("SYS_FAILURE_EN", 1)
+        flight = Flight(load_vehicle("f450"), params, sensors=choose_profile("rtk", params), sensor_seed=seed)
+        flight.run(until=lambda f: not f.sensing.preflight_failure(), t_max=60.0)
+        flight.run(t_max=flight.t + pre)
+        st = flight.sensing.ekf.status
+        assert flight.failures.inject(1, 2, 0).result == "accepted"
+        flight.run(t_max=flight.t + 3.0)
+        assert st.accel_stale
+        assert flight.failures.inject(1, 0, 0).result == "accepted"
+        t_ok, bad = flight.t, []
+        while flight.t < t_ok + 15.0:
+            flight.run(t_max=flight.t + 0.05)
+            if max(st.vel_test_ratio, st.pos_test_ratio, st.hgt_test_ratio, st.rng_test_ratio) >= 1.0:
+                bad.append(flight.t - t_ok)
+        assert not st.accel_stale
+        late.append(bad[-1] if bad else 0.0)
+    print(f"seed {seed}: ratios below 1 for good from {max(late):.2f} s after the OK at the latest")
+    assert max(late) < 10.0, late
+
+
 def test_scripted_gnss_off_repeats_for_a_seed_and_matches_the_command_path():
     from vfc.fly import prepare
 

@@ -254,15 +254,10 @@ def test_reposition_flies_its_param1_ground_speed():
     assert abs(peaks[1] - cruise) < 0.3
 
 
-@pytest.mark.xfail(strict=False, reason="known shortfall, a matter of which sample freezes (about 1 fault start in "
-                   "5, any seed, in process too): its horizontal error (~0.15 m/s^2) is learned as tilt (16 mrad, "
-                   "11 sigma), the GNSS position falls out of rtk's centimetre gate while the velocity is fused, "
-                   "and only EKF2's position-alone reset at 2 x reset_timeout_max (11.95 s after the OK) brings it "
-                   "back; PX4's newer per-source 7 s reset would, but it resets onto acceptance 4's 10 s GNSS WRONG")
 def test_accel_stuck_then_ok_as_a_client_sees_it():
     """Acceptance 1's re-convergence through the link: accelerometer STUCK for 3 s on the ground (`vfc run
-    --sensors rtk`, every sensor), commanded over MAVLink, then OK. ESTIMATOR_STATUS shows the fault (a test
-    ratio above 1 with GPS_GLITCH or ACCEL_ERROR) while it lasts, and within 10 s of the OK every test ratio it carries
+    --sensors rtk`, every sensor), commanded over MAVLink, then OK. ESTIMATOR_STATUS shows the fault (ACCEL_ERROR:
+    the stale accelerometer is handled as a clipping one) while it lasts, and within 10 s of the OK every test ratio it carries
     is below 1 again: for good for the 5-sigma gates (GNSS, baro, range), and in 95 % of the messages for the
     compass's 2.6-sigma gate (EKF2_HDG_GATE: about 1 % of a healthy filter's heading samples fail it)."""
     from vfc.cli import build_parser
@@ -288,12 +283,10 @@ def test_accel_stuck_then_ok_as_a_client_sees_it():
     def worst(m) -> float:
         return max(m.vel_ratio, m.pos_horiz_ratio, m.pos_vert_ratio, m.hagl_ratio)
 
-    # the fault is felt: a frozen accelerometer on the ground reads one noisy sample of the right specific
-    # force, so the velocity walks off slowly; the GNSS velocity innovation fails its gate (GPS_GLITCH), and
-    # EKF2's bad vertical accelerometer check (ACCEL_ERROR) fires when both height references also disagree
-    assert any(m.flags & (1024 | 2048) for t, m in status if t_fault < t < t_ok + 0.5)
-    assert not any(m.flags & 2048 for t, m in status if t < t_fault)
-    assert any(worst(m) > 1.0 for t, m in status if t_fault < t < t_ok + 0.5)
+    # the fault is seen: after ACC_STALE_COUNT identical samples the filter flags the accelerometer stale and
+    # treats its samples as clipped (bad_acc_clipping: ACCEL_ERROR) until they move again
+    assert any(m.flags & 2048 for t, m in status if t_fault < t < t_ok + 0.5)
+    assert not any(m.flags & 2048 for t, m in status if t < t_fault or t > t_ok + 2.0)
     bad = [t for t, m in status if t > t_ok and worst(m) >= 1.0]
     settled = (bad[-1] if bad else t_ok) - t_ok
     late = [m.mag_ratio for t, m in status if t > t_ok + 10.0]

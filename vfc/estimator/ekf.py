@@ -73,6 +73,12 @@ BAD_ACC_RESET_DELAY_S = 0.5
 # latest clip is under CLIP_RECENT_S old (EKF2's counter spans 1 s). A snatch of a slung load (the cable
 # going taut: tens of g for milliseconds) is such a case: the accelerometer misses most of the velocity step.
 CLIP_RECENT_S = 1.0
+# A stale accelerometer: PX4's sensors module (DataValidator, VALUE_EQUAL_COUNT_DEFAULT) flags an IMU whose
+# every axis repeats its last value this many samples running (a real sensor's noise never does); EKF2 does
+# not hear of it and integrates the frozen sample, learning its error as tilt. vfc goes further: the filter
+# treats a stale sample as clipped on every axis (BADACC_BIAS_PNOISE, no accel bias learning), so it does not
+# learn from data it knows are frozen, and the estimate re-converges at once when the samples move again.
+ACC_STALE_COUNT = 100
 VERT_SOURCES = {"baro": ("pressure", 1.0), "gps_pos2": ("gnss", -1.0), "gps_vel2": ("gnss", -1.0),
                 "range": ("ground", 1.0)}  # innovation -> (reference kind, sign making "up" positive)
 SCALAR_NAME = {MEAS_BARO: "baro", MEAS_MAG: "heading", MEAS_RNG: "range"}
@@ -109,6 +115,7 @@ class EkfStatus:
     last_range: tuple[float, float] | None = None  # (t, distance m) of the range finder's last valid reading
     bad_acc_clipping: bool = False  # EKF2 fault_status bad_acc_clipping (also ACCEL_ERROR)
     clipped: int = 0                # accelerometer samples that clipped (any axis) since the start
+    accel_stale: bool = False       # the accelerometer repeated itself ACC_STALE_COUNT samples running
     innovations: dict = field(default_factory=dict)  # kind -> (t, innovation, variance, ratio)
 
     @property
@@ -156,6 +163,8 @@ class Ekf:
         self._clip_t = np.full(3, -math.inf)  # horizon time of each body axis's latest clipped sample
         self._clip_count = [0, -math.inf]     # EKF2's clip counter and the filter step it last counted
         self._mask = ALL_STATES               # fusion gain mask (accel bias axes out while inhibited)
+        self._acc_last = np.full(3, math.nan)  # the previous accelerometer sample and how often it repeated
+        self._acc_same = 0
         self._warm_up()
 
     def _warm_up(self) -> None:
@@ -275,11 +284,23 @@ class Ekf:
             st.gps_checks_passed = True
 
     # ---- IMU: prediction, fusion at the horizon, output --------------------------------
+    def _stale(self, acc: np.ndarray) -> bool:
+        """PX4's stale-data check on the accelerometer (ACC_STALE_COUNT identical samples running). Only the
+        Python IMU tick runs it: a sample can repeat only under an injected fault, which keeps the compiled
+        ticks off (Sensing.compiled_ok), and noise never repeats all three axes."""
+        same = bool(np.array_equal(acc, self._acc_last))
+        self._acc_same = self._acc_same + 1 if same else 0
+        if not same:
+            self._acc_last[:] = acc
+        self.status.accel_stale = self._acc_same >= ACC_STALE_COUNT
+        return self.status.accel_stale
+
     def imu(self, s: np.ndarray) -> None:
         gyro, acc, dt, t = s[I_GYRO:I_GYRO + 3], s[I_ACC:I_ACC + 3], s[I_DT], s[I_T]
         self.t = t
-        if s[I_CLIP] and self.status.tilt_aligned:
-            self._push(t, MEAS_CLIP, (int(s[I_CLIP]), dt))
+        clip = int(s[I_CLIP]) | (7 if self._stale(acc) else 0)
+        if clip and self.status.tilt_aligned:
+            self._push(t, MEAS_CLIP, (clip, dt))
         self.status.at_rest = self.landed and bool(still(gyro, acc, self.g))
         if not self.status.tilt_aligned:
             self._try_align(s)
