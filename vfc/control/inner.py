@@ -31,7 +31,8 @@ from sim.sensors.suite import SC_GNSS, poll_scalar
 from .. import clock
 from ..clock import due_tick
 from ..estimator import core as ekf_core
-from ..estimator.core import MEAS_BARO, MEAS_CLIP, MEAS_MAG, MEAS_RNG, X_Q, horizon_reach, imu_predict
+from ..estimator.core import MEAS_BARO, MEAS_CLIP, MEAS_GNSS, MEAS_MAG, MEAS_RNG, X_Q, horizon_reach, imu_predict
+from ..estimator.ekf import GNSS_DATA_TIMEOUT_S
 from . import attitude, mixer, position, rate
 from .attitude import AttitudeGains, rate_setpoint
 from .mixer import MixerConfig, mix_saturation
@@ -233,7 +234,7 @@ def run_between_sensing(x, buf, prm, dt, tick, end, physics_hz, att, att_hz, rat
                         sched, mag_rate, rng_rate, bp, bnoise, bi, earth, moff, mnoise, mbuf, mi, rp, rbuf, ri,
                         baro_out, mag_out, rng_out, got, baro_ref,
                         sample, gyro_est, X, P, out, ebuf, idx, acc, horizon, queue, qi, can_fuse, kprm, fk, g_ekf,
-                        rec):
+                        rec, hh, vert, mask, gnss_t):
     """run_between on simulated sensors: on every IMU tick, as the Python tick would run it (replay.feed),
     the barometer, compass and range samples due (sim.sensors.suite.poll_scalar) queued for the filter,
     the IMU sample and the EKF's step with the fusions the horizon reaches (vfc.estimator.core.imu_predict),
@@ -241,10 +242,11 @@ def run_between_sensing(x, buf, prm, dt, tick, end, physics_hz, att, att_hz, rat
     tick, which the Python tick would run first (its first est() call). It stops early,
     physics done but nothing else, at the first IMU tick that needs the Python path: a GNSS fix arriving
     (gnss_due_t), due at a tick but `end` (at `end` the caller samples it after: Sensors.sample_gnss) or
-    reaching the horizon, any fusion unless can_fuse, a noise block used up
+    reaching the horizon (or the horizon passing gnss_t + GNSS_DATA_TIMEOUT_S: EKF2's "GNSS data stopped"),
+    any fusion unless can_fuse, a noise block used up
     (noise, ni = [deviates used] for the IMU; poll_scalar's for the others), the IMU buffer or the queue
     full. imu: [count, next_tick] of the IMU schedule, and imu[2]: the IMU ticks flown here, imu[3]: the last
-    one's at-rest flag. queue, qi, rec: see imu_predict (new measurements are appended at qi[1]).
+    one's at-rest flag. queue, qi, rec, hh, vert, mask: see imu_predict (new measurements are appended at qi[1]).
     Returns (plant status, the tick reached)."""
     u = np.empty(4)
     while True:
@@ -260,10 +262,12 @@ def run_between_sensing(x, buf, prm, dt, tick, end, physics_hz, att, att_hz, rat
                     or idx[1] >= ebuf.shape[0] - 1 or qi[1] + 4 > queue.shape[0]):
                 return 0, k
             latest = horizon_reach(ebuf, idx, t - horizon)
+            if max(latest, acc[4]) - gnss_t > GNSS_DATA_TIMEOUT_S:
+                return 0, k
             j = qi[0]
-            while j < qi[1] and queue[j, 0] <= latest:  # the measurements this tick fuses
-                if not can_fuse or queue[j, 1] != MEAS_MAG:  # GNSS, and the height references: their
-                    return 0, k  # fusions feed EKF2's height timeout and bad-accelerometer checks (Python)
+            while j < qi[1] and queue[j, 0] <= latest:  # the measurements this tick fuses: GNSS fixes in Python
+                if not can_fuse or queue[j, 1] == MEAS_GNSS:
+                    return 0, k
                 j += 1
             n_baro, n_mag, n_rng = got[0], got[1], got[2]
             if not poll_scalar(x, sched, mag_rate, rng_rate, bp, bnoise, bi, earth, moff, mnoise, mbuf, mi, rp, rbuf,
@@ -278,8 +282,8 @@ def run_between_sensing(x, buf, prm, dt, tick, end, physics_hz, att, att_hz, rat
                 _queue_row(queue, qi, rng_out[R_T], MEAS_RNG, rng_out[R_DIST], 0.0, 0.0)
             at_rest = imu_predict(x_prev, x, g_true, bias, walk, imu_prm, noise[ni[0]:ni[0] + 12], landed,
                                   sample, gyro_est, X, P, out, ebuf, idx, acc, horizon, queue, qi, kprm, fk, g_ekf,
-                                  rec)
-            if sample[I_CLIP] != 0.0:  # Ekf.imu's clipped-sample entry, handled (in Python) at the horizon
+                                  rec, hh, vert, mask)
+            if sample[I_CLIP] != 0.0:  # Ekf.imu's clipped-sample entry, handled at the horizon
                 _queue_row(queue, qi, sample[I_T], MEAS_CLIP, sample[I_CLIP], sample[I_DT], 0.0)
             ni[0] += 12
             x_prev[:] = x

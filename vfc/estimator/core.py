@@ -29,7 +29,8 @@ N_E = 19
 K_GYR_NOISE, K_ACC_NOISE, K_GYR_B_NOISE, K_ACC_B_NOISE = 0, 1, 2, 3
 K_GPSB_SD, K_GPSB_TAU, K_PREDICT_DT, K_G = 4, 5, 6, 7
 K_GYR_B_LIM, K_ACC_B_LIM, K_BARO_BRW = 8, 9, 10
-N_K = 11
+K_ACC_NOISE_NOM = 11  # EKF2_ACC_NOISE (K_ACC_NOISE is BADACC_BIAS_PNOISE while bad_acc_vertical)
+N_K = 12
 
 
 @njit(cache=_CACHE)
@@ -326,7 +327,8 @@ def horizon_reach(buf, idx, horizon_t):
 MEAS_BARO, MEAS_MAG, MEAS_GNSS, MEAS_RNG = 0, 1, 2, 3
 MEAS_CLIP = 4  # not a measurement: an accelerometer sample that clipped, handled when the horizon reaches it
 F_BARO_R, F_BARO_GATE, F_MAG_R, F_HDG_GATE, F_RNG_R, F_RNG_GATE, F_RNG_HMAX, F_MIN_RNG, F_DECL = range(9)
-N_F = 9
+F_GPS_VZ_R = 9  # the vertical GNSS velocity's variance, (1.6 EKF2_GPS_V_NOISE)^2 (a height reset's)
+N_F = 10
 
 
 @njit(cache=_CACHE)
@@ -360,6 +362,187 @@ def fuse_scalar(kind, d0, d1, d2, X, P, prm, fk, mask):
     return True, innov, var, ratio, ok
 
 
+# ---- EKF2's height-aiding timeout, bad vertical accelerometer and clipping checks ------------------------
+# Their state lives in one float array (Ekf.health, slots H_*) and the newest vertical innovations in another
+# (Ekf.vert, rows V_*: time, innovation, variance), so that the Python tick (Ekf._fuse) and the compiled IMU
+# ticks (imu_predict) run the same code on the same state.
+HGT_FUSION_TIMEOUT_S = 5.0  # hgt_fusion_timeout_max: every height source rejected this long -> reset to baro
+# EKF2's bad vertical accelerometer check (checkVerticalAccelerationHealth): two height references of
+# different kinds disagree with the inertial height the same way, one beyond VERT_INNOV_TEST_LIM sigma and
+# the other beyond VERT_INNOV_TEST_MIN: the accelerometer is bad. Then its process noise is BADACC_BIAS_PNOISE
+# for at least BADACC_PROBATION_S, and BAD_ACC_RESET_DELAY_S of it resets the height to the barometer.
+# vfc declares it only once the disagreement has lasted BADACC_PERSIST_S: its filter is tuned to the sensors'
+# true noise (PX4's default noises are several times larger), so single 3-sigma samples are not rare here.
+VERT_INNOV_TEST_MIN, VERT_INNOV_TEST_LIM = 1.0, 3.0
+BADACC_PERSIST_S = 0.5
+BADACC_BIAS_PNOISE = 4.9      # m/s^2
+BADACC_PROBATION_S = 10.0
+BAD_ACC_RESET_DELAY_S = 0.5
+# EKF2's accelerometer clipping (imuSample.delta_vel_clipping): the clipped axis's delta velocity gets
+# BADACC_BIAS_PNOISE instead of EKF2_ACC_NOISE for that sample, and that axis's accel bias is not learned
+# during its filter step (nor any axis while bad_acc_vertical: EKF2's do_inhibit_all_accel_axes). A clip
+# counter (+1 per clipped filter step, -1 per clean one, at most one second's worth) sets bad_acc_clipping
+# above half of it. Clipping is the evidence that lets EKF2 declare a bad vertical accelerometer without
+# independent height references; vfc also lets it skip BADACC_PERSIST_S (a clip is not noise) while the
+# latest clip is under CLIP_RECENT_S old (EKF2's counter spans 1 s). A snatch of a slung load (the cable
+# going taut: tens of g for milliseconds) is such a case: the accelerometer misses most of the velocity step.
+CLIP_RECENT_S = 1.0
+
+H_HGT_T = 0                   # horizon time a height reference last passed its gate
+H_VA_BAD_T, H_VA_GOOD_T = 1, 2  # last time the vertical accelerometer was judged bad, good
+H_CLIP_T = 3                  # 3..5 horizon time of each body axis's latest clipped sample
+H_CLIP_N, H_CLIP_STEP = 6, 7  # EKF2's clip counter, and the filter step it last counted
+H_BAD_VERT, H_BAD_CLIP = 8, 9  # bad_acc_vertical, bad_acc_clipping (1/0)
+H_CLIPPED = 10                # accelerometer samples that clipped since the start
+H_RESETS, H_RESET_T = 11, 12  # height resets to the barometer, and the time of the latest
+H_GNSS_V, H_GNSS_VZ = 13, 14  # 1 while GNSS fuses and a fix was fused (then its vertical velocity): set by Ekf
+N_H = 15
+# the vertical innovation sources: the reference kind (pressure, GNSS, ground) and the sign making "up" positive
+V_BARO, V_GPS_POS, V_GPS_VEL, V_RNG = 0, 1, 2, 3
+V_KIND = (0, 1, 1, 2)
+V_SIGN = (1.0, -1.0, -1.0, 1.0)
+N_V = 4
+
+
+def new_health() -> np.ndarray:
+    h = np.zeros(N_H)
+    h[H_HGT_T] = h[H_VA_BAD_T] = h[H_CLIP_STEP] = h[H_RESET_T] = -math.inf
+    h[H_CLIP_T:H_CLIP_T + 3] = -math.inf
+    h[H_VA_GOOD_T] = math.inf  # none yet: not bad
+    return h
+
+
+def new_vert() -> np.ndarray:
+    v = np.zeros((N_V, 3))
+    v[:, 0] = -math.inf
+    return v
+
+
+@njit(cache=_CACHE)
+def update_clip_status(hh, mask, prm, now):
+    """bad_acc_clipping (more than half of the past second's filter steps clipped) and the fusion gain mask:
+    the accel bias of an axis that clipped in this filter step, and every axis while bad_acc_vertical,
+    is not learned (EKF2's _accel_bias_inhibit; the Joseph update keeps the covariance honest)."""
+    h = prm[K_PREDICT_DT]
+    t_step = hh[H_CLIP_STEP]
+    left = hh[H_CLIP_N] - int((now - t_step) / h) if t_step > -math.inf else 0.0
+    hh[H_BAD_CLIP] = 1.0 if left > 0.5 * round(1.0 / h) else 0.0
+    bad = hh[H_BAD_VERT] != 0.0
+    for i in range(N_E):
+        mask[i] = 1.0
+    for i in range(3):
+        if bad or now - hh[H_CLIP_T + i] < h:
+            mask[E_BA + i] = 0.0
+
+
+@njit(cache=_CACHE)
+def accel_clipped(hh, mask, X, P, prm, axes, dt, now):
+    """A sample (of length dt, now at the fusion horizon) whose accelerometer clipped on the body axes
+    set in `axes`: its delta velocity along each such axis gets BADACC_BIAS_PNOISE (the prediction just
+    gave it EKF2_ACC_NOISE: the difference is added, in the same per-filter-step convention as
+    predict_cov), and the axis's accel bias is kept out of the fusions of this filter step."""
+    h = prm[K_PREDICT_DT]
+    hh[H_CLIPPED] += 1.0
+    extra = max(BADACC_BIAS_PNOISE ** 2 - prm[K_ACC_NOISE] ** 2, 0.0) * h * dt
+    r = rot(X[X_Q:X_Q + 4])
+    for i in range(3):
+        if axes & (1 << i):
+            hh[H_CLIP_T + i] = now
+            for a in range(3):
+                for b in range(3):
+                    P[E_V + a, E_V + b] += extra * (r[a, i] * r[b, i])
+    n, t_step = hh[H_CLIP_N], hh[H_CLIP_STEP]
+    steps = int((now - t_step) / h + 0.5) if t_step > -math.inf else 1 << 30
+    if steps >= 1:  # a new clipped filter step: the clean steps since the last one count down
+        hh[H_CLIP_N] = min(max(n - (steps - 1), 0.0) + 1.0, float(round(1.0 / h)))
+        hh[H_CLIP_STEP] = now
+    update_clip_status(hh, mask, prm, now)
+
+
+@njit(cache=_CACHE)
+def check_vertical_accel(hh, vert, mask, prm, now):
+    """EKF2's bad vertical accelerometer check on the newest (< 1 s old) vertical innovations."""
+    r = np.zeros(N_V)
+    seen = np.zeros(N_V, np.bool_)
+    beyond_lim = False
+    for s in range(N_V):
+        if now - vert[s, 0] < 1.0 and vert[s, 2] > 0.0:
+            r[s] = V_SIGN[s] * vert[s, 1] / math.sqrt(vert[s, 2])
+            seen[s] = True
+            beyond_lim = beyond_lim or abs(r[s]) > VERT_INNOV_TEST_LIM
+    clipping = now - max(hh[H_CLIP_T], max(hh[H_CLIP_T + 1], hh[H_CLIP_T + 2])) < CLIP_RECENT_S
+    pair = False
+    for a in range(N_V):
+        for b in range(N_V):
+            if (seen[a] and seen[b] and V_KIND[a] != V_KIND[b] and abs(r[a]) > VERT_INNOV_TEST_LIM
+                    and abs(r[b]) > VERT_INNOV_TEST_MIN and r[a] * r[b] > 0):
+                pair = True
+    bad = beyond_lim and (clipping or pair)
+    hh[H_VA_BAD_T if bad else H_VA_GOOD_T] = now
+    was = hh[H_BAD_VERT] != 0.0
+    if was:
+        now_bad = now - hh[H_VA_BAD_T] < BADACC_PROBATION_S
+    else:
+        now_bad = (bad and clipping) or now - hh[H_VA_GOOD_T] >= BADACC_PERSIST_S
+    hh[H_BAD_VERT] = 1.0 if now_bad else 0.0
+    if now_bad != was:
+        prm[K_ACC_NOISE] = BADACC_BIAS_PNOISE if now_bad else prm[K_ACC_NOISE_NOM]
+    update_clip_status(hh, mask, prm, now)
+
+
+@njit(cache=_CACHE)
+def reset_state(X, P, ix, ie, value, var):
+    """Set one error state's nominal value and make it uncorrelated with variance var (EKF2's resetXxxTo
+    and its covariance reset); the output predictor follows at the next reintegration."""
+    X[ix] = value
+    P[ie, :] = 0.0
+    P[:, ie] = 0.0
+    P[ie, ie] = var
+
+
+@njit(cache=_CACHE)
+def reset_height(X, P, hh, fk, baro_h, now):
+    """Height to the barometer (EKF2 resetHeightToBaro) and the vertical velocity to the newest GNSS
+    velocity, else zero, after HGT_FUSION_TIMEOUT_S with every height source rejected."""
+    gnss = hh[H_GNSS_V] != 0.0
+    reset_state(X, P, X_P + 2, E_P + 2, X[X_BB] - baro_h, fk[F_BARO_R])
+    reset_state(X, P, X_V + 2, E_V + 2, hh[H_GNSS_VZ] if gnss else 0.0, fk[F_GPS_VZ_R] if gnss else 0.5 ** 2)
+    hh[H_HGT_T] = hh[H_VA_GOOD_T] = now
+    hh[H_RESETS] += 1.0
+    hh[H_RESET_T] = now
+
+
+@njit(cache=_CACHE)
+def before_fusion(hh, mask, prm, now):
+    """Every fusion starts here: the clip inhibition lasts one filter step."""
+    if hh[H_CLIPPED] > 0.0 or mask[E_BA] == 0.0 or mask[E_BA + 1] == 0.0 or mask[E_BA + 2] == 0.0:
+        update_clip_status(hh, mask, prm, now)
+
+
+@njit(cache=_CACHE)
+def fuse_queued(kind, d0, d1, d2, X, P, prm, fk, hh, vert, mask, now):
+    """Ekf._fuse of a queued barometer, compass or range measurement, or a clipped sample (d0 its axes, d1
+    its dt), at the fusion horizon `now`: the fusion (fuse_scalar), then for a height reference EKF2's height
+    timeout and bad vertical accelerometer check, and the barometer's height reset when due. Returns
+    (fused, innovation, its variance, test ratio) for the status (Ekf.record_scalar)."""
+    before_fusion(hh, mask, prm, now)
+    if kind == MEAS_CLIP:
+        accel_clipped(hh, mask, X, P, prm, int(d0), d1, now)
+        return False, 0.0, 0.0, 0.0
+    fused, innov, var, ratio, ok = fuse_scalar(kind, d0, d1, d2, X, P, prm, fk, mask)
+    if not fused or kind == MEAS_MAG:
+        return fused, innov, var, ratio
+    src = V_BARO if kind == MEAS_BARO else V_RNG
+    vert[src, 0], vert[src, 1], vert[src, 2] = now, innov, var
+    if ok:
+        hh[H_HGT_T] = now
+    check_vertical_accel(hh, vert, mask, prm, now)
+    if kind == MEAS_BARO and (now - hh[H_HGT_T] > HGT_FUSION_TIMEOUT_S
+                              or now - hh[H_VA_GOOD_T] > BAD_ACC_RESET_DELAY_S):
+        reset_height(X, P, hh, fk, d0, now)
+    return fused, innov, var, ratio
+
+
 @njit(cache=_CACHE)
 def still(gyro, acc, g) -> bool:
     """The IMU's at-rest test (with the land detector's verdict, EKF2's at-rest flag): rates under 0.05 rad/s
@@ -370,14 +553,14 @@ def still(gyro, acc, g) -> bool:
 
 @njit(cache=_CACHE)
 def imu_predict(x0, x1, g_true, bias, walk, imu_prm, w, landed, sample, gyro_est, X, P, out, buf, idx,
-                acc, horizon, queue, qi, prm, fk, g, rec):
+                acc, horizon, queue, qi, prm, fk, g, rec, hh, vert, mask):
     """One IMU tick: the sensor's sample for the interval between the true states x0 and x1
     (sim.sensors.suite.Sensors.imu with 12 deviates w), then the aligned filter's step (vfc.estimator.ekf.
-    Ekf.imu): prediction, the fusion of every queued barometer, compass and range measurement the horizon
-    reaches (queue: rows t, kind, d0, d1, d2 in the heap's order, rows qi[0] to qi[1] pending: qi[0] advances; no
-    GNSS fix among them, no zero-velocity fusion due), the output recomputed after a correction. The same
-    calls in the same order. The sample goes into `sample`, the bias-corrected rates into gyro_est, each
-    fusion's (horizon time, innovation, variance, test ratio, 1) into rec[kind]. Returns the at-rest flag."""
+    Ekf.imu): prediction, every queued barometer, compass and range measurement and clipped sample the horizon
+    reaches (fuse_queued; queue: rows t, kind, d0, d1, d2 in the heap's order, rows qi[0] to qi[1] pending: qi[0]
+    advances; no GNSS fix among them, no zero-velocity fusion due), the output recomputed after a correction.
+    The same calls in the same order. The sample goes into `sample`, the bias-corrected rates into gyro_est,
+    each fusion's (horizon time, innovation, variance, test ratio, 1) into rec[kind]. Returns the at-rest flag."""
     t = x1[S_TIME]
     s = imu_tick(t, t - x0[S_TIME], x0[S_QUAT:S_QUAT + 4], x1[S_QUAT:S_QUAT + 4], x0[S_VEL:S_VEL + 3],
                  x1[S_VEL:S_VEL + 3], g_true, bias, walk, imu_prm, w)
@@ -396,11 +579,11 @@ def imu_predict(x0, x1, g_true, bias, walk, imu_prm, w, landed, sample, gyro_est
             j = qi[0]
             qi[0] += 1
             kind = int(queue[j, 1])
-            fused, innov, var, ratio, _ = fuse_scalar(kind, queue[j, 2], queue[j, 3], queue[j, 4], X, P, prm, fk,
-                                                      ALL_STATES)  # (the compass only: see inner.py)
+            fused, innov, var, ratio = fuse_queued(kind, queue[j, 2], queue[j, 3], queue[j, 4], X, P, prm, fk, hh,
+                                                   vert, mask, td)
             if fused:
                 rec[kind, 0], rec[kind, 1], rec[kind, 2], rec[kind, 3], rec[kind, 4] = td, innov, var, ratio, 1.0
-            corrected = True
+            corrected = corrected or kind != MEAS_CLIP
         due = advance(X, P, buf, idx, acc, horizon_t, queue[qi[0], 0] if qi[0] < n else math.inf, prm, g)
     if corrected:
         m = idx[1]

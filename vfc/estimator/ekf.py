@@ -21,12 +21,16 @@ from sim.sensors.layout import (
     I_GYRO, I_T, M_FIELD, R_DIST, R_VALID,
 )
 
-from .core import (
-    E_BA, E_BB, E_BG, E_BN, E_P, E_TH, E_V, K_ACC_B_LIM, K_ACC_B_NOISE, K_ACC_NOISE, K_G, K_GPSB_SD, K_GPSB_TAU,
-    K_BARO_BRW, K_GYR_B_LIM, K_GYR_B_NOISE, K_GYR_NOISE, K_PREDICT_DT, N_E, N_K, N_X, X_BB, X_BG, X_BN, X_P, X_Q, X_V, fuse,
-    ALL_STATES, F_BARO_GATE, F_BARO_R, F_DECL, F_HDG_GATE, F_MAG_R, F_MIN_RNG, F_RNG_GATE, F_RNG_HMAX, F_RNG_R,
-    MEAS_BARO, MEAS_CLIP, MEAS_GNSS, MEAS_MAG, MEAS_RNG, N_F, advance, fuse_scalar, imu_step, predict_cov, reintegrate, rot,
-    still,
+from .core import (  # noqa: F401  (the EKF2 constants of the health checks are named here too)
+    BAD_ACC_RESET_DELAY_S, BADACC_BIAS_PNOISE, BADACC_PERSIST_S, BADACC_PROBATION_S, CLIP_RECENT_S,
+    HGT_FUSION_TIMEOUT_S, VERT_INNOV_TEST_LIM, VERT_INNOV_TEST_MIN,
+    E_BA, E_BB, E_BG, E_BN, E_P, E_TH, E_V, K_ACC_B_LIM, K_ACC_B_NOISE, K_ACC_NOISE, K_ACC_NOISE_NOM, K_G, K_GPSB_SD,
+    K_GPSB_TAU, K_BARO_BRW, K_GYR_B_LIM, K_GYR_B_NOISE, K_GYR_NOISE, K_PREDICT_DT, N_E, N_K, N_X, X_BB, X_BG, X_BN, X_P,
+    X_Q, X_V, fuse, ALL_STATES, F_BARO_GATE, F_BARO_R, F_DECL, F_GPS_VZ_R, F_HDG_GATE, F_MAG_R, F_MIN_RNG, F_RNG_GATE,
+    F_RNG_HMAX, F_RNG_R, H_BAD_CLIP, H_BAD_VERT, H_CLIPPED, H_GNSS_V, H_GNSS_VZ, H_HGT_T, H_RESET_T, H_RESETS,
+    H_VA_GOOD_T, MEAS_BARO, MEAS_CLIP, MEAS_GNSS, MEAS_MAG, MEAS_RNG, N_F, V_BARO, V_GPS_POS, V_GPS_VEL, V_RNG,
+    advance, before_fusion, check_vertical_accel, fuse_queued, fuse_scalar, imu_step, new_health, new_vert,
+    predict_cov, reintegrate, rot, still,
 )
 from .params import EkfParams
 
@@ -50,31 +54,10 @@ _CHECK_BITS = (GPS_FAIL_NSATS, GPS_FAIL_PDOP, GPS_FAIL_HACC, GPS_FAIL_VACC, GPS_
                GPS_FAIL_VDRIFT, GPS_FAIL_HSPD, GPS_FAIL_VSPD)
 # EKF2's aiding timeouts (constants in PX4's ekf, not parameters)
 GNSS_DATA_TIMEOUT_S = 1.0   # no fix for 2 x GNSS_MAX_INTERVAL: "GNSS data stopped", fusion ends
-HGT_FUSION_TIMEOUT_S = 5.0  # hgt_fusion_timeout_max: every height source rejected this long -> reset to baro
 RESET_TIMEOUT_S = 7.0       # reset_timeout_max: GNSS velocity and position both rejected this long (or the
                             # position alone for twice as long) -> reset velocity and position to GNSS
-# EKF2's bad vertical accelerometer check (checkVerticalAccelerationHealth): two height references of
-# different kinds disagree with the inertial height the same way, one beyond VERT_INNOV_TEST_LIM sigma and
-# the other beyond VERT_INNOV_TEST_MIN: the accelerometer is bad. Then its process noise is BADACC_BIAS_PNOISE
-# for at least BADACC_PROBATION_S, and BAD_ACC_RESET_DELAY_S of it resets the height to the barometer.
-# vfc declares it only once the disagreement has lasted BADACC_PERSIST_S: its filter is tuned to the sensors'
-# true noise (PX4's default noises are several times larger), so single 3-sigma samples are not rare here.
-VERT_INNOV_TEST_MIN, VERT_INNOV_TEST_LIM = 1.0, 3.0
-BADACC_PERSIST_S = 0.5
-BADACC_BIAS_PNOISE = 4.9      # m/s^2
-BADACC_PROBATION_S = 10.0
-BAD_ACC_RESET_DELAY_S = 0.5
-# EKF2's accelerometer clipping (imuSample.delta_vel_clipping): the clipped axis's delta velocity gets
-# BADACC_BIAS_PNOISE instead of EKF2_ACC_NOISE for that sample, and that axis's accel bias is not learned
-# during its filter step (nor any axis while bad_acc_vertical: EKF2's do_inhibit_all_accel_axes). A clip
-# counter (+1 per clipped filter step, -1 per clean one, at most one second's worth) sets bad_acc_clipping
-# above half of it. Clipping is the evidence that lets EKF2 declare a bad vertical accelerometer without
-# independent height references; vfc also lets it skip BADACC_PERSIST_S (a clip is not noise) while the
-# latest clip is under CLIP_RECENT_S old (EKF2's counter spans 1 s). A snatch of a slung load (the cable
-# going taut: tens of g for milliseconds) is such a case: the accelerometer misses most of the velocity step.
-CLIP_RECENT_S = 1.0
-VERT_SOURCES = {"baro": ("pressure", 1.0), "gps_pos2": ("gnss", -1.0), "gps_vel2": ("gnss", -1.0),
-                "range": ("ground", 1.0)}  # innovation -> (reference kind, sign making "up" positive)
+# EKF2's height timeout, bad vertical accelerometer and clipping checks: vfc.estimator.core (health)
+VERT_SOURCES = {"baro": V_BARO, "gps_pos2": V_GPS_POS, "gps_vel2": V_GPS_VEL, "range": V_RNG}  # -> Ekf.vert row
 SCALAR_NAME = {MEAS_BARO: "baro", MEAS_MAG: "heading", MEAS_RNG: "range"}
 SCALAR_RATIO = {MEAS_BARO: "hgt_test_ratio", MEAS_MAG: "hdg_test_ratio", MEAS_RNG: "rng_test_ratio"}
 
@@ -148,14 +131,15 @@ class Ekf:
         self._gps_ok_since = math.nan
         self._gps_prev: tuple | None = None
         self._drift = np.zeros(6)  # low-passed GNSS position rate NEU and velocity NED, m/s
-        # time (fusion horizon) each aiding last passed its gate, for EKF2's timeouts and resets
-        self._fused_t = {"hpos": -math.inf, "hvel": -math.inf, "hgt": -math.inf}
+        # time (fusion horizon) each aiding last passed its gate, for EKF2's timeouts and resets (the height's:
+        # in self.health)
+        self._fused_t = {"hpos": -math.inf, "hvel": -math.inf}
         self._gnss_t = -math.inf  # time of validity of the newest fix queued
         self._gnss_z: tuple | None = None  # the newest fix fused (n, e, d, vn, ve, vd)
-        self._vert_accel_t = [-math.inf, math.inf]  # last time judged bad, good (none yet: not bad)
-        self._clip_t = np.full(3, -math.inf)  # horizon time of each body axis's latest clipped sample
-        self._clip_count = [0, -math.inf]     # EKF2's clip counter and the filter step it last counted
-        self._mask = ALL_STATES               # fusion gain mask (accel bias axes out while inhibited)
+        self.health = new_health()  # EKF2's height timeout, bad vertical accel and clip checks (core.H_*)
+        self.vert = new_vert()      # the newest vertical innovations they read (core.V_*)
+        self._mask = ALL_STATES.copy()  # fusion gain mask (accel bias axes out while inhibited), in place
+        self._hgt_resets = 0        # health[H_RESETS] already counted in status.resets
         self._warm_up()
 
     def _warm_up(self) -> None:
@@ -170,12 +154,17 @@ class Ekf:
         H[E_P + 2] = 1.0
         fuse(X, P, H, 0.0, 1.0, 5.0, self.k, ALL_STATES)
         fuse_scalar(MEAS_MAG, 0.2, 0.0, 0.4, X, P, self.k, self.fk, ALL_STATES)
+        hh, vert, mask, k = new_health(), new_vert(), ALL_STATES.copy(), self.k.copy()
+        for kind in (MEAS_BARO, MEAS_CLIP):
+            fuse_queued(kind, 1.0, 0.0025, 0.0, X, P, k, self.fk, hh, vert, mask, 0.0)
+        check_vertical_accel(hh, vert, mask, k, 0.0)
         reintegrate(X, buf, 0, 0, buf.shape[0], self.g, out)
 
     def set_params(self, prm: EkfParams) -> None:
         self.prm = prm
         k = self.k
         k[K_GYR_NOISE], k[K_ACC_NOISE] = prm.EKF2_GYR_NOISE, prm.EKF2_ACC_NOISE
+        k[K_ACC_NOISE_NOM] = prm.EKF2_ACC_NOISE
         if hasattr(self, "status") and self.status.bad_acc_vertical:  # EKF2's bad-accelerometer noise stays
             k[K_ACC_NOISE] = BADACC_BIAS_PNOISE
         k[K_GYR_B_NOISE], k[K_ACC_B_NOISE] = prm.EKF2_GYR_B_NOISE, prm.EKF2_ACC_B_NOISE
@@ -195,6 +184,7 @@ class Ekf:
         fk[F_MAG_R], fk[F_HDG_GATE] = (p.EKF2_MAG_NOISE / self.mag_h) ** 2, p.EKF2_HDG_GATE
         fk[F_RNG_R], fk[F_RNG_GATE] = p.EKF2_RNG_NOISE ** 2, p.EKF2_RNG_GATE
         fk[F_RNG_HMAX], fk[F_MIN_RNG], fk[F_DECL] = p.EKF2_RNG_A_HMAX, p.EKF2_MIN_RNG, self.decl
+        fk[F_GPS_VZ_R] = (p.EKF2_GPS_V_NOISE * 1.6) ** 2
 
     # ---- measurements in -----------------------------------------------------------
     def _push(self, t: float, kind: int, data) -> None:
@@ -309,30 +299,51 @@ class Ekf:
 
     def _record(self, kind: str, innov: float, var: float, ratio: float) -> None:
         self.status.innovations[kind] = (self.t_delayed, innov, var, ratio)
+        row = VERT_SOURCES.get(kind)
+        if row is not None:  # a vertical innovation: the bad vertical accelerometer check reads it there
+            self.vert[row, 0], self.vert[row, 1], self.vert[row, 2] = self.t_delayed, innov, var
         if self.innovation_log is not None:
             self.innovation_log.append((kind, self.t_delayed, innov, var, ratio))
 
     def _fuse(self, kind: int, data) -> None:
-        if self._mask is not ALL_STATES or self.status.clipped:
-            self._update_clip_status()  # the clip inhibition lasts one filter step
-        if kind == MEAS_CLIP:
-            self._accel_clipped(*data)
-            return
         if kind == MEAS_GNSS:
+            before_fusion(self.health, self._mask, self.k, self.t_delayed)
             self._fuse_gnss(data)
+            self._sync_health()
             return
-        d = (data[0], data[1], data[2]) if kind == MEAS_MAG else (data, 0.0, 0.0)
-        fused, innov, var, ratio, ok = fuse_scalar(kind, *d, self.X, self.P, self.k, self.fk, self._mask)
-        if not fused:
-            return
-        self.record_scalar(kind, innov, var, ratio)
         if kind == MEAS_MAG:
-            return
-        self._height_fused(ok)  # a height reference: EKF2's height timeout and bad vertical accelerometer check
-        self._check_vertical_accel()
-        if kind == MEAS_BARO and (self.t_delayed - self._fused_t["hgt"] > HGT_FUSION_TIMEOUT_S
-                                  or self.t_delayed - self._vert_accel_t[1] > BAD_ACC_RESET_DELAY_S):
-            self._reset_height(data)
+            d = (data[0], data[1], data[2])
+        elif kind == MEAS_CLIP:
+            d = (float(data[0]), data[1], 0.0)
+        else:
+            d = (data, 0.0, 0.0)
+        self.gnss_velocity_for_resets()
+        fused, innov, var, ratio = fuse_queued(kind, *d, self.X, self.P, self.k, self.fk, self.health, self.vert,
+                                               self._mask, self.t_delayed)
+        if fused:
+            self.record_scalar(kind, innov, var, ratio)
+        self._sync_health()
+
+    def gnss_velocity_for_resets(self) -> None:
+        """The GNSS vertical velocity a height reset takes (the newest fix fused, while GNSS fuses) into health."""
+        gnss = self.status.gnss_fusing and self._gnss_z is not None
+        self.health[H_GNSS_V] = 1.0 if gnss else 0.0
+        self.health[H_GNSS_VZ] = self._gnss_z[5] if gnss else 0.0
+
+    def _sync_health(self) -> None:
+        """The status flags and reset counter from the compiled health checks' state (after fusions)."""
+        h, st = self.health, self.status
+        st.bad_acc_vertical = bool(h[H_BAD_VERT])
+        st.bad_acc_clipping = bool(h[H_BAD_CLIP])
+        st.clipped = int(h[H_CLIPPED])
+        n = int(h[H_RESETS])
+        if n != self._hgt_resets:
+            st.resets += n - self._hgt_resets
+            self._hgt_resets = n
+            st.last_reset = "height to the barometer"
+            # the reset follows its barometer fusion's record at the same horizon time: the ratio reads 0 then
+            if st.innovations.get("baro", (math.inf,))[0] <= h[H_RESET_T]:
+                st.hgt_test_ratio = 0.0
 
     def record_scalar(self, kind: int, innov: float, var: float, ratio: float) -> None:
         """The status of a barometer, compass or range fusion (vfc.estimator.core.fuse_scalar's result)."""
@@ -387,68 +398,12 @@ class Ekf:
     # ---- EKF2-style resets after a fusion timeout ---------------------------------------------------
     def _height_fused(self, ok) -> None:
         if ok:
-            self._fused_t["hgt"] = self.t_delayed
+            self.health[H_HGT_T] = self.t_delayed
 
     def _check_vertical_accel(self) -> None:
-        """EKF2's bad vertical accelerometer check on the newest (< 1 s old) vertical innovations."""
-        st, now, inn = self.status, self.t_delayed, self.status.innovations
-        seen = []
-        beyond_lim = False
-        for name, (kind, sign) in VERT_SOURCES.items():
-            rec = inn.get(name)
-            if rec is not None and now - rec[0] < 1.0 and rec[2] > 0.0:
-                r = sign * rec[1] / math.sqrt(rec[2])
-                seen.append((kind, r))
-                beyond_lim = beyond_lim or abs(r) > VERT_INNOV_TEST_LIM
-        clipping = now - float(np.max(self._clip_t)) < CLIP_RECENT_S
-        bad = beyond_lim and (clipping or any(ka != kb and abs(ra) > VERT_INNOV_TEST_LIM
-                                              and abs(rb) > VERT_INNOV_TEST_MIN and ra * rb > 0
-                                              for ka, ra in seen for kb, rb in seen))
-        self._vert_accel_t[0 if bad else 1] = now
-        was = st.bad_acc_vertical
-        if was:
-            st.bad_acc_vertical = now - self._vert_accel_t[0] < BADACC_PROBATION_S
-        else:
-            st.bad_acc_vertical = (bad and clipping) or now - self._vert_accel_t[1] >= BADACC_PERSIST_S
-        if st.bad_acc_vertical != was:
-            self.k[K_ACC_NOISE] = BADACC_BIAS_PNOISE if st.bad_acc_vertical else self.prm.EKF2_ACC_NOISE
-        self._update_clip_status()
-
-    def _accel_clipped(self, axes: int, dt: float) -> None:
-        """A sample (of length dt, now at the fusion horizon) whose accelerometer clipped on the body axes
-        set in `axes`: its delta velocity along each such axis gets BADACC_BIAS_PNOISE (the prediction just
-        gave it EKF2_ACC_NOISE: the difference is added, in the same per-filter-step convention as
-        predict_cov), and the axis's accel bias is kept out of the fusions of this filter step."""
-        now, h, st = self.t_delayed, self.k[K_PREDICT_DT], self.status
-        st.clipped += 1
-        extra = max(BADACC_BIAS_PNOISE ** 2 - self.k[K_ACC_NOISE] ** 2, 0.0) * h * dt
-        r = rot(self.X[X_Q:X_Q + 4])
-        for i in range(3):
-            if axes & (1 << i):
-                self._clip_t[i] = now
-                self.P[E_V:E_V + 3, E_V:E_V + 3] += extra * np.outer(r[:, i], r[:, i])
-        n, t_step = self._clip_count
-        steps = int((now - t_step) / h + 0.5) if t_step > -math.inf else 1 << 30
-        if steps >= 1:  # a new clipped filter step: the clean steps since the last one count down
-            self._clip_count = [min(max(n - (steps - 1), 0) + 1, round(1.0 / h)), now]
-        self._update_clip_status()
-
-    def _update_clip_status(self) -> None:
-        """bad_acc_clipping (more than half of the past second's filter steps clipped) and the fusion gain mask:
-        the accel bias of an axis that clipped in this filter step, and every axis while bad_acc_vertical,
-        is not learned (EKF2's _accel_bias_inhibit; the Joseph update keeps the covariance honest)."""
-        now, h, st = self.t_delayed, self.k[K_PREDICT_DT], self.status
-        n, t_step = self._clip_count
-        left = n - int((now - t_step) / h) if t_step > -math.inf else 0
-        st.bad_acc_clipping = left > 0.5 * round(1.0 / h)
-        inhibit = [st.bad_acc_vertical or now - self._clip_t[i] < h for i in range(3)]
-        if any(inhibit):
-            self._mask = ALL_STATES.copy()
-            for i in range(3):
-                if inhibit[i]:
-                    self._mask[E_BA + i] = 0.0
-        else:
-            self._mask = ALL_STATES
+        """EKF2's bad vertical accelerometer check on the newest (< 1 s old) vertical innovations (core)."""
+        check_vertical_accel(self.health, self.vert, self._mask, self.k, self.t_delayed)
+        self._sync_health()
 
     def _reset_states(self, states, values, variances) -> None:
         """Set error states' nominal values and make them uncorrelated with variance `variances`
@@ -471,19 +426,6 @@ class Ekf:
         st.vel_test_ratio = st.pos_test_ratio = 0.0
         st.resets += 1
         st.last_reset = "velocity and position to GNSS"
-
-    def _reset_height(self, baro_h: float) -> None:
-        """Height to the barometer (EKF2 resetHeightToBaro) and the vertical velocity to the newest GNSS
-        velocity, else zero, after HGT_FUSION_TIMEOUT_S with every height source rejected."""
-        p, st = self.prm, self.status
-        gnss = st.gnss_fusing and self._gnss_z is not None
-        vz = self._gnss_z[5] if gnss else 0.0
-        self._reset_states([(X_P + 2, E_P + 2)], [self.X[X_BB] - baro_h], [p.EKF2_BARO_NOISE ** 2])
-        self._reset_states([(X_V + 2, E_V + 2)], [vz], [(p.EKF2_GPS_V_NOISE * 1.6) ** 2 if gnss else 0.5 ** 2])
-        self._fused_t["hgt"] = self._vert_accel_t[1] = self.t_delayed
-        st.hgt_test_ratio = 0.0
-        st.resets += 1
-        st.last_reset = "height to the barometer"
 
     def _fuse_zero_velocity(self) -> None:
         """At rest and not yet aided (PX4 fuses fake data then): the velocity is zero, 0.1 m/s."""
@@ -565,7 +507,7 @@ class Ekf:
         self._acc[4] = s[I_T]
         self.status.tilt_aligned = True
         self.status.yaw_aligned = True
-        self._fused_t["hgt"] = self._vert_accel_t[1] = s[I_T]  # the height datum is set here
+        self.health[H_HGT_T] = self.health[H_VA_GOOD_T] = s[I_T]  # the height datum is set here
         self.gyro = gyro - self.X[X_BG:X_BG + 3]
         for v in a.values():
             v.clear()

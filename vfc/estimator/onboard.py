@@ -125,13 +125,15 @@ class Sensing:
         self._got[:] = 0
         # fusions compiled only once GNSS aids (before: zero-velocity fusion) and with no innovation log kept
         can_fuse = e.status.gnss_fusing and e.innovation_log is None
+        e.gnss_velocity_for_resets()
         cfg = sn.cfg
         return (self._imu, self.imu_hz, self.x_prev, sn.g, sn.imu_bias, sn.imu_walk, sn.imu_prm, st.buf, ni[0:1],
                 gnss_due, sn.sched, cfg.mag.rate_hz, cfg.rng.rate_hz if cfg.rng.enabled else 0.0, sn.baro_prm,
                 sb.buf, ni[1:2], sn.earth_field, sn.mag_offset, sn.mag_noise, sm.buf, ni[2:3], sn.rng_prm, sr.buf,
                 ni[3:4], self._baro, self._mag, self._rng, self._got, e.baro_ref,
                 self._sample, self._gyro, e.X, e.P, e.out, e.buf, e.idx, e._acc, e.horizon, queue, self._qi,
-                can_fuse, e.k, e.fk, e.g, self._rec)
+                can_fuse, e.k, e.fk, e.g, self._rec, e.health, e.vert, e._mask,
+                e._gnss_t if e.status.gnss_fusing else math.inf)
 
     def compiled_done(self) -> None:
         """Bring the Python side up to date after run_between_sensing flew IMU ticks (what `update` keeps)."""
@@ -183,6 +185,7 @@ class Sensing:
                     e.t_delayed = r[0]  # (the horizon time the fusion recorded)
                     e.record_scalar(kind, r[1], r[2], r[3])
         e.t_delayed = e._acc[4]
+        e._sync_health()
         self.fixes.clear()
 
     # ---- what the autopilot reads ------------------------------------------------------
