@@ -204,7 +204,8 @@ class Sensors:
     def sample_gnss(self, x: np.ndarray, t: float) -> None:
         """The receiver's fix valid at t, if one is due, queued for its delivery (poll() does this after the
         other sensors; nothing else reads the GNSS stream or the queue in between)."""
-        if due(self.sched, SC_GNSS, t, self.cfg.gnss.rate_hz):
+        if t + 1e-9 >= self.sched[SC_GNSS] and due(self.sched, SC_GNSS, t, self.cfg.gnss.rate_hz):  # (due's test,
+            # here first: a compiled call costs more than the comparison)
             self.gnss_queue.append(self._gnss_fix(x, t))
 
     def _gnss_fix(self, x: np.ndarray, t: float) -> np.ndarray:

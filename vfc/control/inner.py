@@ -31,7 +31,9 @@ from sim.sensors.suite import SC_GNSS, poll_scalar
 from .. import clock
 from ..clock import due_tick
 from ..estimator import core as ekf_core
-from ..estimator.core import MEAS_BARO, MEAS_CLIP, MEAS_GNSS, MEAS_MAG, MEAS_RNG, X_Q, horizon_reach, imu_predict
+from ..estimator.core import (
+    MEAS_BARO, MEAS_CLIP, MEAS_GNSS, MEAS_MAG, MEAS_RNG, X_Q, horizon_reach, imu_predict, queue_push,
+)
 from ..estimator.ekf import GNSS_DATA_TIMEOUT_S
 from . import attitude, mixer, position, rate
 from .attitude import AttitudeGains, rate_setpoint
@@ -246,7 +248,7 @@ def run_between_sensing(x, buf, prm, dt, tick, end, physics_hz, att, att_hz, rat
     any fusion unless can_fuse, a noise block used up
     (noise, ni = [deviates used] for the IMU; poll_scalar's for the others), the IMU buffer or the queue
     full. imu: [count, next_tick] of the IMU schedule, and imu[2]: the IMU ticks flown here, imu[3]: the last
-    one's at-rest flag. queue, qi, rec, hh, vert, mask: see imu_predict (new measurements are appended at qi[1]).
+    one's at-rest flag. queue, qi, rec, hh, vert, mask: see imu_predict (new measurements: core.queue_push).
     Returns (plant status, the tick reached)."""
     u = np.empty(4)
     while True:
@@ -259,7 +261,7 @@ def run_between_sensing(x, buf, prm, dt, tick, end, physics_hz, att, att_hz, rat
         if imu[1] == k:  # (at `end` too: the Python tick's first est() would sample it before any task runs)
             t = x[S_TIME]
             if (t + 1e-9 >= gnss_due_t or (k != end and t + 1e-9 >= sched[SC_GNSS]) or ni[0] + 12 > noise.shape[0]
-                    or idx[1] >= ebuf.shape[0] - 1 or qi[1] + 4 > queue.shape[0]):
+                    or idx[1] >= ebuf.shape[0] - 1 or qi[1] - qi[0] + 4 > queue.shape[0]):
                 return 0, k
             latest = horizon_reach(ebuf, idx, t - horizon)
             if max(latest, acc[4]) - gnss_t > GNSS_DATA_TIMEOUT_S:
@@ -274,17 +276,17 @@ def run_between_sensing(x, buf, prm, dt, tick, end, physics_hz, att, att_hz, rat
                                ri, baro_out, mag_out, rng_out, got):
                 return 0, k
             if got[0] != n_baro:  # Ekf.baro, .mag, .rng (aligned): into the queue, in that order
-                _queue_row(queue, qi, baro_out[B_T], MEAS_BARO, baro_out[B_ALT] - baro_ref, 0.0, 0.0)
+                queue_push(queue, qi, baro_out[B_T], MEAS_BARO, baro_out[B_ALT] - baro_ref, 0.0, 0.0, 0.0, 0.0, 0.0)
             if got[1] != n_mag:
-                _queue_row(queue, qi, mag_out[M_T], MEAS_MAG, mag_out[M_FIELD], mag_out[M_FIELD + 1],
-                           mag_out[M_FIELD + 2])
+                queue_push(queue, qi, mag_out[M_T], MEAS_MAG, mag_out[M_FIELD], mag_out[M_FIELD + 1],
+                           mag_out[M_FIELD + 2], 0.0, 0.0, 0.0)
             if got[2] != n_rng and rng_out[R_VALID] > 0:
-                _queue_row(queue, qi, rng_out[R_T], MEAS_RNG, rng_out[R_DIST], 0.0, 0.0)
+                queue_push(queue, qi, rng_out[R_T], MEAS_RNG, rng_out[R_DIST], 0.0, 0.0, 0.0, 0.0, 0.0)
             at_rest = imu_predict(x_prev, x, g_true, bias, walk, imu_prm, noise[ni[0]:ni[0] + 12], landed,
                                   sample, gyro_est, X, P, out, ebuf, idx, acc, horizon, queue, qi, kprm, fk, g_ekf,
                                   rec, hh, vert, mask)
             if sample[I_CLIP] != 0.0:  # Ekf.imu's clipped-sample entry, handled at the horizon
-                _queue_row(queue, qi, sample[I_T], MEAS_CLIP, sample[I_CLIP], sample[I_DT], 0.0)
+                queue_push(queue, qi, sample[I_T], MEAS_CLIP, sample[I_CLIP], sample[I_DT], 0.0, 0.0, 0.0, 0.0)
             ni[0] += 12
             x_prev[:] = x
             imu[0] += 1
@@ -295,13 +297,6 @@ def run_between_sensing(x, buf, prm, dt, tick, end, physics_hz, att, att_hz, rat
             return 0, end
         _inner_tasks(s, g, k, att, att_hz, rate, rate_hz, physics_hz, _t4(out, X_Q), _t3(gyro_est, 0), x[S_TIME],
                      x[S_VOLT], armed, idling, landed)
-
-
-@njit(cache=True)
-def _queue_row(queue, qi, t, kind, d0, d1, d2):
-    n = qi[1]
-    queue[n, 0], queue[n, 1], queue[n, 2], queue[n, 3], queue[n, 4] = t, kind, d0, d1, d2
-    qi[1] = n + 1
 
 
 def _drop_stale_cache() -> None:

@@ -362,6 +362,41 @@ def fuse_scalar(kind, d0, d1, d2, X, P, prm, fk, mask):
     return True, innov, var, ratio, ok
 
 
+# ---- the measurement queue: rows (t, kind, d0..d5) in time order (ties: arrival order), rows qi[0] to qi[1]
+# pending; one array that the Python tick (Ekf._push, Ekf.imu) and the compiled IMU ticks share
+Q_T, Q_KIND, Q_DATA = 0, 1, 2
+N_Q = 8
+
+
+@njit(cache=_CACHE)
+def queue_push(queue, qi, t, kind, d0, d1, d2, d3, d4, d5):
+    """Insert a measurement after every pending one of the same or an earlier time (moving the pending rows
+    to the front when the array's end is reached). Returns False, having done nothing, if it is full."""
+    head, end = qi[0], qi[1]
+    if end == queue.shape[0]:
+        if head == 0:
+            return False
+        for i in range(end - head):
+            queue[i, :] = queue[head + i, :]
+        head, end = 0, end - head
+        qi[0] = head
+    pos = end
+    while pos > head and queue[pos - 1, Q_T] > t:
+        pos -= 1
+    for i in range(end, pos, -1):
+        queue[i, :] = queue[i - 1, :]
+    queue[pos, 0], queue[pos, 1], queue[pos, 2], queue[pos, 3] = t, kind, d0, d1
+    queue[pos, 4], queue[pos, 5], queue[pos, 6], queue[pos, 7] = d2, d3, d4, d5
+    qi[1] = end + 1
+    return True
+
+
+@njit(cache=_CACHE)
+def queue_next_t(queue, qi):
+    """The time of the oldest pending measurement (inf: none)."""
+    return queue[qi[0], Q_T] if qi[0] < qi[1] else math.inf
+
+
 # ---- EKF2's height-aiding timeout, bad vertical accelerometer and clipping checks ------------------------
 # Their state lives in one float array (Ekf.health, slots H_*) and the newest vertical innovations in another
 # (Ekf.vert, rows V_*: time, innovation, variance), so that the Python tick (Ekf._fuse) and the compiled IMU
@@ -557,8 +592,8 @@ def imu_predict(x0, x1, g_true, bias, walk, imu_prm, w, landed, sample, gyro_est
     """One IMU tick: the sensor's sample for the interval between the true states x0 and x1
     (sim.sensors.suite.Sensors.imu with 12 deviates w), then the aligned filter's step (vfc.estimator.ekf.
     Ekf.imu): prediction, every queued barometer, compass and range measurement and clipped sample the horizon
-    reaches (fuse_queued; queue: rows t, kind, d0, d1, d2 in the heap's order, rows qi[0] to qi[1] pending: qi[0]
-    advances; no GNSS fix among them, no zero-velocity fusion due), the output recomputed after a correction.
+    reaches (fuse_queued; queue, qi: Ekf's, see queue_push; no GNSS fix among them, no zero-velocity fusion
+    due), the output recomputed after a correction.
     The same calls in the same order. The sample goes into `sample`, the bias-corrected rates into gyro_est,
     each fusion's (horizon time, innovation, variance, test ratio, 1) into rec[kind]. Returns the at-rest flag."""
     t = x1[S_TIME]
@@ -569,13 +604,12 @@ def imu_predict(x0, x1, g_true, bias, walk, imu_prm, w, landed, sample, gyro_est
     for i in range(3):
         gyro_est[i] = s[I_GYRO + i] - X[X_BG + i]
     horizon_t = t - horizon
-    n = qi[1]
     due = imu_step(X, P, out, buf, idx, acc, s[I_GYRO:I_GYRO + 3], s[I_ACC:I_ACC + 3], t, s[I_DT], horizon_t,
-                   queue[qi[0], 0] if qi[0] < n else math.inf, prm, g)
+                   queue_next_t(queue, qi), prm, g)
     corrected = False
     while due:
         td = acc[4]
-        while qi[0] < n and queue[qi[0], 0] <= td:
+        while qi[0] < qi[1] and queue[qi[0], 0] <= td:
             j = qi[0]
             qi[0] += 1
             kind = int(queue[j, 1])
@@ -584,7 +618,7 @@ def imu_predict(x0, x1, g_true, bias, walk, imu_prm, w, landed, sample, gyro_est
             if fused:
                 rec[kind, 0], rec[kind, 1], rec[kind, 2], rec[kind, 3], rec[kind, 4] = td, innov, var, ratio, 1.0
             corrected = corrected or kind != MEAS_CLIP
-        due = advance(X, P, buf, idx, acc, horizon_t, queue[qi[0], 0] if qi[0] < n else math.inf, prm, g)
+        due = advance(X, P, buf, idx, acc, horizon_t, queue_next_t(queue, qi), prm, g)
     if corrected:
         m = idx[1]
         reintegrate(X, buf, (idx[0] - m) % buf.shape[0], m, buf.shape[0], g, out)

@@ -9,7 +9,6 @@ every correction, stepped incrementally otherwise), as EKF2's output predictor d
 
 from __future__ import annotations
 
-import heapq
 import math
 from dataclasses import dataclass, field
 
@@ -30,12 +29,13 @@ from .core import (  # noqa: F401  (the EKF2 constants of the health checks are 
     F_RNG_HMAX, F_RNG_R, H_BAD_CLIP, H_BAD_VERT, H_CLIPPED, H_GNSS_V, H_GNSS_VZ, H_HGT_T, H_RESET_T, H_RESETS,
     H_VA_GOOD_T, MEAS_BARO, MEAS_CLIP, MEAS_GNSS, MEAS_MAG, MEAS_RNG, N_F, V_BARO, V_GPS_POS, V_GPS_VEL, V_RNG,
     advance, before_fusion, check_vertical_accel, fuse_queued, fuse_scalar, imu_step, new_health, new_vert,
-    predict_cov, reintegrate, rot, still,
+    predict_cov, queue_next_t, queue_push, reintegrate, rot, still, N_Q,
 )
 from .params import EkfParams
 
 ALIGN_S = 1.0          # seconds of still IMU data averaged for the tilt (and compass heading) alignment
 BUF_CAP = 512          # IMU ring buffer, samples (>= horizon x IMU rate)
+QUEUE_CAP = 256        # measurement queue rows (it holds the horizon's ~0.12 s: a few tens); grown if ever full
 G0 = 9.80665
 
 # gps_check_fail_flags bits (PX4 estimator_gps_status order)
@@ -118,8 +118,8 @@ class Ekf:
         self._acc = np.array([0.0, 0.0, 0.0, 0.0, -math.inf])  # delta-v sum, dt sum, horizon time
         self.t = 0.0    # newest IMU time
         self.t_delayed = -math.inf
-        self.queue: list[tuple] = []
-        self._seq = 0
+        self.queue = np.zeros((QUEUE_CAP, N_Q))  # measurements waiting for the horizon (core.queue_push)
+        self.qi = np.zeros(2, np.int64)           # [oldest pending row, end]
         self.status = EkfStatus()
         self.innovation_log: list[tuple] | None = None  # set to a list to keep every innovation
         self.landed = True  # the land detector's verdict, set by the vehicle (EKF2's in_air from land_detected)
@@ -159,6 +159,9 @@ class Ekf:
             fuse_queued(kind, 1.0, 0.0025, 0.0, X, P, k, self.fk, hh, vert, mask, 0.0)
         check_vertical_accel(hh, vert, mask, k, 0.0)
         reintegrate(X, buf, 0, 0, buf.shape[0], self.g, out)
+        queue, qi = np.zeros((2, N_Q)), np.zeros(2, np.int64)
+        queue_push(queue, qi, 0.0, MEAS_BARO, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        queue_next_t(queue, qi)
 
     def set_params(self, prm: EkfParams) -> None:
         self.prm = prm
@@ -190,8 +193,21 @@ class Ekf:
     def _push(self, t: float, kind: int, data) -> None:
         if t < self.t_delayed:
             return  # older than the fusion horizon: too late to use
-        heapq.heappush(self.queue, (t, self._seq, kind, data))
-        self._seq += 1
+        d = (data, 0.0, 0.0, 0.0, 0.0, 0.0) if kind in (MEAS_BARO, MEAS_RNG) else tuple(data) + (0.0,) * (6 - len(data))
+        while not queue_push(self.queue, self.qi, t, kind, *d):
+            self.queue = np.concatenate([self.queue, np.zeros_like(self.queue)])
+
+    def _pop(self) -> tuple[int, object]:
+        """The oldest pending measurement: (kind, data as _push took it)."""
+        j = int(self.qi[0])
+        self.qi[0] = j + 1
+        row = self.queue[j].tolist()
+        kind = int(row[1])
+        if kind == MEAS_BARO or kind == MEAS_RNG:
+            return kind, row[2]
+        if kind == MEAS_CLIP:
+            return kind, (int(row[2]), row[3])
+        return kind, tuple(row[2:5] if kind == MEAS_MAG else row[2:8])
 
     def baro(self, s: np.ndarray) -> None:
         if not self.status.tilt_aligned:
@@ -276,19 +292,19 @@ class Ekf:
             return
         self.gyro = gyro - self.X[X_BG:X_BG + 3]
         horizon_t = t - self.horizon
-        q = self.queue
+        q, qi = self.queue, self.qi
         due = imu_step(self.X, self.P, self.out, self.buf, self.idx, self._acc, gyro, acc, t, dt, horizon_t,
-                       q[0][0] if q else math.inf, self.k, self.g)
+                       queue_next_t(q, qi), self.k, self.g)
         corrected = False
         while due:
             self.t_delayed = self._acc[4]
             if self.status.at_rest and not self.status.gnss_fusing:
                 self._fuse_zero_velocity()
-            while q and q[0][0] <= self.t_delayed:
-                _, _, kind, data = heapq.heappop(q)
+            while qi[0] < qi[1] and q[qi[0], 0] <= self.t_delayed:
+                kind, data = self._pop()
                 self._fuse(kind, data)
                 corrected = corrected or kind != MEAS_CLIP
-            due = advance(self.X, self.P, self.buf, self.idx, self._acc, horizon_t, q[0][0] if q else math.inf,
+            due = advance(self.X, self.P, self.buf, self.idx, self._acc, horizon_t, queue_next_t(q, qi),
                           self.k, self.g)
         self.t_delayed = self._acc[4]
         if self.status.gnss_fusing and self.t_delayed - self._gnss_t > GNSS_DATA_TIMEOUT_S:

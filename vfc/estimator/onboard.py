@@ -8,7 +8,6 @@ the trace, the logs and the reports. Parameters are re-read whenever one changes
 
 from __future__ import annotations
 
-import heapq
 import math
 
 import numpy as np
@@ -20,13 +19,10 @@ from sim.sensors.layout import (
     G_ALT, G_EPH, G_EPV, G_FIX, G_HDOP, G_LAT, G_LON, G_SACC, G_SATS, G_TARR, G_VDOP, G_VEL,
 )
 
-from .core import E_BG, E_P, E_TH, E_V, MEAS_BARO, MEAS_CLIP, MEAS_GNSS, MEAS_MAG, MEAS_RNG, X_BA, X_BG, X_P, X_Q, X_V, rot
+from .core import E_BG, E_P, E_TH, E_V, MEAS_BARO, MEAS_MAG, MEAS_RNG, X_BA, X_BG, X_P, X_Q, X_V, rot
 from .ekf import GPS_FAIL_TEXT, Ekf
 from .params import EkfParams
 from .replay import feed
-
-
-QUEUE_ROOM = 16  # rows for the measurements a compiled stretch queues
 
 
 class Sensing:
@@ -52,13 +48,9 @@ class Sensing:
         self._ni = np.zeros(4, np.int64)  # deviates used of the imu, baro, mag and rng blocks
         self._baro, self._mag, self._rng = np.zeros(N_BARO), np.zeros(N_MAG), np.zeros(N_RNG)
         self._got = np.zeros(3, np.int64)
-        self._n_queued = 0
         self._sample = np.zeros(N_IMU)
         self._gyro = np.zeros(3)
-        self._qi = np.zeros(2, np.int64)  # [next row to fuse, rows] of the queue array
         self._rec = np.zeros((4, 5))  # the last fusion of each scalar kind there (imu_predict)
-        self._queue = np.zeros((QUEUE_ROOM, 5))
-        self._queue_key: tuple[int, int] | None = None  # (len, seq) of the heap when the array last mirrored it
 
     def _reread(self, name: str) -> None:
         if name.startswith(("EKF2_", "VFC_EKF_")):
@@ -104,23 +96,6 @@ class Sensing:
         ni[0], ni[1], ni[2], ni[3] = st.i, sb.i, sm.i, sr.i
         self._gyro[:] = e.gyro
         gnss_due = sn.gnss_queue[0][G_TARR] if sn.gnss_queue else math.inf  # the next fix's arrival
-        q = e.queue
-        n = len(q)
-        if (n, e._seq) != self._queue_key:  # the heap changed since the array mirrored it: copy it again
-            if self._queue.shape[0] < n + QUEUE_ROOM:
-                self._queue = np.zeros((n + QUEUE_ROOM, 5))
-            queue = self._queue
-            for i, (t, _, kind, data) in enumerate(sorted(q)):  # the pending measurements in the heap's order
-                queue[i, 0], queue[i, 1] = t, kind
-                if kind == MEAS_MAG:
-                    queue[i, 2:5] = data
-                elif kind == MEAS_CLIP:
-                    queue[i, 2], queue[i, 3] = data
-                elif kind != MEAS_GNSS:
-                    queue[i, 2] = data
-        queue = self._queue
-        self._qi[0], self._qi[1] = 0, n
-        self._n_queued = n
         self._rec[:, 4] = 0.0
         self._got[:] = 0
         # fusions compiled only once GNSS aids (before: zero-velocity fusion) and with no innovation log kept
@@ -131,7 +106,7 @@ class Sensing:
                 gnss_due, sn.sched, cfg.mag.rate_hz, cfg.rng.rate_hz if cfg.rng.enabled else 0.0, sn.baro_prm,
                 sb.buf, ni[1:2], sn.earth_field, sn.mag_offset, sn.mag_noise, sm.buf, ni[2:3], sn.rng_prm, sr.buf,
                 ni[3:4], self._baro, self._mag, self._rng, self._got, e.baro_ref,
-                self._sample, self._gyro, e.X, e.P, e.out, e.buf, e.idx, e._acc, e.horizon, queue, self._qi,
+                self._sample, self._gyro, e.X, e.P, e.out, e.buf, e.idx, e._acc, e.horizon, e.queue, e.qi,
                 can_fuse, e.k, e.fk, e.g, self._rec, e.health, e.vert, e._mask,
                 e._gnss_t if e.status.gnss_fusing else math.inf)
 
@@ -160,30 +135,12 @@ class Sensing:
         e.t = float(imu[I_T])
         e.status.at_rest = bool(self._imu[3])
         e.gyro = self._gyro.copy()
-        head, end, n0 = int(self._qi[0]), int(self._qi[1]), self._n_queued
-        for _ in range(min(head, n0)):  # the measurements fused there
-            heapq.heappop(e.queue)
-        for i in range(n0, end):  # and those queued there (Ekf._push's entries)
-            if i >= head:
-                row = self._queue[i]
-                kind = int(row[1])
-                if kind == MEAS_MAG:
-                    data = row[2:5].copy()
-                elif kind == MEAS_CLIP:
-                    data = (int(row[2]), float(row[3]))
-                else:
-                    data = np.float64(row[2])
-                heapq.heappush(e.queue, (float(row[0]), e._seq, kind, data))
-            e._seq += 1
-        rows = self._queue
-        rows[0:end - head] = rows[head:end]  # the array mirrors the heap again: rows 0 .. len - 1
-        self._queue_key = (len(e.queue), e._seq)
-        if self._rec[:, 4].any():
-            for kind in (MEAS_BARO, MEAS_MAG, MEAS_RNG):
-                r = self._rec[kind].tolist()
-                if r[4]:
-                    e.t_delayed = r[0]  # (the horizon time the fusion recorded)
-                    e.record_scalar(kind, r[1], r[2], r[3])
+        rec = self._rec.tolist()
+        for kind in (MEAS_BARO, MEAS_MAG, MEAS_RNG):
+            r = rec[kind]
+            if r[4]:
+                e.t_delayed = r[0]  # (the horizon time the fusion recorded)
+                e.record_scalar(kind, r[1], r[2], r[3])
         e.t_delayed = e._acc[4]
         e._sync_health()
         self.fixes.clear()
