@@ -294,10 +294,15 @@ class Flight:
                     status = run_between(self.x, buf, prm, dt, sch.tick, k, hz, counts[0], att_hz, counts[1],
                                          rate_hz, ap.loop, c.armed, ap.idling, c.landed, ap.loop_gains)
                 else:  # it may stop before k, at an IMU tick that needs the Python path
-                    status, k = run_between_sensing(self.x, buf, prm, dt, sch.tick, k, hz, counts[0], att_hz,
-                                                    counts[1], rate_hz, ap.loop, c.armed, ap.idling, c.landed,
-                                                    ap.loop_gains, *sensing.compiled_args())
-                    sensing.compiled_done()
+                    end, tick = k, sch.tick
+                    while True:
+                        status, k = run_between_sensing(self.x, buf, prm, dt, tick, end, hz, counts[0], att_hz,
+                                                        counts[1], rate_hz, ap.loop, c.armed, ap.idling, c.landed,
+                                                        ap.loop_gains, *sensing.compiled_args())
+                        sensing.compiled_done()
+                        if status != 0 or not sensing.deliver_gnss(self.x):
+                            break
+                        tick = k  # a GNSS fix arrived at tick k: delivered, on from there
                 att.count, att.next_tick = int(counts[0, 0]), int(counts[0, 1])
                 rate.count, rate.next_tick = int(counts[1, 0]), int(counts[1, 1])
             else:

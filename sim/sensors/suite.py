@@ -89,23 +89,42 @@ def poll_scalar(x, sched, mag_rate: float, rng_rate: float, bp, bnoise, bi, eart
     return True
 
 
+NOISE_BLOCK = 4096
+
+
 class NoiseStream:
     """Standard normal deviates from one seeded PCG64 stream, drawn in blocks (cheap per sample)."""
 
-    BLOCK = 4096
+    BLOCK = NOISE_BLOCK
 
     def __init__(self, seed: int, sensor: int):
         self.rng = np.random.Generator(np.random.PCG64(np.random.SeedSequence([seed & 0xFFFFFFFF, sensor, 0x5E45])))
         self.buf = self.rng.standard_normal(self.BLOCK)
         self.i = 0
+        self._next: np.ndarray | None = None  # the next block, drawn ahead (two_blocks)
+        self._two: np.ndarray | None = None
 
     def take(self, n: int) -> np.ndarray:
         if self.i + n > self.BLOCK:
-            self.buf = self.rng.standard_normal(self.BLOCK)
-            self.i = 0
+            self.next_block()
         out = self.buf[self.i:self.i + n]
         self.i += n
         return out
+
+    def next_block(self) -> None:
+        """On to the next block (the rest of this one is never used)."""
+        self.buf = self._next if self._next is not None else self.rng.standard_normal(self.BLOCK)
+        self._next = self._two = None
+        self.i = 0
+
+    def two_blocks(self) -> np.ndarray:
+        """This block and the next one (drawn now: the same deviates, the stream being this sensor's alone), for
+        the compiled IMU ticks to run on past this block's end (vfc.control.inner.run_between_sensing)."""
+        if self._two is None:
+            if self._next is None:
+                self._next = self.rng.standard_normal(self.BLOCK)
+            self._two = np.concatenate((self.buf, self._next))
+        return self._two
 
 
 def earth_field(lat: float, lon: float, alt_m: float, epoch: float) -> np.ndarray:
@@ -192,14 +211,19 @@ class Sensors:
                              self.streams["rng"].take(1)[0])
             out.rng = self.faults.apply("rng", s, RNG_VALUES)
         self.sample_gnss(x, t)
-        if self.gnss_queue and self.gnss_queue[0][G_TARR] <= t + 1e-9:
-            fixes = []
-            while self.gnss_queue and self.gnss_queue[0][G_TARR] <= t + 1e-9:
-                fix = self.faults.apply("gnss", self.gnss_queue.popleft(), GNSS_VALUES)
-                if fix is not None:
-                    fixes.append(fix)
-            out.gnss = fixes or None
+        out.gnss = self.arrivals(t)
         return out
+
+    def arrivals(self, t: float) -> list[np.ndarray] | None:
+        """The fixes reaching the autopilot by t (through the fault table), None if none."""
+        if not (self.gnss_queue and self.gnss_queue[0][G_TARR] <= t + 1e-9):
+            return None
+        fixes = []
+        while self.gnss_queue and self.gnss_queue[0][G_TARR] <= t + 1e-9:
+            fix = self.faults.apply("gnss", self.gnss_queue.popleft(), GNSS_VALUES)
+            if fix is not None:
+                fixes.append(fix)
+        return fixes or None
 
     def sample_gnss(self, x: np.ndarray, t: float) -> None:
         """The receiver's fix valid at t, if one is due, queued for its delivery (poll() does this after the

@@ -26,13 +26,14 @@ import sim.sensors.suite
 from sim.core import rk4_run
 from sim.layout import MODE_MOTOR, S_QUAT, S_RATE, S_TIME, S_VOLT
 from sim.sensors.layout import B_ALT, B_T, I_CLIP, I_DT, I_T, M_FIELD, M_T, R_DIST, R_T, R_VALID
-from sim.sensors.suite import SC_GNSS, poll_scalar
+from sim.sensors.suite import NOISE_BLOCK, SC_GNSS, poll_scalar
 
 from .. import clock
 from ..clock import due_tick
 from ..estimator import core as ekf_core
 from ..estimator.core import (
-    MEAS_BARO, MEAS_CLIP, MEAS_GNSS, MEAS_MAG, MEAS_RNG, X_Q, horizon_reach, imu_predict, queue_push,
+    H_RNG_D, H_RNG_T, MEAS_BARO, MEAS_CLIP, MEAS_GNSS, MEAS_MAG, MEAS_RNG, X_Q, horizon_reach, imu_predict,
+    queue_push,
 )
 from ..estimator.ekf import GNSS_DATA_TIMEOUT_S
 from . import attitude, mixer, position, rate
@@ -236,17 +237,19 @@ def run_between_sensing(x, buf, prm, dt, tick, end, physics_hz, att, att_hz, rat
                         sched, mag_rate, rng_rate, bp, bnoise, bi, earth, moff, mnoise, mbuf, mi, rp, rbuf, ri,
                         baro_out, mag_out, rng_out, got, baro_ref,
                         sample, gyro_est, X, P, out, ebuf, idx, acc, horizon, queue, qi, can_fuse, kprm, fk, g_ekf,
-                        rec, hh, vert, mask, gnss_t):
+                        rec, hh, vert, mask, gnss_t, gnss_fusing):
     """run_between on simulated sensors: on every IMU tick, as the Python tick would run it (replay.feed),
     the barometer, compass and range samples due (sim.sensors.suite.poll_scalar) queued for the filter,
     the IMU sample and the EKF's step with the fusions the horizon reaches (vfc.estimator.core.imu_predict),
     then the inner loops on the estimate (EKF output attitude, bias-corrected rates); at `end` only the IMU
     tick, which the Python tick would run first (its first est() call). It stops early,
-    physics done but nothing else, at the first IMU tick that needs the Python path: a GNSS fix arriving
-    (gnss_due_t), due at a tick but `end` (at `end` the caller samples it after: Sensors.sample_gnss) or
-    reaching the horizon (or the horizon passing gnss_t + GNSS_DATA_TIMEOUT_S: EKF2's "GNSS data stopped"),
+    physics done but nothing else, at the first IMU tick that needs Python: a GNSS fix arriving (gnss_due_t;
+    then imu[4] = 1: the caller delivers it and calls again from that tick, its tasks not done yet), or the
+    Python path: a GNSS fix due at a tick but `end` (at `end` the caller samples it after: Sensors.sample_gnss)
+    or reaching the horizon (or the horizon passing gnss_t + GNSS_DATA_TIMEOUT_S: EKF2's "GNSS data stopped"),
     any fusion unless can_fuse, a noise block used up
-    (noise, ni = [deviates used] for the IMU; poll_scalar's for the others), the IMU buffer or the queue
+    (noise, ni = [deviates used] for the IMU: one block, or two to run on into the next; poll_scalar's for the
+    others), the IMU buffer or the queue
     full. imu: [count, next_tick] of the IMU schedule, and imu[2]: the IMU ticks flown here, imu[3]: the last
     one's at-rest flag. queue, qi, rec, hh, vert, mask: see imu_predict (new measurements: core.queue_push).
     Returns (plant status, the tick reached)."""
@@ -260,7 +263,12 @@ def run_between_sensing(x, buf, prm, dt, tick, end, physics_hz, att, att_hz, rat
             tick = k
         if imu[1] == k:  # (at `end` too: the Python tick's first est() would sample it before any task runs)
             t = x[S_TIME]
-            if (t + 1e-9 >= gnss_due_t or (k != end and t + 1e-9 >= sched[SC_GNSS]) or ni[0] + 12 > noise.shape[0]
+            if ni[0] < NOISE_BLOCK < ni[0] + 12 and noise.shape[0] > NOISE_BLOCK:
+                ni[0] = NOISE_BLOCK  # on to the next block (NoiseStream.take; noise: NoiseStream.two_blocks)
+            if t + 1e-9 >= gnss_due_t:  # a fix arrives: the caller delivers it (Sensing.deliver_gnss) and
+                imu[4] = 1  # calls again from this tick
+                return 0, k
+            if ((k != end and t + 1e-9 >= sched[SC_GNSS]) or ni[0] + 12 > noise.shape[0]
                     or idx[1] >= ebuf.shape[0] - 1 or qi[1] - qi[0] + 4 > queue.shape[0]):
                 return 0, k
             latest = horizon_reach(ebuf, idx, t - horizon)
@@ -282,9 +290,10 @@ def run_between_sensing(x, buf, prm, dt, tick, end, physics_hz, att, att_hz, rat
                            mag_out[M_FIELD + 2], 0.0, 0.0, 0.0)
             if got[2] != n_rng and rng_out[R_VALID] > 0:
                 queue_push(queue, qi, rng_out[R_T], MEAS_RNG, rng_out[R_DIST], 0.0, 0.0, 0.0, 0.0, 0.0)
+                hh[H_RNG_T], hh[H_RNG_D] = rng_out[R_T], rng_out[R_DIST]  # (EkfStatus.last_range)
             at_rest = imu_predict(x_prev, x, g_true, bias, walk, imu_prm, noise[ni[0]:ni[0] + 12], landed,
                                   sample, gyro_est, X, P, out, ebuf, idx, acc, horizon, queue, qi, kprm, fk, g_ekf,
-                                  rec, hh, vert, mask)
+                                  rec, hh, vert, mask, gnss_fusing)
             if sample[I_CLIP] != 0.0:  # Ekf.imu's clipped-sample entry, handled at the horizon
                 queue_push(queue, qi, sample[I_T], MEAS_CLIP, sample[I_CLIP], sample[I_DT], 0.0, 0.0, 0.0, 0.0)
             ni[0] += 12

@@ -431,7 +431,8 @@ H_BAD_VERT, H_BAD_CLIP = 8, 9  # bad_acc_vertical, bad_acc_clipping (1/0)
 H_CLIPPED = 10                # accelerometer samples that clipped since the start
 H_RESETS, H_RESET_T = 11, 12  # height resets to the barometer, and the time of the latest
 H_GNSS_V, H_GNSS_VZ = 13, 14  # 1 while GNSS fuses and a fix was fused (then its vertical velocity): set by Ekf
-N_H = 15
+H_RNG_T, H_RNG_D = 15, 16     # the range finder's last valid reading: time, distance (EkfStatus.last_range)
+N_H = 17
 # the vertical innovation sources: the reference kind (pressure, GNSS, ground) and the sign making "up" positive
 V_BARO, V_GPS_POS, V_GPS_VEL, V_RNG = 0, 1, 2, 3
 V_KIND = (0, 1, 1, 2)
@@ -444,6 +445,7 @@ def new_health() -> np.ndarray:
     h[H_HGT_T] = h[H_VA_BAD_T] = h[H_CLIP_STEP] = h[H_RESET_T] = -math.inf
     h[H_CLIP_T:H_CLIP_T + 3] = -math.inf
     h[H_VA_GOOD_T] = math.inf  # none yet: not bad
+    h[H_RNG_T] = -math.inf
     return h
 
 
@@ -579,6 +581,14 @@ def fuse_queued(kind, d0, d1, d2, X, P, prm, fk, hh, vert, mask, now):
 
 
 @njit(cache=_CACHE)
+def fuse_zero_velocity(X, P, prm, mask):
+    """At rest and not yet aided (PX4 fuses fake data then): the velocity is zero, 0.1 m/s."""
+    for i in range(3):
+        H = np.zeros(N_E)
+        H[E_V + i] = 1.0
+        fuse(X, P, H, -X[X_V + i], 0.01, 5.0, prm, mask)
+
+@njit(cache=_CACHE)
 def still(gyro, acc, g) -> bool:
     """The IMU's at-rest test (with the land detector's verdict, EKF2's at-rest flag): rates under 0.05 rad/s
     and specific force within 0.5 m/s^2 of g."""
@@ -588,12 +598,12 @@ def still(gyro, acc, g) -> bool:
 
 @njit(cache=_CACHE)
 def imu_predict(x0, x1, g_true, bias, walk, imu_prm, w, landed, sample, gyro_est, X, P, out, buf, idx,
-                acc, horizon, queue, qi, prm, fk, g, rec, hh, vert, mask):
+                acc, horizon, queue, qi, prm, fk, g, rec, hh, vert, mask, gnss_fusing):
     """One IMU tick: the sensor's sample for the interval between the true states x0 and x1
     (sim.sensors.suite.Sensors.imu with 12 deviates w), then the aligned filter's step (vfc.estimator.ekf.
     Ekf.imu): prediction, every queued barometer, compass and range measurement and clipped sample the horizon
-    reaches (fuse_queued; queue, qi: Ekf's, see queue_push; no GNSS fix among them, no zero-velocity fusion
-    due), the output recomputed after a correction.
+    reaches (fuse_queued; queue, qi: Ekf's, see queue_push; no GNSS fix among them), at rest before GNSS fuses
+    the zero-velocity fusion, the output recomputed after a correction.
     The same calls in the same order. The sample goes into `sample`, the bias-corrected rates into gyro_est,
     each fusion's (horizon time, innovation, variance, test ratio, 1) into rec[kind]. Returns the at-rest flag."""
     t = x1[S_TIME]
@@ -609,6 +619,8 @@ def imu_predict(x0, x1, g_true, bias, walk, imu_prm, w, landed, sample, gyro_est
     corrected = False
     while due:
         td = acc[4]
+        if at_rest and not gnss_fusing:
+            fuse_zero_velocity(X, P, prm, mask)
         while qi[0] < qi[1] and queue[qi[0], 0] <= td:
             j = qi[0]
             qi[0] += 1

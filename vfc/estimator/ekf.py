@@ -27,8 +27,8 @@ from .core import (  # noqa: F401  (the EKF2 constants of the health checks are 
     K_GPSB_TAU, K_BARO_BRW, K_GYR_B_LIM, K_GYR_B_NOISE, K_GYR_NOISE, K_PREDICT_DT, N_E, N_K, N_X, X_BB, X_BG, X_BN, X_P,
     X_Q, X_V, fuse, ALL_STATES, F_BARO_GATE, F_BARO_R, F_DECL, F_GPS_VZ_R, F_HDG_GATE, F_MAG_R, F_MIN_RNG, F_RNG_GATE,
     F_RNG_HMAX, F_RNG_R, H_BAD_CLIP, H_BAD_VERT, H_CLIPPED, H_GNSS_V, H_GNSS_VZ, H_HGT_T, H_RESET_T, H_RESETS,
-    H_VA_GOOD_T, MEAS_BARO, MEAS_CLIP, MEAS_GNSS, MEAS_MAG, MEAS_RNG, N_F, V_BARO, V_GPS_POS, V_GPS_VEL, V_RNG,
-    advance, before_fusion, check_vertical_accel, fuse_queued, fuse_scalar, imu_step, new_health, new_vert,
+    H_RNG_D, H_RNG_T, H_VA_GOOD_T, MEAS_BARO, MEAS_CLIP, MEAS_GNSS, MEAS_MAG, MEAS_RNG, N_F, V_BARO, V_GPS_POS, V_GPS_VEL, V_RNG,
+    advance, before_fusion, check_vertical_accel, fuse_queued, fuse_zero_velocity, fuse_scalar, imu_step, new_health, new_vert,
     predict_cov, queue_next_t, queue_push, reintegrate, rot, still, N_Q,
 )
 from .params import EkfParams
@@ -223,6 +223,7 @@ class Ekf:
 
     def rng(self, s: np.ndarray) -> None:
         if s[R_VALID] > 0:
+            self.health[H_RNG_T], self.health[H_RNG_D] = s[0], s[R_DIST]
             self.status.last_range = (float(s[0]), float(s[R_DIST]))
         if self.status.tilt_aligned and s[R_VALID] > 0:
             self._push(s[0], MEAS_RNG, s[R_DIST])
@@ -299,7 +300,7 @@ class Ekf:
         while due:
             self.t_delayed = self._acc[4]
             if self.status.at_rest and not self.status.gnss_fusing:
-                self._fuse_zero_velocity()
+                fuse_zero_velocity(self.X, self.P, self.k, self._mask)
             while qi[0] < qi[1] and q[qi[0], 0] <= self.t_delayed:
                 kind, data = self._pop()
                 self._fuse(kind, data)
@@ -442,13 +443,6 @@ class Ekf:
         st.vel_test_ratio = st.pos_test_ratio = 0.0
         st.resets += 1
         st.last_reset = "velocity and position to GNSS"
-
-    def _fuse_zero_velocity(self) -> None:
-        """At rest and not yet aided (PX4 fuses fake data then): the velocity is zero, 0.1 m/s."""
-        for i in range(3):
-            H = np.zeros(N_E)
-            H[E_V + i] = 1.0
-            fuse(self.X, self.P, H, -self.X[X_V + i], 0.01, 5.0, self.k, self._mask)
 
     # ---- alignment ------------------------------------------------------------------
     def _try_align(self, s: np.ndarray) -> None:

@@ -19,7 +19,7 @@ from sim.sensors.layout import (
     G_ALT, G_EPH, G_EPV, G_FIX, G_HDOP, G_LAT, G_LON, G_SACC, G_SATS, G_TARR, G_VDOP, G_VEL,
 )
 
-from .core import E_BG, E_P, E_TH, E_V, MEAS_BARO, MEAS_MAG, MEAS_RNG, X_BA, X_BG, X_P, X_Q, X_V, rot
+from .core import E_BG, E_P, E_TH, E_V, H_RNG_D, H_RNG_T, MEAS_BARO, MEAS_MAG, MEAS_RNG, X_BA, X_BG, X_P, X_Q, X_V, rot
 from .ekf import GPS_FAIL_TEXT, Ekf
 from .params import EkfParams
 from .replay import feed
@@ -44,7 +44,7 @@ class Sensing:
         self._sent = {"mag": None, "baro": None}  # samples already reported in HIGHRES_IMU
         self.last_fix: np.ndarray | None = None
         self._streams = tuple(self.sensors.streams[k] for k in ("imu", "baro", "mag", "rng"))
-        self._imu = np.zeros(4, np.int64)  # the compiled path's IMU schedule and counters (compiled_args)
+        self._imu = np.zeros(5, np.int64)  # the compiled path's IMU schedule and counters (compiled_args)
         self._ni = np.zeros(4, np.int64)  # deviates used of the imu, baro, mag and rng blocks
         self._baro, self._mag, self._rng = np.zeros(N_BARO), np.zeros(N_MAG), np.zeros(N_RNG)
         self._got = np.zeros(3, np.int64)
@@ -98,17 +98,29 @@ class Sensing:
         gnss_due = sn.gnss_queue[0][G_TARR] if sn.gnss_queue else math.inf  # the next fix's arrival
         self._rec[:, 4] = 0.0
         self._got[:] = 0
-        # fusions compiled only once GNSS aids (before: zero-velocity fusion) and with no innovation log kept
-        can_fuse = e.status.gnss_fusing and e.innovation_log is None
+        can_fuse = e.innovation_log is None  # (the log is kept in Python)
         e.gnss_velocity_for_resets()
         cfg = sn.cfg
-        return (self._imu, self.imu_hz, self.x_prev, sn.g, sn.imu_bias, sn.imu_walk, sn.imu_prm, st.buf, ni[0:1],
+        noise = st.buf if st.i + 12 * 16 <= st.BLOCK else st.two_blocks()  # (a stretch: up to ~9 IMU ticks)
+        return (self._imu, self.imu_hz, self.x_prev, sn.g, sn.imu_bias, sn.imu_walk, sn.imu_prm, noise, ni[0:1],
                 gnss_due, sn.sched, cfg.mag.rate_hz, cfg.rng.rate_hz if cfg.rng.enabled else 0.0, sn.baro_prm,
                 sb.buf, ni[1:2], sn.earth_field, sn.mag_offset, sn.mag_noise, sm.buf, ni[2:3], sn.rng_prm, sr.buf,
                 ni[3:4], self._baro, self._mag, self._rng, self._got, e.baro_ref,
                 self._sample, self._gyro, e.X, e.P, e.out, e.buf, e.idx, e._acc, e.horizon, e.queue, e.qi,
                 can_fuse, e.k, e.fk, e.g, self._rec, e.health, e.vert, e._mask,
-                e._gnss_t if e.status.gnss_fusing else math.inf)
+                e._gnss_t if e.status.gnss_fusing else math.inf, e.status.gnss_fusing)
+
+    def deliver_gnss(self, x: np.ndarray) -> bool:
+        """After run_between_sensing: if it stopped at an IMU tick where a fix arrives, hand the fix to the filter
+        (as feed() does before that tick's IMU sample) and return True: the caller then flies on from that tick."""
+        if not self._imu[4]:
+            return False
+        self._imu[4] = 0
+        t = float(x[S_TIME])
+        for fix in self.sensors.arrivals(t) or ():
+            self.ekf.gnss(fix, t)
+            self.last_fix = fix
+        return True
 
     def compiled_done(self) -> None:
         """Bring the Python side up to date after run_between_sensing flew IMU ticks (what `update` keeps)."""
@@ -118,8 +130,11 @@ class Sensing:
         self.count, self.next_tick = int(self._imu[0]), int(self._imu[1])
         sn = self.sensors
         sn.sample_gnss(self.x_prev, float(self.x_prev[S_TIME]))  # (due only when the last IMU tick was `end`'s)
-        for name, i in zip(("imu", "baro", "mag", "rng"), self._ni.tolist()):
-            sn.streams[name].i = i
+        for stream, i in zip(self._streams, self._ni.tolist()):
+            if i > stream.BLOCK:  # the IMU ticks ran on into the next block (two_blocks)
+                stream.next_block()
+                i -= stream.BLOCK
+            stream.i = i
         last = sn.faults.last  # what the fault table keeps of an unfaulted sample
         imu = self._sample.copy()
         self.last_imu = imu
@@ -143,6 +158,9 @@ class Sensing:
                 e.record_scalar(kind, r[1], r[2], r[3])
         e.t_delayed = e._acc[4]
         e._sync_health()
+        rt = e.health[H_RNG_T]
+        if rt > -math.inf and (e.status.last_range is None or e.status.last_range[0] != rt):
+            e.status.last_range = (float(rt), float(e.health[H_RNG_D]))
         self.fixes.clear()
 
     # ---- what the autopilot reads ------------------------------------------------------
