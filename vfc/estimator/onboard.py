@@ -51,6 +51,7 @@ class Sensing:
         self._sample = np.zeros(N_IMU)
         self._gyro = np.zeros(3)
         self._rec = np.zeros((4, 5))  # the last fusion of each scalar kind there (imu_predict)
+        self._args: list | None = None  # compiled_args' list
 
     def _reread(self, name: str) -> None:
         if name.startswith(("EKF2_", "VFC_EKF_")):
@@ -95,20 +96,28 @@ class Sensing:
         ni = self._ni
         ni[0], ni[1], ni[2], ni[3] = st.i, sb.i, sm.i, sr.i
         self._gyro[:] = e.gyro
-        gnss_due = sn.gnss_queue[0][G_TARR] if sn.gnss_queue else math.inf  # the next fix's arrival
         self._rec[:, 4] = 0.0
         self._got[:] = 0
-        can_fuse = e.innovation_log is None  # (the log is kept in Python)
         e.gnss_velocity_for_resets()
-        cfg = sn.cfg
-        noise = st.buf if st.i + 12 * 16 <= st.BLOCK else st.two_blocks()  # (a stretch: up to ~9 IMU ticks)
-        return (self._imu, self.imu_hz, self.x_prev, sn.g, sn.imu_bias, sn.imu_walk, sn.imu_prm, noise, ni[0:1],
-                gnss_due, sn.sched, cfg.mag.rate_hz, cfg.rng.rate_hz if cfg.rng.enabled else 0.0, sn.baro_prm,
-                sb.buf, ni[1:2], sn.earth_field, sn.mag_offset, sn.mag_noise, sm.buf, ni[2:3], sn.rng_prm, sr.buf,
-                ni[3:4], self._baro, self._mag, self._rng, self._got, e.baro_ref,
-                self._sample, self._gyro, e.X, e.P, e.out, e.buf, e.idx, e._acc, e.horizon, e.queue, e.qi,
-                can_fuse, e.k, e.fk, e.g, self._rec, e.health, e.vert, e._mask,
-                e._gnss_t if e.status.gnss_fusing else math.inf, e.status.gnss_fusing)
+        fusing = e.status.gnss_fusing
+        a = self._args
+        if a is None:  # the arrays that stay the same objects (the rest is filled in below, every time)
+            cfg = sn.cfg
+            a = self._args = [
+                self._imu, self.imu_hz, None, sn.g, sn.imu_bias, sn.imu_walk, sn.imu_prm, None, ni[0:1],
+                None, sn.sched, cfg.mag.rate_hz, cfg.rng.rate_hz if cfg.rng.enabled else 0.0, sn.baro_prm,
+                None, ni[1:2], sn.earth_field, sn.mag_offset, sn.mag_noise, None, ni[2:3], sn.rng_prm, None,
+                ni[3:4], self._baro, self._mag, self._rng, self._got, None,
+                self._sample, self._gyro, e.X, e.P, e.out, e.buf, e.idx, e._acc, None, None, e.qi,
+                None, e.k, e.fk, e.g, self._rec, e.health, e.vert, e._mask, None, None]
+        a[2] = self.x_prev
+        a[7] = st.buf if st.i + 12 * 16 <= st.BLOCK else st.two_blocks()  # (a stretch: up to ~9 IMU ticks)
+        a[9] = sn.gnss_queue[0][G_TARR] if sn.gnss_queue else math.inf  # the next fix's arrival
+        a[14], a[19], a[22] = sb.buf, sm.buf, sr.buf
+        a[28], a[37], a[38] = e.baro_ref, e.horizon, e.queue
+        a[40] = e.innovation_log is None  # can_fuse (the log is kept in Python)
+        a[48], a[49] = (e._gnss_t if fusing else math.inf), fusing
+        return tuple(a)
 
     def deliver_gnss(self, x: np.ndarray) -> bool:
         """After run_between_sensing: if it stopped at an IMU tick where a fix arrives, hand the fix to the filter
