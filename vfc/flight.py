@@ -300,9 +300,9 @@ class Flight:
                                                         counts[1], rate_hz, ap.loop, c.armed, ap.idling, c.landed,
                                                         ap.loop_gains, *sensing.compiled_args())
                         sensing.compiled_done()
-                        if status != 0 or not sensing.deliver_gnss(self.x):
+                        if status != 0 or not sensing.python_part(self.x):
                             break
-                        tick = k  # a GNSS fix arrived at tick k: delivered, on from there
+                        tick = k  # a GNSS fix at tick k: delivered or fused, on from there
                 att.count, att.next_tick = int(counts[0, 0]), int(counts[0, 1])
                 rate.count, rate.next_tick = int(counts[1, 0]), int(counts[1, 1])
             else:

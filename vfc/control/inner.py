@@ -32,7 +32,7 @@ from .. import clock
 from ..clock import due_tick
 from ..estimator import core as ekf_core
 from ..estimator.core import (
-    H_RNG_D, H_RNG_T, MEAS_BARO, MEAS_CLIP, MEAS_GNSS, MEAS_MAG, MEAS_RNG, X_Q, horizon_reach, imu_predict,
+    H_RNG_D, H_RNG_T, MEAS_BARO, MEAS_CLIP, MEAS_MAG, MEAS_RNG, PAUSED, X_Q, horizon_reach, imu_predict,
     queue_push,
 )
 from ..estimator.ekf import GNSS_DATA_TIMEOUT_S
@@ -244,16 +244,21 @@ def run_between_sensing(x, buf, prm, dt, tick, end, physics_hz, att, att_hz, rat
     then the inner loops on the estimate (EKF output attitude, bias-corrected rates); at `end` only the IMU
     tick, which the Python tick would run first (its first est() call). It stops early,
     physics done but nothing else, at the first IMU tick that needs Python: a GNSS fix arriving (gnss_due_t;
-    then imu[4] = 1: the caller delivers it and calls again from that tick, its tasks not done yet), or the
-    Python path: a GNSS fix due at a tick but `end` (at `end` the caller samples it after: Sensors.sample_gnss)
-    or reaching the horizon (or the horizon passing gnss_t + GNSS_DATA_TIMEOUT_S: EKF2's "GNSS data stopped"),
+    then imu[4] = 1: the caller delivers it and calls again from that tick, its tasks not done yet) or reaching
+    the horizon (imu[4]: imu_predict's PAUSED code, the IMU tick done up to that fix: the caller fuses it and
+    goes on, then calls again), or the Python path: a GNSS fix due at a tick but `end` (at `end` the caller
+    samples it after: Sensors.sample_gnss) (or the horizon passing gnss_t + GNSS_DATA_TIMEOUT_S: EKF2's "GNSS data stopped"),
     any fusion unless can_fuse, a noise block used up
     (noise, ni = [deviates used] for the IMU: one block, or two to run on into the next; poll_scalar's for the
     others), the IMU buffer or the queue
     full. imu: [count, next_tick] of the IMU schedule, and imu[2]: the IMU ticks flown here, imu[3]: the last
-    one's at-rest flag. queue, qi, rec, hh, vert, mask: see imu_predict (new measurements: core.queue_push).
+    one's at-rest flag. queue, qi, rec, hh, vert, mask: see imu_predict (new measurements: core.queue_push);
+    got and rec are cleared first.
     Returns (plant status, the tick reached)."""
     u = np.empty(4)
+    imu[2] = 0
+    got[:] = 0
+    rec[:, 4] = 0.0
     while True:
         k = min(att[1], rate[1], imu[1], end)
         if k > tick:
@@ -265,7 +270,7 @@ def run_between_sensing(x, buf, prm, dt, tick, end, physics_hz, att, att_hz, rat
             t = x[S_TIME]
             if ni[0] < NOISE_BLOCK < ni[0] + 12 and noise.shape[0] > NOISE_BLOCK:
                 ni[0] = NOISE_BLOCK  # on to the next block (NoiseStream.take; noise: NoiseStream.two_blocks)
-            if t + 1e-9 >= gnss_due_t:  # a fix arrives: the caller delivers it (Sensing.deliver_gnss) and
+            if t + 1e-9 >= gnss_due_t:  # a fix arrives: the caller delivers it (Sensing.python_part) and
                 imu[4] = 1  # calls again from this tick
                 return 0, k
             if ((k != end and t + 1e-9 >= sched[SC_GNSS]) or ni[0] + 12 > noise.shape[0]
@@ -274,11 +279,8 @@ def run_between_sensing(x, buf, prm, dt, tick, end, physics_hz, att, att_hz, rat
             latest = horizon_reach(ebuf, idx, t - horizon)
             if max(latest, acc[4]) - gnss_t > GNSS_DATA_TIMEOUT_S:
                 return 0, k
-            j = qi[0]
-            while j < qi[1] and queue[j, 0] <= latest:  # the measurements this tick fuses: GNSS fixes in Python
-                if not can_fuse or queue[j, 1] == MEAS_GNSS:
-                    return 0, k
-                j += 1
+            if not can_fuse and qi[0] < qi[1] and queue[qi[0], 0] <= latest:  # a fusion due
+                return 0, k
             n_baro, n_mag, n_rng = got[0], got[1], got[2]
             if not poll_scalar(x, sched, mag_rate, rng_rate, bp, bnoise, bi, earth, moff, mnoise, mbuf, mi, rp, rbuf,
                                ri, baro_out, mag_out, rng_out, got):
@@ -291,9 +293,9 @@ def run_between_sensing(x, buf, prm, dt, tick, end, physics_hz, att, att_hz, rat
             if got[2] != n_rng and rng_out[R_VALID] > 0:
                 queue_push(queue, qi, rng_out[R_T], MEAS_RNG, rng_out[R_DIST], 0.0, 0.0, 0.0, 0.0, 0.0)
                 hh[H_RNG_T], hh[H_RNG_D] = rng_out[R_T], rng_out[R_DIST]  # (EkfStatus.last_range)
-            at_rest = imu_predict(x_prev, x, g_true, bias, walk, imu_prm, noise[ni[0]:ni[0] + 12], landed,
-                                  sample, gyro_est, X, P, out, ebuf, idx, acc, horizon, queue, qi, kprm, fk, g_ekf,
-                                  rec, hh, vert, mask, gnss_fusing)
+            code = imu_predict(x_prev, x, g_true, bias, walk, imu_prm, noise[ni[0]:ni[0] + 12], landed,
+                               sample, gyro_est, X, P, out, ebuf, idx, acc, horizon, queue, qi, kprm, fk, g_ekf,
+                               rec, hh, vert, mask, gnss_fusing)
             if sample[I_CLIP] != 0.0:  # Ekf.imu's clipped-sample entry, handled at the horizon
                 queue_push(queue, qi, sample[I_T], MEAS_CLIP, sample[I_CLIP], sample[I_DT], 0.0, 0.0, 0.0, 0.0)
             ni[0] += 12
@@ -301,7 +303,10 @@ def run_between_sensing(x, buf, prm, dt, tick, end, physics_hz, att, att_hz, rat
             imu[0] += 1
             imu[1] = due_tick(imu[0], physics_hz, imu_hz)
             imu[2] += 1
-            imu[3] = 1 if at_rest else 0
+            imu[3] = code & 1
+            if code & PAUSED:  # at a GNSS fix: the caller fuses it (Sensing.python_part), then calls again
+                imu[4] = code  # from this tick, its IMU tick done, its tasks not yet
+                return 0, k
         if k >= end:
             return 0, end
         _inner_tasks(s, g, k, att, att_hz, rate, rate_hz, physics_hz, _t4(out, X_Q), _t3(gyro_est, 0), x[S_TIME],

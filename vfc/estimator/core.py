@@ -596,16 +596,21 @@ def still(gyro, acc, g) -> bool:
             and abs(math.sqrt(acc[0] * acc[0] + acc[1] * acc[1] + acc[2] * acc[2]) - g) < 0.5)
 
 
+PAUSED, CORRECTED = 2, 4  # imu_predict's return bits
+
+
 @njit(cache=_CACHE)
 def imu_predict(x0, x1, g_true, bias, walk, imu_prm, w, landed, sample, gyro_est, X, P, out, buf, idx,
                 acc, horizon, queue, qi, prm, fk, g, rec, hh, vert, mask, gnss_fusing):
     """One IMU tick: the sensor's sample for the interval between the true states x0 and x1
     (sim.sensors.suite.Sensors.imu with 12 deviates w), then the aligned filter's step (vfc.estimator.ekf.
     Ekf.imu): prediction, every queued barometer, compass and range measurement and clipped sample the horizon
-    reaches (fuse_queued; queue, qi: Ekf's, see queue_push; no GNSS fix among them), at rest before GNSS fuses
+    reaches (fuse_queued; queue, qi: Ekf's, see queue_push) up to a GNSS fix, at rest before GNSS fuses
     the zero-velocity fusion, the output recomputed after a correction.
     The same calls in the same order. The sample goes into `sample`, the bias-corrected rates into gyro_est,
-    each fusion's (horizon time, innovation, variance, test ratio, 1) into rec[kind]. Returns the at-rest flag."""
+    each fusion's (horizon time, innovation, variance, test ratio, 1) into rec[kind]. Returns the at-rest flag
+    (bit 0), plus PAUSED if it stopped at a GNSS fix the horizon reached (the rest of the step is Ekf.resume's, in
+    Python: the fix's fusion, then on as Ekf.imu goes; CORRECTED: a fusion before it corrected the state)."""
     t = x1[S_TIME]
     s = imu_tick(t, t - x0[S_TIME], x0[S_QUAT:S_QUAT + 4], x1[S_QUAT:S_QUAT + 4], x0[S_VEL:S_VEL + 3],
                  x1[S_VEL:S_VEL + 3], g_true, bias, walk, imu_prm, w)
@@ -623,8 +628,10 @@ def imu_predict(x0, x1, g_true, bias, walk, imu_prm, w, landed, sample, gyro_est
             fuse_zero_velocity(X, P, prm, mask)
         while qi[0] < qi[1] and queue[qi[0], 0] <= td:
             j = qi[0]
-            qi[0] += 1
             kind = int(queue[j, 1])
+            if kind == MEAS_GNSS:  # Ekf.resume goes on from here, in Python
+                return (1 if at_rest else 0) | PAUSED | (CORRECTED if corrected else 0)
+            qi[0] += 1
             fused, innov, var, ratio = fuse_queued(kind, queue[j, 2], queue[j, 3], queue[j, 4], X, P, prm, fk, hh,
                                                    vert, mask, td)
             if fused:
@@ -634,4 +641,4 @@ def imu_predict(x0, x1, g_true, bias, walk, imu_prm, w, landed, sample, gyro_est
     if corrected:
         m = idx[1]
         reintegrate(X, buf, (idx[0] - m) % buf.shape[0], m, buf.shape[0], g, out)
-    return at_rest
+    return 1 if at_rest else 0

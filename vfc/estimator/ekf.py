@@ -293,14 +293,23 @@ class Ekf:
             return
         self.gyro = gyro - self.X[X_BG:X_BG + 3]
         horizon_t = t - self.horizon
-        q, qi = self.queue, self.qi
         due = imu_step(self.X, self.P, self.out, self.buf, self.idx, self._acc, gyro, acc, t, dt, horizon_t,
-                       queue_next_t(q, qi), self.k, self.g)
-        corrected = False
+                       queue_next_t(self.queue, self.qi), self.k, self.g)
+        self._horizon(due, False, horizon_t, True)
+
+    def resume(self, corrected: bool) -> None:
+        """Go on with the IMU step the compiled tick (core.imu_predict) paused at a GNSS fix: from that fix on."""
+        self._horizon(True, corrected, self.t - self.horizon, False)
+
+    def _horizon(self, due: bool, corrected: bool, horizon_t: float, zero_vel: bool) -> None:
+        """The fusion horizon's run to horizon_t, fusing what it reaches (zero_vel: the zero-velocity fusion
+        may be due at the first stop; not when going on from a pause, where it was), then the output."""
+        q, qi = self.queue, self.qi
         while due:
             self.t_delayed = self._acc[4]
-            if self.status.at_rest and not self.status.gnss_fusing:
+            if zero_vel and self.status.at_rest and not self.status.gnss_fusing:
                 fuse_zero_velocity(self.X, self.P, self.k, self._mask)
+            zero_vel = True
             while qi[0] < qi[1] and q[qi[0], 0] <= self.t_delayed:
                 kind, data = self._pop()
                 self._fuse(kind, data)

@@ -19,7 +19,7 @@ from sim.sensors.layout import (
     G_ALT, G_EPH, G_EPV, G_FIX, G_HDOP, G_LAT, G_LON, G_SACC, G_SATS, G_TARR, G_VDOP, G_VEL,
 )
 
-from .core import E_BG, E_P, E_TH, E_V, H_RNG_D, H_RNG_T, MEAS_BARO, MEAS_MAG, MEAS_RNG, X_BA, X_BG, X_P, X_Q, X_V, rot
+from .core import CORRECTED, E_BG, E_P, E_TH, E_V, H_RNG_D, H_RNG_T, MEAS_BARO, MEAS_MAG, MEAS_RNG, X_BA, X_BG, X_P, X_Q, X_V, rot
 from .ekf import GPS_FAIL_TEXT, Ekf
 from .params import EkfParams
 from .replay import feed
@@ -92,12 +92,10 @@ class Sensing:
         """The arrays and figures run_between_sensing reads and updates in place, from `imu` on."""
         sn, e = self.sensors, self.ekf
         st, sb, sm, sr = self._streams
-        self._imu[0], self._imu[1], self._imu[2] = self.count, self.next_tick, 0
+        self._imu[0], self._imu[1] = self.count, self.next_tick
         ni = self._ni
         ni[0], ni[1], ni[2], ni[3] = st.i, sb.i, sm.i, sr.i
         self._gyro[:] = e.gyro
-        self._rec[:, 4] = 0.0
-        self._got[:] = 0
         e.gnss_velocity_for_resets()
         fusing = e.status.gnss_fusing
         a = self._args
@@ -119,16 +117,22 @@ class Sensing:
         a[48], a[49] = (e._gnss_t if fusing else math.inf), fusing
         return tuple(a)
 
-    def deliver_gnss(self, x: np.ndarray) -> bool:
-        """After run_between_sensing: if it stopped at an IMU tick where a fix arrives, hand the fix to the filter
-        (as feed() does before that tick's IMU sample) and return True: the caller then flies on from that tick."""
-        if not self._imu[4]:
+    def python_part(self, x: np.ndarray) -> bool:
+        """After run_between_sensing and compiled_done: if it stopped for a GNSS fix, arriving at an IMU tick (hand
+        it to the filter, as feed() does before that tick's IMU sample) or reached by the fusion horizon within one
+        (its fusion and the rest of that IMU step: Ekf.resume), do that and return True: the caller then flies
+        on from that tick."""
+        code = int(self._imu[4])
+        if not code:
             return False
         self._imu[4] = 0
-        t = float(x[S_TIME])
-        for fix in self.sensors.arrivals(t) or ():
-            self.ekf.gnss(fix, t)
-            self.last_fix = fix
+        if code == 1:
+            t = float(x[S_TIME])
+            for fix in self.sensors.arrivals(t) or ():
+                self.ekf.gnss(fix, t)
+                self.last_fix = fix
+        else:
+            self.ekf.resume(bool(code & CORRECTED))
         return True
 
     def compiled_done(self) -> None:
