@@ -185,17 +185,22 @@ def fuse(X, P, H, innov, R, gate, prm, mask):
         return ratio, S, 0.0
     K = PH / S * mask
     # Joseph form (I - K H) P (I - K H)^T + K R K^T, factored: M = P - K (H P); P' = M - (M H) K^T + R K K^T
-    M = P - np.outer(K, PH)
+    # (element by element, in place: the same operations as the outer products, without their arrays)
+    M = np.empty((N_E, N_E))
+    for i in range(N_E):
+        for j in range(N_E):
+            M[i, j] = P[i, j] - K[i] * PH[j]
     MH = M @ H
-    Pn = M - np.outer(MH, K) + R * np.outer(K, K)
+    for i in range(N_E):
+        for j in range(N_E):
+            M[i, j] = (M[i, j] - MH[i] * K[j]) + R * (K[i] * K[j])
     for i in range(N_E):
         for j in range(i + 1, N_E):
-            m = 0.5 * (Pn[i, j] + Pn[j, i])
-            Pn[i, j] = m
-            Pn[j, i] = m
-        if Pn[i, i] < 1e-18:
-            Pn[i, i] = 1e-18
-    P[:, :] = Pn
+            m = 0.5 * (M[i, j] + M[j, i])
+            P[i, j] = m
+            P[j, i] = m
+        d = M[i, i]
+        P[i, i] = 1e-18 if d < 1e-18 else d
     inject(X, K * innov, prm)
     return ratio, S, 1.0
 
