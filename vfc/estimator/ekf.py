@@ -323,9 +323,9 @@ class Ekf:
             n = int(self.idx[1])
             reintegrate(self.X, self.buf, (int(self.idx[0]) - n) % BUF_CAP, n, BUF_CAP, self.g, self.out)
 
-    def _record(self, kind: str, innov: float, var: float, ratio: float) -> None:
+    def _record(self, kind: str, innov: float, var: float, ratio: float, vert: bool = True) -> None:
         self.status.innovations[kind] = (self.t_delayed, innov, var, ratio)
-        row = VERT_SOURCES.get(kind)
+        row = VERT_SOURCES.get(kind) if vert else None
         if row is not None:  # a vertical innovation: the bad vertical accelerometer check reads it there
             self.vert[row, 0], self.vert[row, 1], self.vert[row, 2] = self.t_delayed, innov, var
         if self.innovation_log is not None:
@@ -372,9 +372,10 @@ class Ekf:
                 st.hgt_test_ratio = 0.0
 
     def record_scalar(self, kind: int, innov: float, var: float, ratio: float) -> None:
-        """The status of a barometer, compass or range fusion (vfc.estimator.core.fuse_scalar's result)."""
+        """The status of a barometer, compass or range fusion (vfc.estimator.core.fuse_queued's result; that
+        kept self.vert's row)."""
         setattr(self.status, SCALAR_RATIO[kind], ratio)
-        self._record(SCALAR_NAME[kind], innov, var, ratio)
+        self._record(SCALAR_NAME[kind], innov, var, ratio, vert=False)
 
     def _fuse_gnss(self, z) -> None:
         p, X, P, st = self.prm, self.X, self.P, self.status

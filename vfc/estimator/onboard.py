@@ -137,10 +137,10 @@ class Sensing:
 
     def compiled_done(self) -> None:
         """Bring the Python side up to date after run_between_sensing flew IMU ticks (what `update` keeps)."""
-        n = int(self._imu[2])
+        count, next_tick, n, at_rest, _ = self._imu.tolist()
         if n == 0:
             return
-        self.count, self.next_tick = int(self._imu[0]), int(self._imu[1])
+        self.count, self.next_tick = count, next_tick
         sn = self.sensors
         sn.sample_gnss(self.x_prev, float(self.x_prev[S_TIME]))  # (due only when the last IMU tick was `end`'s)
         for stream, i in zip(self._streams, self._ni.tolist()):
@@ -152,7 +152,7 @@ class Sensing:
         imu = self._sample.copy()
         self.last_imu = imu
         last["imu"] = last["gyro"] = last["accel"] = imu
-        got = self._got
+        got = self._got.tolist()
         if got[0]:
             self.last_baro = last["baro"] = self._baro.copy()
         if got[1]:
@@ -161,7 +161,7 @@ class Sensing:
             last["rng"] = self._rng.copy()
         e = self.ekf
         e.t = float(imu[I_T])
-        e.status.at_rest = bool(self._imu[3])
+        e.status.at_rest = bool(at_rest)
         e.gyro = self._gyro.copy()
         rec = self._rec.tolist()
         for kind in (MEAS_BARO, MEAS_MAG, MEAS_RNG):
