@@ -31,6 +31,7 @@ from sim.sensors.suite import NOISE_BLOCK, SC_GNSS, poll_scalar
 from .. import clock
 from ..clock import due_tick
 from ..estimator import core as ekf_core
+from ..estimator import ekf as ekf_py
 from ..estimator.core import (
     H_RNG_D, H_RNG_T, MEAS_BARO, MEAS_CLIP, MEAS_MAG, MEAS_RNG, PAUSED, X_Q, horizon_reach, imu_predict,
     queue_push,
@@ -242,18 +243,21 @@ def run_between_sensing(x, buf, prm, dt, tick, end, physics_hz, att, att_hz, rat
     the barometer, compass and range samples due (sim.sensors.suite.poll_scalar) queued for the filter,
     the IMU sample and the EKF's step with the fusions the horizon reaches (vfc.estimator.core.imu_predict),
     then the inner loops on the estimate (EKF output attitude, bias-corrected rates); at `end` only the IMU
-    tick, which the Python tick would run first (its first est() call). It stops early,
-    physics done but nothing else, at the first IMU tick that needs Python: a GNSS fix arriving (gnss_due_t;
-    then imu[4] = 1: the caller delivers it and calls again from that tick, its tasks not done yet) or reaching
-    the horizon (imu[4]: imu_predict's PAUSED code, the IMU tick done up to that fix: the caller fuses it and
-    goes on, then calls again), or the Python path: a GNSS fix due at a tick but `end` (at `end` the caller
-    samples it after: Sensors.sample_gnss) (or the horizon passing gnss_t + GNSS_DATA_TIMEOUT_S: EKF2's "GNSS data stopped"),
-    any fusion unless can_fuse, a noise block used up
-    (noise, ni = [deviates used] for the IMU: one block, or two to run on into the next; poll_scalar's for the
-    others), the IMU buffer or the queue
-    full. imu: [count, next_tick] of the IMU schedule, and imu[2]: the IMU ticks flown here, imu[3]: the last
-    one's at-rest flag. queue, qi, rec, hh, vert, mask: see imu_predict (new measurements: core.queue_push);
-    got and rec are cleared first.
+    tick, which the Python tick would run first (its first est() call).
+
+    It stops early, physics done, at an IMU tick that needs Python:
+    - a GNSS fix arriving (gnss_due_t): imu[4] = 1, nothing of that tick done; the caller hands the fix to the
+      filter and calls again from that tick (Sensing.python_part);
+    - a GNSS fix reached by the fusion horizon: imu[4] = imu_predict's PAUSED code, the IMU tick done up to
+      that fix, its tasks not; the caller fuses the fix, finishes the filter's step and calls again;
+    - else, nothing of that tick done, for the Python path: a GNSS fix due to be sampled at a tick but `end` (at
+      `end` the caller samples it after: Sensors.sample_gnss), the horizon passing gnss_t +
+      GNSS_DATA_TIMEOUT_S (EKF2's "GNSS data stopped"), any fusion unless can_fuse, a noise block used up
+      (noise, ni = [deviates used] for the IMU: one block, or two to run on into the next; poll_scalar's for
+      the others), the IMU buffer or the queue full.
+    imu: [count, next_tick] of the IMU schedule, imu[2]: the IMU ticks flown here, imu[3]: the last one's at-rest
+    flag. queue, qi, rec, hh, vert, mask: see imu_predict (new measurements: core.queue_push); got and rec are
+    cleared first.
     Returns (plant status, the tick reached)."""
     u = np.empty(4)
     imu[2] = 0
@@ -321,7 +325,7 @@ def _drop_stale_cache() -> None:
     that they are compiled afresh (once)."""
     digest = hashlib.sha1()
     for module in (sim.core, sim.layout, sim.sensors.layout, sim.sensors.models, sim.sensors.suite, clock, ekf_core,
-                   attitude, mixer, position, rate):
+                   ekf_py, attitude, mixer, position, rate):  # (ekf_py: GNSS_DATA_TIMEOUT_S)
         digest.update(Path(module.__file__).read_bytes())
     owners = {__name__: globals(), ekf_core.__name__: vars(ekf_core), sim.sensors.suite.__name__: vars(sim.sensors.suite)}
     compiled = [f for name, space in owners.items() for f in space.values()

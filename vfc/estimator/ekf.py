@@ -20,16 +20,15 @@ from sim.sensors.layout import (
     I_GYRO, I_T, M_FIELD, R_DIST, R_VALID,
 )
 
-from .core import (  # noqa: F401  (the EKF2 constants of the health checks are named here too)
-    BAD_ACC_RESET_DELAY_S, BADACC_BIAS_PNOISE, BADACC_PERSIST_S, BADACC_PROBATION_S, CLIP_RECENT_S,
-    HGT_FUSION_TIMEOUT_S, VERT_INNOV_TEST_LIM, VERT_INNOV_TEST_MIN,
-    E_BA, E_BB, E_BG, E_BN, E_P, E_TH, E_V, K_ACC_B_LIM, K_ACC_B_NOISE, K_ACC_NOISE, K_ACC_NOISE_NOM, K_G, K_GPSB_SD,
-    K_GPSB_TAU, K_BARO_BRW, K_GYR_B_LIM, K_GYR_B_NOISE, K_GYR_NOISE, K_PREDICT_DT, N_E, N_K, N_X, X_BB, X_BG, X_BN, X_P,
-    X_Q, X_V, fuse, ALL_STATES, F_BARO_GATE, F_BARO_R, F_DECL, F_GPS_VZ_R, F_HDG_GATE, F_MAG_R, F_MIN_RNG, F_RNG_GATE,
-    F_RNG_HMAX, F_RNG_R, H_BAD_CLIP, H_BAD_VERT, H_CLIPPED, H_GNSS_V, H_GNSS_VZ, H_HGT_T, H_RESET_T, H_RESETS,
-    H_RNG_D, H_RNG_T, H_VA_GOOD_T, MEAS_BARO, MEAS_CLIP, MEAS_GNSS, MEAS_MAG, MEAS_RNG, N_F, V_BARO, V_GPS_POS, V_GPS_VEL, V_RNG,
-    advance, before_fusion, check_vertical_accel, fuse_queued, fuse_zero_velocity, fuse_scalar, imu_step, new_health, new_vert,
-    predict_cov, queue_next_t, queue_push, reintegrate, rot, still, N_Q,
+from .core import (
+    ALL_STATES, BADACC_BIAS_PNOISE, E_BA, E_BB, E_BG, E_BN, E_P, E_TH, E_V, F_BARO_GATE, F_BARO_R, F_DECL,
+    F_GPS_VZ_R, F_HDG_GATE, F_MAG_R, F_MIN_RNG, F_RNG_GATE, F_RNG_HMAX, F_RNG_R, H_BAD_CLIP, H_BAD_VERT, H_CLIPPED,
+    H_GNSS_V, H_GNSS_VZ, H_HGT_T, H_RESET_T, H_RESETS, H_RNG_D, H_RNG_T, H_VA_GOOD_T, K_ACC_B_LIM, K_ACC_B_NOISE,
+    K_ACC_NOISE, K_ACC_NOISE_NOM, K_BARO_BRW, K_G, K_GPSB_SD, K_GPSB_TAU, K_GYR_B_LIM, K_GYR_B_NOISE, K_GYR_NOISE,
+    K_PREDICT_DT, MEAS_BARO, MEAS_CLIP, MEAS_GNSS, MEAS_MAG, MEAS_RNG, N_E, N_F, N_K, N_Q, N_X, V_BARO, V_GPS_POS,
+    V_GPS_VEL, V_RNG, X_BG, X_BN, X_P, X_Q, X_V, advance, before_fusion, check_vertical_accel, fuse, fuse_queued,
+    fuse_scalar, fuse_zero_velocity, imu_step, new_health, new_vert, predict_cov, queue_next_t, queue_push,
+    reintegrate, rot, still,
 )
 from .params import EkfParams
 
