@@ -26,12 +26,17 @@ import sim.sensors.suite
 from sim.core import rk4_run
 from sim.layout import MODE_MOTOR, S_QUAT, S_RATE, S_TIME, S_VOLT
 from sim.sensors.layout import B_ALT, B_T, I_CLIP, I_DT, I_T, M_FIELD, M_T, R_DIST, R_T, R_VALID
-from sim.sensors.suite import SC_GNSS, poll_scalar
+from sim.sensors.suite import NOISE_BLOCK, SC_GNSS, poll_scalar
 
 from .. import clock
 from ..clock import due_tick
 from ..estimator import core as ekf_core
-from ..estimator.core import MEAS_BARO, MEAS_CLIP, MEAS_MAG, MEAS_RNG, X_Q, horizon_reach, imu_predict
+from ..estimator import ekf as ekf_py
+from ..estimator.core import (
+    H_RNG_D, H_RNG_T, MEAS_BARO, MEAS_CLIP, MEAS_MAG, MEAS_RNG, PAUSED, X_Q, horizon_reach, imu_predict,
+    queue_push,
+)
+from ..estimator.ekf import GNSS_DATA_TIMEOUT_S
 from . import attitude, mixer, position, rate
 from .attitude import AttitudeGains, rate_setpoint
 from .mixer import MixerConfig, mix_saturation
@@ -233,20 +238,31 @@ def run_between_sensing(x, buf, prm, dt, tick, end, physics_hz, att, att_hz, rat
                         sched, mag_rate, rng_rate, bp, bnoise, bi, earth, moff, mnoise, mbuf, mi, rp, rbuf, ri,
                         baro_out, mag_out, rng_out, got, baro_ref,
                         sample, gyro_est, X, P, out, ebuf, idx, acc, horizon, queue, qi, can_fuse, kprm, fk, g_ekf,
-                        rec):
+                        rec, hh, vert, mask, gnss_t, gnss_fusing):
     """run_between on simulated sensors: on every IMU tick, as the Python tick would run it (replay.feed),
     the barometer, compass and range samples due (sim.sensors.suite.poll_scalar) queued for the filter,
     the IMU sample and the EKF's step with the fusions the horizon reaches (vfc.estimator.core.imu_predict),
     then the inner loops on the estimate (EKF output attitude, bias-corrected rates); at `end` only the IMU
-    tick, which the Python tick would run first (its first est() call). It stops early,
-    physics done but nothing else, at the first IMU tick that needs the Python path: a GNSS fix arriving
-    (gnss_due_t), due at a tick but `end` (at `end` the caller samples it after: Sensors.sample_gnss) or
-    reaching the horizon, any fusion unless can_fuse, a noise block used up
-    (noise, ni = [deviates used] for the IMU; poll_scalar's for the others), the IMU buffer or the queue
-    full. imu: [count, next_tick] of the IMU schedule, and imu[2]: the IMU ticks flown here, imu[3]: the last
-    one's at-rest flag. queue, qi, rec: see imu_predict (new measurements are appended at qi[1]).
+    tick, which the Python tick would run first (its first est() call).
+
+    It stops early, physics done, at an IMU tick that needs Python:
+    - a GNSS fix arriving (gnss_due_t): imu[4] = 1, nothing of that tick done; the caller hands the fix to the
+      filter and calls again from that tick (Sensing.python_part);
+    - a GNSS fix reached by the fusion horizon: imu[4] = imu_predict's PAUSED code, the IMU tick done up to
+      that fix, its tasks not; the caller fuses the fix, finishes the filter's step and calls again;
+    - else, nothing of that tick done, for the Python path: a GNSS fix due to be sampled at a tick but `end` (at
+      `end` the caller samples it after: Sensors.sample_gnss), the horizon passing gnss_t +
+      GNSS_DATA_TIMEOUT_S (EKF2's "GNSS data stopped"), any fusion unless can_fuse, a noise block used up
+      (noise, ni = [deviates used] for the IMU: one block, or two to run on into the next; poll_scalar's for
+      the others), the IMU buffer or the queue full.
+    imu: [count, next_tick] of the IMU schedule, imu[2]: the IMU ticks flown here, imu[3]: the last one's at-rest
+    flag. queue, qi, rec, hh, vert, mask: see imu_predict (new measurements: core.queue_push); got and rec are
+    cleared first.
     Returns (plant status, the tick reached)."""
     u = np.empty(4)
+    imu[2] = 0
+    got[:] = 0
+    rec[:, 4] = 0.0
     while True:
         k = min(att[1], rate[1], imu[1], end)
         if k > tick:
@@ -256,48 +272,49 @@ def run_between_sensing(x, buf, prm, dt, tick, end, physics_hz, att, att_hz, rat
             tick = k
         if imu[1] == k:  # (at `end` too: the Python tick's first est() would sample it before any task runs)
             t = x[S_TIME]
-            if (t + 1e-9 >= gnss_due_t or (k != end and t + 1e-9 >= sched[SC_GNSS]) or ni[0] + 12 > noise.shape[0]
-                    or idx[1] >= ebuf.shape[0] - 1 or qi[1] + 4 > queue.shape[0]):
+            if ni[0] < NOISE_BLOCK < ni[0] + 12 and noise.shape[0] > NOISE_BLOCK:
+                ni[0] = NOISE_BLOCK  # on to the next block (NoiseStream.take; noise: NoiseStream.two_blocks)
+            if t + 1e-9 >= gnss_due_t:  # a fix arrives: the caller delivers it (Sensing.python_part) and
+                imu[4] = 1  # calls again from this tick
+                return 0, k
+            if ((k != end and t + 1e-9 >= sched[SC_GNSS]) or ni[0] + 12 > noise.shape[0]
+                    or idx[1] >= ebuf.shape[0] - 1 or qi[1] - qi[0] + 4 > queue.shape[0]):
                 return 0, k
             latest = horizon_reach(ebuf, idx, t - horizon)
-            j = qi[0]
-            while j < qi[1] and queue[j, 0] <= latest:  # the measurements this tick fuses
-                if not can_fuse or queue[j, 1] != MEAS_MAG:  # GNSS, and the height references: their
-                    return 0, k  # fusions feed EKF2's height timeout and bad-accelerometer checks (Python)
-                j += 1
+            if max(latest, acc[4]) - gnss_t > GNSS_DATA_TIMEOUT_S:
+                return 0, k
+            if not can_fuse and qi[0] < qi[1] and queue[qi[0], 0] <= latest:  # a fusion due
+                return 0, k
             n_baro, n_mag, n_rng = got[0], got[1], got[2]
             if not poll_scalar(x, sched, mag_rate, rng_rate, bp, bnoise, bi, earth, moff, mnoise, mbuf, mi, rp, rbuf,
                                ri, baro_out, mag_out, rng_out, got):
                 return 0, k
             if got[0] != n_baro:  # Ekf.baro, .mag, .rng (aligned): into the queue, in that order
-                _queue_row(queue, qi, baro_out[B_T], MEAS_BARO, baro_out[B_ALT] - baro_ref, 0.0, 0.0)
+                queue_push(queue, qi, baro_out[B_T], MEAS_BARO, baro_out[B_ALT] - baro_ref, 0.0, 0.0, 0.0, 0.0, 0.0)
             if got[1] != n_mag:
-                _queue_row(queue, qi, mag_out[M_T], MEAS_MAG, mag_out[M_FIELD], mag_out[M_FIELD + 1],
-                           mag_out[M_FIELD + 2])
+                queue_push(queue, qi, mag_out[M_T], MEAS_MAG, mag_out[M_FIELD], mag_out[M_FIELD + 1],
+                           mag_out[M_FIELD + 2], 0.0, 0.0, 0.0)
             if got[2] != n_rng and rng_out[R_VALID] > 0:
-                _queue_row(queue, qi, rng_out[R_T], MEAS_RNG, rng_out[R_DIST], 0.0, 0.0)
-            at_rest = imu_predict(x_prev, x, g_true, bias, walk, imu_prm, noise[ni[0]:ni[0] + 12], landed,
-                                  sample, gyro_est, X, P, out, ebuf, idx, acc, horizon, queue, qi, kprm, fk, g_ekf,
-                                  rec)
-            if sample[I_CLIP] != 0.0:  # Ekf.imu's clipped-sample entry, handled (in Python) at the horizon
-                _queue_row(queue, qi, sample[I_T], MEAS_CLIP, sample[I_CLIP], sample[I_DT], 0.0)
+                queue_push(queue, qi, rng_out[R_T], MEAS_RNG, rng_out[R_DIST], 0.0, 0.0, 0.0, 0.0, 0.0)
+                hh[H_RNG_T], hh[H_RNG_D] = rng_out[R_T], rng_out[R_DIST]  # (EkfStatus.last_range)
+            code = imu_predict(x_prev, x, g_true, bias, walk, imu_prm, noise[ni[0]:ni[0] + 12], landed,
+                               sample, gyro_est, X, P, out, ebuf, idx, acc, horizon, queue, qi, kprm, fk, g_ekf,
+                               rec, hh, vert, mask, gnss_fusing)
+            if sample[I_CLIP] != 0.0:  # Ekf.imu's clipped-sample entry, handled at the horizon
+                queue_push(queue, qi, sample[I_T], MEAS_CLIP, sample[I_CLIP], sample[I_DT], 0.0, 0.0, 0.0, 0.0)
             ni[0] += 12
             x_prev[:] = x
             imu[0] += 1
             imu[1] = due_tick(imu[0], physics_hz, imu_hz)
             imu[2] += 1
-            imu[3] = 1 if at_rest else 0
+            imu[3] = code & 1
+            if code & PAUSED:  # at a GNSS fix: the caller fuses it (Sensing.python_part), then calls again
+                imu[4] = code  # from this tick, its IMU tick done, its tasks not yet
+                return 0, k
         if k >= end:
             return 0, end
         _inner_tasks(s, g, k, att, att_hz, rate, rate_hz, physics_hz, _t4(out, X_Q), _t3(gyro_est, 0), x[S_TIME],
                      x[S_VOLT], armed, idling, landed)
-
-
-@njit(cache=True)
-def _queue_row(queue, qi, t, kind, d0, d1, d2):
-    n = qi[1]
-    queue[n, 0], queue[n, 1], queue[n, 2], queue[n, 3], queue[n, 4] = t, kind, d0, d1, d2
-    qi[1] = n + 1
 
 
 def _drop_stale_cache() -> None:
@@ -308,7 +325,7 @@ def _drop_stale_cache() -> None:
     that they are compiled afresh (once)."""
     digest = hashlib.sha1()
     for module in (sim.core, sim.layout, sim.sensors.layout, sim.sensors.models, sim.sensors.suite, clock, ekf_core,
-                   attitude, mixer, position, rate):
+                   ekf_py, attitude, mixer, position, rate):  # (ekf_py: GNSS_DATA_TIMEOUT_S)
         digest.update(Path(module.__file__).read_bytes())
     owners = {__name__: globals(), ekf_core.__name__: vars(ekf_core), sim.sensors.suite.__name__: vars(sim.sensors.suite)}
     compiled = [f for name, space in owners.items() for f in space.values()

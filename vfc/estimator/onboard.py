@@ -8,7 +8,6 @@ the trace, the logs and the reports. Parameters are re-read whenever one changes
 
 from __future__ import annotations
 
-import heapq
 import math
 
 import numpy as np
@@ -20,13 +19,12 @@ from sim.sensors.layout import (
     G_ALT, G_EPH, G_EPV, G_FIX, G_HDOP, G_LAT, G_LON, G_SACC, G_SATS, G_TARR, G_VDOP, G_VEL,
 )
 
-from .core import E_BG, E_P, E_TH, E_V, MEAS_BARO, MEAS_CLIP, MEAS_GNSS, MEAS_MAG, MEAS_RNG, X_BA, X_BG, X_P, X_Q, X_V, rot
+from .core import (
+    CORRECTED, E_BG, E_P, E_TH, E_V, H_RNG_D, H_RNG_T, MEAS_BARO, MEAS_MAG, MEAS_RNG, X_BA, X_BG, X_P, X_Q, X_V, rot,
+)
 from .ekf import GPS_FAIL_TEXT, Ekf
 from .params import EkfParams
 from .replay import feed
-
-
-QUEUE_ROOM = 16  # rows for the measurements a compiled stretch queues
 
 
 class Sensing:
@@ -48,17 +46,14 @@ class Sensing:
         self._sent = {"mag": None, "baro": None}  # samples already reported in HIGHRES_IMU
         self.last_fix: np.ndarray | None = None
         self._streams = tuple(self.sensors.streams[k] for k in ("imu", "baro", "mag", "rng"))
-        self._imu = np.zeros(4, np.int64)  # the compiled path's IMU schedule and counters (compiled_args)
+        self._imu = np.zeros(5, np.int64)  # the compiled path's IMU schedule and counters (compiled_args)
         self._ni = np.zeros(4, np.int64)  # deviates used of the imu, baro, mag and rng blocks
         self._baro, self._mag, self._rng = np.zeros(N_BARO), np.zeros(N_MAG), np.zeros(N_RNG)
         self._got = np.zeros(3, np.int64)
-        self._n_queued = 0
         self._sample = np.zeros(N_IMU)
         self._gyro = np.zeros(3)
-        self._qi = np.zeros(2, np.int64)  # [next row to fuse, rows] of the queue array
         self._rec = np.zeros((4, 5))  # the last fusion of each scalar kind there (imu_predict)
-        self._queue = np.zeros((QUEUE_ROOM, 5))
-        self._queue_key: tuple[int, int] | None = None  # (len, seq) of the heap when the array last mirrored it
+        self._args: list | None = None  # compiled_args' list
 
     def _reread(self, name: str) -> None:
         if name.startswith(("EKF2_", "VFC_EKF_")):
@@ -99,55 +94,67 @@ class Sensing:
         """The arrays and figures run_between_sensing reads and updates in place, from `imu` on."""
         sn, e = self.sensors, self.ekf
         st, sb, sm, sr = self._streams
-        self._imu[0], self._imu[1], self._imu[2] = self.count, self.next_tick, 0
+        self._imu[0], self._imu[1] = self.count, self.next_tick
         ni = self._ni
         ni[0], ni[1], ni[2], ni[3] = st.i, sb.i, sm.i, sr.i
         self._gyro[:] = e.gyro
-        gnss_due = sn.gnss_queue[0][G_TARR] if sn.gnss_queue else math.inf  # the next fix's arrival
-        q = e.queue
-        n = len(q)
-        if (n, e._seq) != self._queue_key:  # the heap changed since the array mirrored it: copy it again
-            if self._queue.shape[0] < n + QUEUE_ROOM:
-                self._queue = np.zeros((n + QUEUE_ROOM, 5))
-            queue = self._queue
-            for i, (t, _, kind, data) in enumerate(sorted(q)):  # the pending measurements in the heap's order
-                queue[i, 0], queue[i, 1] = t, kind
-                if kind == MEAS_MAG:
-                    queue[i, 2:5] = data
-                elif kind == MEAS_CLIP:
-                    queue[i, 2], queue[i, 3] = data
-                elif kind != MEAS_GNSS:
-                    queue[i, 2] = data
-        queue = self._queue
-        self._qi[0], self._qi[1] = 0, n
-        self._n_queued = n
-        self._rec[:, 4] = 0.0
-        self._got[:] = 0
-        # fusions compiled only once GNSS aids (before: zero-velocity fusion) and with no innovation log kept
-        can_fuse = e.status.gnss_fusing and e.innovation_log is None
-        cfg = sn.cfg
-        return (self._imu, self.imu_hz, self.x_prev, sn.g, sn.imu_bias, sn.imu_walk, sn.imu_prm, st.buf, ni[0:1],
-                gnss_due, sn.sched, cfg.mag.rate_hz, cfg.rng.rate_hz if cfg.rng.enabled else 0.0, sn.baro_prm,
-                sb.buf, ni[1:2], sn.earth_field, sn.mag_offset, sn.mag_noise, sm.buf, ni[2:3], sn.rng_prm, sr.buf,
-                ni[3:4], self._baro, self._mag, self._rng, self._got, e.baro_ref,
-                self._sample, self._gyro, e.X, e.P, e.out, e.buf, e.idx, e._acc, e.horizon, queue, self._qi,
-                can_fuse, e.k, e.fk, e.g, self._rec)
+        e.gnss_velocity_for_resets()
+        fusing = e.status.gnss_fusing
+        a = self._args
+        if a is None:  # the arrays that stay the same objects (the rest is filled in below, every time)
+            cfg = sn.cfg
+            a = self._args = [
+                self._imu, self.imu_hz, None, sn.g, sn.imu_bias, sn.imu_walk, sn.imu_prm, None, ni[0:1],
+                None, sn.sched, cfg.mag.rate_hz, cfg.rng.rate_hz if cfg.rng.enabled else 0.0, sn.baro_prm,
+                None, ni[1:2], sn.earth_field, sn.mag_offset, sn.mag_noise, None, ni[2:3], sn.rng_prm, None,
+                ni[3:4], self._baro, self._mag, self._rng, self._got, None,
+                self._sample, self._gyro, e.X, e.P, e.out, e.buf, e.idx, e._acc, None, None, e.qi,
+                None, e.k, e.fk, e.g, self._rec, e.health, e.vert, e._mask, None, None]
+        a[2] = self.x_prev
+        a[7] = st.buf if st.i + 12 * 16 <= st.BLOCK else st.two_blocks()  # (a stretch: up to ~9 IMU ticks)
+        a[9] = sn.gnss_queue[0][G_TARR] if sn.gnss_queue else math.inf  # the next fix's arrival
+        a[14], a[19], a[22] = sb.buf, sm.buf, sr.buf
+        a[28], a[37], a[38] = e.baro_ref, e.horizon, e.queue
+        a[40] = e.innovation_log is None  # can_fuse (the log is kept in Python)
+        a[48], a[49] = (e._gnss_t if fusing else math.inf), fusing
+        return tuple(a)
+
+    def python_part(self, x: np.ndarray) -> bool:
+        """After run_between_sensing and compiled_done: if it stopped for a GNSS fix, arriving at an IMU tick (hand
+        it to the filter, as feed() does before that tick's IMU sample) or reached by the fusion horizon within one
+        (its fusion and the rest of that IMU step: Ekf.resume), do that and return True: the caller then flies
+        on from that tick."""
+        code = int(self._imu[4])
+        if not code:
+            return False
+        self._imu[4] = 0
+        if code == 1:
+            t = float(x[S_TIME])
+            for fix in self.sensors.arrivals(t) or ():
+                self.ekf.gnss(fix, t)
+                self.last_fix = fix
+        else:
+            self.ekf.resume(bool(code & CORRECTED))
+        return True
 
     def compiled_done(self) -> None:
         """Bring the Python side up to date after run_between_sensing flew IMU ticks (what `update` keeps)."""
-        n = int(self._imu[2])
+        count, next_tick, n, at_rest, _ = self._imu.tolist()
         if n == 0:
             return
-        self.count, self.next_tick = int(self._imu[0]), int(self._imu[1])
+        self.count, self.next_tick = count, next_tick
         sn = self.sensors
         sn.sample_gnss(self.x_prev, float(self.x_prev[S_TIME]))  # (due only when the last IMU tick was `end`'s)
-        for name, i in zip(("imu", "baro", "mag", "rng"), self._ni.tolist()):
-            sn.streams[name].i = i
+        for stream, i in zip(self._streams, self._ni.tolist()):
+            if i > stream.BLOCK:  # the IMU ticks ran on into the next block (two_blocks)
+                stream.next_block()
+                i -= stream.BLOCK
+            stream.i = i
         last = sn.faults.last  # what the fault table keeps of an unfaulted sample
         imu = self._sample.copy()
         self.last_imu = imu
         last["imu"] = last["gyro"] = last["accel"] = imu
-        got = self._got
+        got = self._got.tolist()
         if got[0]:
             self.last_baro = last["baro"] = self._baro.copy()
         if got[1]:
@@ -156,33 +163,19 @@ class Sensing:
             last["rng"] = self._rng.copy()
         e = self.ekf
         e.t = float(imu[I_T])
-        e.status.at_rest = bool(self._imu[3])
+        e.status.at_rest = bool(at_rest)
         e.gyro = self._gyro.copy()
-        head, end, n0 = int(self._qi[0]), int(self._qi[1]), self._n_queued
-        for _ in range(min(head, n0)):  # the measurements fused there
-            heapq.heappop(e.queue)
-        for i in range(n0, end):  # and those queued there (Ekf._push's entries)
-            if i >= head:
-                row = self._queue[i]
-                kind = int(row[1])
-                if kind == MEAS_MAG:
-                    data = row[2:5].copy()
-                elif kind == MEAS_CLIP:
-                    data = (int(row[2]), float(row[3]))
-                else:
-                    data = np.float64(row[2])
-                heapq.heappush(e.queue, (float(row[0]), e._seq, kind, data))
-            e._seq += 1
-        rows = self._queue
-        rows[0:end - head] = rows[head:end]  # the array mirrors the heap again: rows 0 .. len - 1
-        self._queue_key = (len(e.queue), e._seq)
-        if self._rec[:, 4].any():
-            for kind in (MEAS_BARO, MEAS_MAG, MEAS_RNG):
-                r = self._rec[kind].tolist()
-                if r[4]:
-                    e.t_delayed = r[0]  # (the horizon time the fusion recorded)
-                    e.record_scalar(kind, r[1], r[2], r[3])
+        rec = self._rec.tolist()
+        for kind in (MEAS_BARO, MEAS_MAG, MEAS_RNG):
+            r = rec[kind]
+            if r[4]:
+                e.t_delayed = r[0]  # (the horizon time the fusion recorded)
+                e.record_scalar(kind, r[1], r[2], r[3])
         e.t_delayed = e._acc[4]
+        e._sync_health()
+        rt = e.health[H_RNG_T]
+        if rt > -math.inf and (e.status.last_range is None or e.status.last_range[0] != rt):
+            e.status.last_range = (float(rt), float(e.health[H_RNG_D]))
         self.fixes.clear()
 
     # ---- what the autopilot reads ------------------------------------------------------
