@@ -301,6 +301,12 @@ class Ekf:
         self.status.accel_stale = self._acc_same >= ACC_STALE_COUNT
         return self.status.accel_stale
 
+    def samples_live(self) -> None:
+        """The compiled IMU ticks are about to run: they run only with no sensor fault set, on samples that
+        move (noise), so the stale count starts again."""
+        self._acc_same = 0
+        self.status.accel_stale = False
+
     def imu(self, s: np.ndarray) -> None:
         gyro, acc, dt, t = s[I_GYRO:I_GYRO + 3], s[I_ACC:I_ACC + 3], s[I_DT], s[I_T]
         self.t = t

@@ -99,6 +99,7 @@ class Sensing:
         ni[0], ni[1], ni[2], ni[3] = st.i, sb.i, sm.i, sr.i
         self._gyro[:] = e.gyro
         e.gnss_velocity_for_resets()
+        e.samples_live()
         fusing = e.status.gnss_fusing
         a = self._args
         if a is None:  # the arrays that stay the same objects (the rest is filled in below, every time)
