@@ -6,7 +6,9 @@ import socket
 import subprocess
 import sys
 import threading
+import time
 
+import numpy as np
 from conftest import MISSIONS
 from ground.cli import main as ground
 from logs.reader import LogReader
@@ -24,6 +26,7 @@ class Tap:
         self.to_station = ("127.0.0.1", station_port)
         self.vehicle_peer = None
         self.to_station_frames: list[bytes] = []
+        self.to_station_times: list[float] = []
         self.running = True
         self.thread = threading.Thread(target=self._run, daemon=True)
         self.thread.start()
@@ -42,6 +45,7 @@ class Tap:
             else:
                 self.vehicle_peer = addr
                 self.to_station_frames.append(data)
+                self.to_station_times.append(time.monotonic())
                 self.sock.sendto(data, self.to_station)
 
     def close(self):
@@ -62,6 +66,7 @@ def test_ground_fly_log_holds_every_received_frame_byte_for_byte(tmp_path, capsy
         log = tmp_path / "f.mcap"
         rc = ground(["fly", str(MISSIONS / "l-flight.plan"), "--url", f"udpin:127.0.0.1:{station_port}",
                      "--log", str(log), "--json", "--max-time", "120"])
+        t_closed = time.monotonic()  # the station has closed its socket and its log
         out = capsys.readouterr().out.strip().splitlines()
         report = json.loads(next(line for line in out if line.startswith("{")))
         assert rc == 0, [v for v in report["verdicts"] if not v["pass"]]
@@ -76,7 +81,11 @@ def test_ground_fly_log_holds_every_received_frame_byte_for_byte(tmp_path, capsy
     assert len(logged) > 5000
     joined = b"".join(logged)
     assert tapped.startswith(joined)  # the same bytes in the same order
-    assert len(tapped) - len(joined) < 0.02 * len(tapped)  # only what came after the station closed is missing
+    # only what the tap relayed as the station was closing is missing (however loaded the machine)
+    sizes = np.cumsum([len(d) for d in tap.to_station_frames])
+    first_missing = int(np.searchsorted(sizes, len(joined), side="right"))
+    print(f"log closed {t_closed - tap.to_station_times[min(first_missing, len(sizes) - 1)]:.3f} s after the first frame it misses")
+    assert first_missing == len(sizes) or tap.to_station_times[first_missing] > t_closed - 2.0
 
 
 def test_vehicle_side_logs_carry_the_internal_channels(tmp_path):

@@ -26,8 +26,9 @@ def _mission(n: int) -> list:
     return items
 
 
-def _command_until_acked(gcs: Gcs, command: int, *params: float, copies: int = 4) -> list:
-    """Send the same command `copies` times (as a client retrying over a bad link would) and collect ACKs."""
+def _command_until_acked(gcs: Gcs, command: int, *params: float, copies: int = 8) -> list:
+    """Send the same command `copies` times (as a client retrying over a bad link would) and collect ACKs
+    (20 % loss each way: all 8 round trips lost about once in 3500 runs, 4 once in 60)."""
     acks = []
     for _ in range(copies):
         try:
