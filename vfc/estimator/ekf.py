@@ -382,9 +382,10 @@ class Ekf:
         self.health[H_GNSS_V] = 1.0 if gnss else 0.0
         self.health[H_GNSS_VZ] = self._gnss_z[5] if gnss else 0.0
 
-    def _sync_health(self) -> None:
-        """The status flags and reset counter from the compiled health checks' state (after fusions)."""
-        h, st = self.health, self.status
+    def _sync_health(self) -> list[float]:
+        """The status flags and reset counter from the compiled health checks' state (after fusions); returns
+        that state as floats."""
+        h, st = self.health.tolist(), self.status
         st.bad_acc_vertical = bool(h[H_BAD_VERT])
         st.bad_acc_clipping = bool(h[H_BAD_CLIP])
         st.clipped = int(h[H_CLIPPED])
@@ -396,6 +397,7 @@ class Ekf:
             # the reset follows its barometer fusion's record at the same horizon time: the ratio reads 0 then
             if st.innovations.get("baro", (math.inf,))[0] <= h[H_RESET_T]:
                 st.hgt_test_ratio = 0.0
+        return h
 
     def record_scalar(self, kind: int, innov: float, var: float, ratio: float) -> None:
         """The status of a barometer, compass or range fusion (vfc.estimator.core.fuse_queued's result; that

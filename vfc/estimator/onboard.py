@@ -15,6 +15,7 @@ import numpy as np
 from sim.layout import S_POS, S_QUAT, S_RATE, S_TIME, S_VEL
 from sim.sensors import SensorConfig, Sensors
 from sim.sensors.layout import B_ALT, B_PRESS, B_TEMP, I_ACC, I_GYRO, I_T, M_FIELD, N_BARO, N_IMU, N_MAG, N_RNG
+from sim.sensors.suite import SC_GNSS
 from sim.sensors.layout import (
     G_ALT, G_EPH, G_EPV, G_FIX, G_HDOP, G_LAT, G_LON, G_SACC, G_SATS, G_TARR, G_VDOP, G_VEL,
 )
@@ -25,6 +26,10 @@ from .core import (
 from .ekf import GPS_FAIL_TEXT, Ekf
 from .params import EkfParams
 from .replay import feed
+
+
+_SENSOR_TAPS = frozenset(("imu", "poll"))  # methods a test may replace on the instance (compiled_ok)
+_EKF_TAPS = frozenset(("imu", "baro", "mag", "rng", "gnss"))
 
 
 class Sensing:
@@ -83,12 +88,11 @@ class Sensing:
         """Whether IMU ticks may run compiled: the filter aligned, no sensor fault set, the IMU on the rate
         loop's schedule, the sensors' and the filter's own methods (every other case takes the Python
         path, tick by tick)."""
-        sn, e = vars(self.sensors), vars(self.ekf)
         return (self.ekf.status.tilt_aligned and not self.sensors.faults.faults and self.x_prev is not None
                 and self.next_tick == rate_next_tick
                 # and nobody has tapped the sensors or the filter (a test recording every sample)
-                and not any(name in sn for name in ("imu", "poll"))
-                and not any(name in e for name in ("imu", "baro", "mag", "rng", "gnss")))
+                and vars(self.sensors).keys().isdisjoint(_SENSOR_TAPS)
+                and vars(self.ekf).keys().isdisjoint(_EKF_TAPS))
 
     def compiled_args(self) -> tuple:
         """The arrays and figures run_between_sensing reads and updates in place, from `imu` on."""
@@ -97,7 +101,8 @@ class Sensing:
         self._imu[0], self._imu[1] = self.count, self.next_tick
         ni = self._ni
         ni[0], ni[1], ni[2], ni[3] = st.i, sb.i, sm.i, sr.i
-        self._gyro[:] = e.gyro
+        if e.gyro is not self._gyro:  # (compiled_done leaves the compiled ticks' own array there)
+            self._gyro[:] = e.gyro
         e.gnss_velocity_for_resets()
         e.samples_live()
         fusing = e.status.gnss_fusing
@@ -145,7 +150,9 @@ class Sensing:
             return
         self.count, self.next_tick = count, next_tick
         sn = self.sensors
-        sn.sample_gnss(self.x_prev, float(self.x_prev[S_TIME]))  # (due only when the last IMU tick was `end`'s)
+        t_last = float(self.x_prev[S_TIME])
+        if t_last + 1e-9 >= sn.sched[SC_GNSS]:  # (due only when the last IMU tick was `end`'s: sample_gnss's test)
+            sn.sample_gnss(self.x_prev, t_last)
         for stream, i in zip(self._streams, self._ni.tolist()):
             if i > stream.BLOCK:  # the IMU ticks ran on into the next block (two_blocks)
                 stream.next_block()
@@ -165,7 +172,7 @@ class Sensing:
         e = self.ekf
         e.t = float(imu[I_T])
         e.status.at_rest = bool(at_rest)
-        e.gyro = self._gyro.copy()
+        e.gyro = self._gyro  # (the Python tick replaces it, never writes into it; compiled_args then copies back)
         rec = self._rec.tolist()
         for kind in (MEAS_BARO, MEAS_MAG, MEAS_RNG):
             r = rec[kind]
@@ -173,19 +180,19 @@ class Sensing:
                 e.t_delayed = r[0]  # (the horizon time the fusion recorded)
                 e.record_scalar(kind, r[1], r[2], r[3])
         e.t_delayed = e._acc[4]
-        e._sync_health()
-        rt = e.health[H_RNG_T]
+        h = e._sync_health()
+        rt = h[H_RNG_T]
         if rt > -math.inf and (e.status.last_range is None or e.status.last_range[0] != rt):
-            e.status.last_range = (float(rt), float(e.health[H_RNG_D]))
+            e.status.last_range = (rt, h[H_RNG_D])
         self.fixes.clear()
 
     # ---- what the autopilot reads ------------------------------------------------------
     def state(self) -> tuple[tuple, tuple, tuple, tuple]:
         """(position NED, velocity NED, quaternion, bias-corrected body rates) of the output predictor."""
         e = self.ekf
-        p, v, q = e.pos, e.vel, e.q
-        return ((p[0], p[1], p[2]), (v[0], v[1], v[2]), (q[0], q[1], q[2], q[3]),
-                (e.gyro[0], e.gyro[1], e.gyro[2]))
+        o, w = e.out.tolist(), e.gyro.tolist()  # (floats: the same values, cheaper than numpy scalars)
+        return ((o[X_P], o[X_P + 1], o[X_P + 2]), (o[X_V], o[X_V + 1], o[X_V + 2]),
+                (o[X_Q], o[X_Q + 1], o[X_Q + 2], o[X_Q + 3]), (w[0], w[1], w[2]))
 
     def estimated_state(self, x: np.ndarray) -> np.ndarray:
         """A copy of the plant state with position, velocity, attitude and rates replaced by the estimate
@@ -207,9 +214,13 @@ class Sensing:
         roll = math.atan2(2 * (y * z + w * x), 1 - 2 * (x * x + y * y))
         pitch = -math.asin(max(-1.0, min(1.0, 2 * (x * z - w * y))))
         yaw = math.atan2(2 * (x * y + w * z), 1 - 2 * (y * y + z * z))
-        sd = e.sigmas() if e.status.tilt_aligned else {"pos_h": math.nan, "pos_v": math.nan, "vel_h": math.nan,
-                                                       "att": math.nan}
-        return (p[0], p[1], p[2], v[0], v[1], v[2], roll, pitch, yaw, sd["pos_h"], sd["pos_v"], sd["vel_h"], sd["att"])
+        if e.status.tilt_aligned:  # (Ekf.sigmas' figures, without its dict)
+            d = e.P.diagonal().tolist()
+            sd = (math.sqrt(d[E_P] + d[E_P + 1]), math.sqrt(d[E_P + 2]), math.sqrt(d[E_V] + d[E_V + 1]),
+                  math.sqrt(d[E_TH] + d[E_TH + 1] + d[E_TH + 2]))
+        else:
+            sd = (math.nan, math.nan, math.nan, math.nan)
+        return (p[0], p[1], p[2], v[0], v[1], v[2], roll, pitch, yaw, *sd)
 
     def preflight_failure(self) -> str:
         """PX4's pre-flight message for the first estimator or GNSS check that fails, or ''."""
