@@ -25,16 +25,20 @@ import sim.sensors.models
 import sim.sensors.suite
 from sim.core import rk4_run
 from sim.layout import MODE_MOTOR, S_QUAT, S_RATE, S_TIME, S_VOLT
-from sim.sensors.layout import B_ALT, B_T, I_CLIP, I_DT, I_T, M_FIELD, M_T, R_DIST, R_T, R_VALID
-from sim.sensors.suite import NOISE_BLOCK, SC_GNSS, poll_scalar
+from sim.sensors.layout import (
+    B_ALT, B_T, I_CLIP, I_DT, I_T, M_FIELD, M_T, N_BARO, N_IMU, N_MAG, N_RNG, R_DIST, R_T, R_VALID,
+)
+from sim.sensors.suite import N_SCHED, NOISE_BLOCK, SC_GNSS, poll_scalar
 
 from .. import clock
 from ..clock import due_tick
 from ..estimator import core as ekf_core
 from ..estimator import ekf as ekf_py
 from ..estimator.core import (
-    H_RNG_D, H_RNG_T, MEAS_BARO, MEAS_CLIP, MEAS_MAG, MEAS_RNG, PAUSED, X_Q, horizon_reach, imu_predict,
-    queue_push,
+    AF_ACC, AF_BARO, AF_BARO_PRM, AF_BIAS, AF_BUF, AF_EARTH, AF_FK, AF_GYRO, AF_HEALTH, AF_IMU_PRM, AF_K, AF_MAG, AF_MASK,
+    AF_MNOISE, AF_MOFF, AF_OUT, AF_P, AF_REC, AF_RNG, AF_RNG_PRM, AF_SAMPLE, AF_SCHED, AF_VERT, AF_WALK, AF_X, AI_GOT,
+    AI_IDX, AI_IMU, AI_NI, AI_QI, BUF_CAP, H_RNG_D, H_RNG_T, MEAS_BARO, MEAS_CLIP, MEAS_MAG, MEAS_RNG, N_E, N_F, N_H, N_K,
+    N_REC, N_V, N_X, PAUSED, X_Q, horizon_reach, imu_predict, queue_push,
 )
 from ..estimator.ekf import GNSS_DATA_TIMEOUT_S
 from . import attitude, mixer, position, rate
@@ -234,11 +238,8 @@ def run_between(x, buf, prm, dt, tick, end, physics_hz, att, att_hz, rate, rate_
 
 @njit(cache=True)
 def run_between_sensing(x, buf, prm, dt, tick, end, physics_hz, att, att_hz, rate, rate_hz, s, armed, idling,
-                        landed, g, imu, imu_hz, x_prev, g_true, bias, walk, imu_prm, noise, ni, gnss_due_t,
-                        sched, mag_rate, rng_rate, bp, bnoise, bi, earth, moff, mnoise, mbuf, mi, rp, rbuf, ri,
-                        baro_out, mag_out, rng_out, got, baro_ref,
-                        sample, gyro_est, X, P, out, ebuf, idx, acc, horizon, queue, qi, can_fuse, kprm, fk, g_ekf,
-                        rec, hh, vert, mask, gnss_t, gnss_fusing):
+                        landed, g, fa, ia, imu_hz, x_prev, g_true, noise, gnss_due_t, mag_rate, rng_rate, bnoise, mbuf,
+                        rbuf, baro_ref, horizon, queue, can_fuse, g_ekf, gnss_t, gnss_fusing):
     """run_between on simulated sensors: on every IMU tick, as the Python tick would run it (replay.feed),
     the barometer, compass and range samples due (sim.sensors.suite.poll_scalar) queued for the filter,
     the IMU sample and the EKF's step with the fusions the horizon reaches (vfc.estimator.core.imu_predict),
@@ -258,7 +259,25 @@ def run_between_sensing(x, buf, prm, dt, tick, end, physics_hz, att, att_hz, rat
     imu: [count, next_tick] of the IMU schedule, imu[2]: the IMU ticks flown here, imu[3]: the last one's at-rest
     flag. queue, qi, rec, hh, vert, mask: see imu_predict (new measurements: core.queue_push); got and rec are
     cleared first.
+    fa, ia: the arrays that stay the same (the sensors', the filter's, Sensing's), as views of one float and one int
+    array (vfc.estimator.core.ARENA_F, ARENA_I: cheaper to pass than each of them).
     Returns (plant status, the tick reached)."""
+    bias, walk, imu_prm = fa[AF_BIAS:AF_BIAS + 6], fa[AF_WALK:AF_WALK + 2], fa[AF_IMU_PRM:AF_IMU_PRM + 6]
+    sched, bp = fa[AF_SCHED:AF_SCHED + N_SCHED], fa[AF_BARO_PRM:AF_BARO_PRM + 5]
+    earth, moff, mnoise = fa[AF_EARTH:AF_EARTH + 3], fa[AF_MOFF:AF_MOFF + 3], fa[AF_MNOISE:AF_MNOISE + 3]
+    rp = fa[AF_RNG_PRM:AF_RNG_PRM + 4]
+    baro_out, mag_out, rng_out = fa[AF_BARO:AF_BARO + N_BARO], fa[AF_MAG:AF_MAG + N_MAG], fa[AF_RNG:AF_RNG + N_RNG]
+    sample, gyro_est = fa[AF_SAMPLE:AF_SAMPLE + N_IMU], fa[AF_GYRO:AF_GYRO + 3]
+    X, out = fa[AF_X:AF_X + N_X], fa[AF_OUT:AF_OUT + N_X]
+    P = fa[AF_P:AF_P + N_E * N_E].reshape((N_E, N_E))
+    ebuf = fa[AF_BUF:AF_BUF + BUF_CAP * 8].reshape((BUF_CAP, 8))
+    acc, kprm, fk = fa[AF_ACC:AF_ACC + 5], fa[AF_K:AF_K + N_K], fa[AF_FK:AF_FK + N_F]
+    rec = fa[AF_REC:AF_REC + N_REC * 5].reshape((N_REC, 5))
+    hh, vert = fa[AF_HEALTH:AF_HEALTH + N_H], fa[AF_VERT:AF_VERT + N_V * 3].reshape((N_V, 3))
+    mask = fa[AF_MASK:AF_MASK + N_E]
+    imu, ni, bi, mi, ri = ia[AI_IMU:AI_IMU + 5], ia[AI_NI:AI_NI + 1], ia[AI_NI + 1:AI_NI + 2], ia[AI_NI + 2:AI_NI + 3], \
+        ia[AI_NI + 3:AI_NI + 4]
+    got, idx, qi = ia[AI_GOT:AI_GOT + 3], ia[AI_IDX:AI_IDX + 2], ia[AI_QI:AI_QI + 2]
     u = np.empty(4)
     imu[2] = 0
     got[:] = 0

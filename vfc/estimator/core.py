@@ -15,7 +15,8 @@ import numpy as np
 from numba import njit
 
 from sim.layout import S_QUAT, S_TIME, S_VEL
-from sim.sensors.layout import I_ACC, I_DT, I_GYRO
+from sim.sensors.layout import I_ACC, I_DT, I_GYRO, N_BARO, N_IMU, N_MAG, N_RNG
+from sim.sensors.suite import N_SCHED
 from sim.sensors.models import imu_tick, rot  # noqa: F401  (R body->world, shared with the sensor models)
 
 _CACHE = True
@@ -647,3 +648,51 @@ def imu_predict(x0, x1, g_true, bias, walk, imu_prm, w, landed, sample, gyro_est
         m = idx[1]
         reintegrate(X, buf, (idx[0] - m) % buf.shape[0], m, buf.shape[0], g, out)
     return 1 if at_rest else 0
+
+
+# ---- the arrays the compiled IMU ticks keep (vfc.control.inner.run_between_sensing), as views of two arrays ----
+# Sensing (vfc.estimator.onboard) moves these arrays of the sensors, the filter and its own into one float and one
+# int array and leaves views of them in their places: one argument each instead of some thirty (a compiled call
+# costs ~0.15 us per array argument). Each entry: (owner, attribute, size); the owner is "sensors", "ekf" or
+# "sensing". The compiled side slices them out again at the offsets below.
+BUF_CAP = 512          # the filter's IMU ring buffer, samples (>= horizon x IMU rate)
+N_REC = 4              # imu_predict's rec rows (one per measurement kind)
+ARENA_F = (
+    ("sensors", "imu_bias", 6), ("sensors", "imu_walk", 2), ("sensors", "imu_prm", 6), ("sensors", "sched", N_SCHED),
+    ("sensors", "baro_prm", 5), ("sensors", "earth_field", 3), ("sensors", "mag_offset", 3),
+    ("sensors", "mag_noise", 3), ("sensors", "rng_prm", 4), ("sensing", "_baro", N_BARO), ("sensing", "_mag", N_MAG),
+    ("sensing", "_rng", N_RNG), ("sensing", "_sample", N_IMU), ("sensing", "_gyro", 3), ("ekf", "X", N_X),
+    ("ekf", "P", N_E * N_E), ("ekf", "out", N_X), ("ekf", "buf", BUF_CAP * 8), ("ekf", "_acc", 5), ("ekf", "k", N_K),
+    ("ekf", "fk", N_F), ("sensing", "_rec", N_REC * 5), ("ekf", "health", N_H), ("ekf", "vert", N_V * 3),
+    ("ekf", "_mask", N_E))
+ARENA_I = (("sensing", "_imu", 5), ("sensing", "_ni", 4), ("sensing", "_got", 3), ("ekf", "idx", 2), ("ekf", "qi", 2))
+
+
+def _offsets(layout) -> tuple[int, ...]:
+    out, o = [], 0
+    for _, _, n in layout:
+        out.append(o)
+        o += n
+    return (*out, o)
+
+
+(AF_BIAS, AF_WALK, AF_IMU_PRM, AF_SCHED, AF_BARO_PRM, AF_EARTH, AF_MOFF, AF_MNOISE, AF_RNG_PRM, AF_BARO, AF_MAG, AF_RNG,
+ AF_SAMPLE, AF_GYRO, AF_X, AF_P, AF_OUT, AF_BUF, AF_ACC, AF_K, AF_FK, AF_REC, AF_HEALTH, AF_VERT, AF_MASK,
+ N_AF) = _offsets(ARENA_F)
+AI_IMU, AI_NI, AI_GOT, AI_IDX, AI_QI, N_AI = _offsets(ARENA_I)
+
+
+def adopt(owners: dict, layout, dtype) -> np.ndarray:
+    """One array holding the arrays of `layout` (their values), each owner's attribute then a view of it."""
+    arena = np.zeros(_offsets(layout)[-1], dtype)
+    o = 0
+    for owner, name, n in layout:
+        obj = owners[owner]
+        a = getattr(obj, name)
+        if a.size != n or a.dtype != arena.dtype:
+            raise ValueError(f"{owner}.{name}: {a.size} x {a.dtype}, the arena's layout has {n} x {arena.dtype}")
+        view = arena[o:o + n].reshape(a.shape)
+        view[...] = a
+        setattr(obj, name, view)
+        o += n
+    return arena

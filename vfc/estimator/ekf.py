@@ -21,7 +21,7 @@ from sim.sensors.layout import (
 )
 
 from .core import (
-    ALL_STATES, BADACC_BIAS_PNOISE, E_BA, E_BB, E_BG, E_BN, E_P, E_TH, E_V, F_BARO_GATE, F_BARO_R, F_DECL,
+    ALL_STATES, BUF_CAP, BADACC_BIAS_PNOISE, E_BA, E_BB, E_BG, E_BN, E_P, E_TH, E_V, F_BARO_GATE, F_BARO_R, F_DECL,
     F_GPS_VZ_R, F_HDG_GATE, F_MAG_R, F_MIN_RNG, F_RNG_GATE, F_RNG_HMAX, F_RNG_R, H_BAD_CLIP, H_BAD_VERT, H_CLIPPED,
     H_GNSS_V, H_GNSS_VZ, H_HGT_T, H_RESET_T, H_RESETS, H_RNG_D, H_RNG_T, H_VA_GOOD_T, K_ACC_B_LIM, K_ACC_B_NOISE,
     K_ACC_NOISE, K_ACC_NOISE_NOM, K_BARO_BRW, K_G, K_GPSB_SD, K_GPSB_TAU, K_GYR_B_LIM, K_GYR_B_NOISE, K_GYR_NOISE,
@@ -33,7 +33,6 @@ from .core import (
 from .params import EkfParams
 
 ALIGN_S = 1.0          # seconds of still IMU data averaged for the tilt (and compass heading) alignment
-BUF_CAP = 512          # IMU ring buffer, samples (>= horizon x IMU rate)
 QUEUE_CAP = 256        # measurement queue rows (it holds the horizon's ~0.12 s: a few tens); grown if ever full
 G0 = 9.80665
 

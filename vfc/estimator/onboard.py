@@ -21,7 +21,8 @@ from sim.sensors.layout import (
 )
 
 from .core import (
-    CORRECTED, E_BG, E_P, E_TH, E_V, H_RNG_D, H_RNG_T, MEAS_BARO, MEAS_MAG, MEAS_RNG, X_BA, X_BG, X_P, X_Q, X_V, rot,
+    ARENA_F, ARENA_I, CORRECTED, E_BG, E_P, E_TH, E_V, H_RNG_D, H_RNG_T, MEAS_BARO, MEAS_MAG, MEAS_RNG, X_BA, X_BG, X_P,
+    X_Q, X_V, adopt, rot,
 )
 from .ekf import GPS_FAIL_TEXT, Ekf
 from .params import EkfParams
@@ -59,6 +60,9 @@ class Sensing:
         self._gyro = np.zeros(3)
         self._rec = np.zeros((4, 5))  # the last fusion of each scalar kind there (imu_predict)
         self._args: list | None = None  # compiled_args' list
+        owners = {"sensors": self.sensors, "ekf": self.ekf, "sensing": self}
+        self._fa = adopt(owners, ARENA_F, np.float64)  # those arrays, as views of two (run_between_sensing)
+        self._ia = adopt(owners, ARENA_I, np.int64)
 
     def _reread(self, name: str) -> None:
         if name.startswith(("EKF2_", "VFC_EKF_")):
@@ -107,22 +111,18 @@ class Sensing:
         e.samples_live()
         fusing = e.status.gnss_fusing
         a = self._args
-        if a is None:  # the arrays that stay the same objects (the rest is filled in below, every time)
+        if a is None:  # what stays the same (the rest is filled in below, every time)
             cfg = sn.cfg
             a = self._args = [
-                self._imu, self.imu_hz, None, sn.g, sn.imu_bias, sn.imu_walk, sn.imu_prm, None, ni[0:1],
-                None, sn.sched, cfg.mag.rate_hz, cfg.rng.rate_hz if cfg.rng.enabled else 0.0, sn.baro_prm,
-                None, ni[1:2], sn.earth_field, sn.mag_offset, sn.mag_noise, None, ni[2:3], sn.rng_prm, None,
-                ni[3:4], self._baro, self._mag, self._rng, self._got, None,
-                self._sample, self._gyro, e.X, e.P, e.out, e.buf, e.idx, e._acc, None, None, e.qi,
-                None, e.k, e.fk, e.g, self._rec, e.health, e.vert, e._mask, None, None]
-        a[2] = self.x_prev
-        a[7] = st.buf if st.i + 12 * 16 <= st.BLOCK else st.two_blocks()  # (a stretch: up to ~9 IMU ticks)
-        a[9] = sn.gnss_queue[0][G_TARR] if sn.gnss_queue else math.inf  # the next fix's arrival
-        a[14], a[19], a[22] = sb.buf, sm.buf, sr.buf
-        a[28], a[37], a[38] = e.baro_ref, e.horizon, e.queue
-        a[40] = e.innovation_log is None  # can_fuse (the log is kept in Python)
-        a[48], a[49] = (e._gnss_t if fusing else math.inf), fusing
+                self._fa, self._ia, self.imu_hz, None, sn.g, None, None, cfg.mag.rate_hz,
+                cfg.rng.rate_hz if cfg.rng.enabled else 0.0, None, None, None, None, None, None, None, e.g, None, None]
+        a[3] = self.x_prev
+        a[5] = st.buf if st.i + 12 * 16 <= st.BLOCK else st.two_blocks()  # (a stretch: up to ~9 IMU ticks)
+        a[6] = sn.gnss_queue[0][G_TARR] if sn.gnss_queue else math.inf  # the next fix's arrival
+        a[9], a[10], a[11] = sb.buf, sm.buf, sr.buf
+        a[12], a[13], a[14] = e.baro_ref, e.horizon, e.queue
+        a[15] = e.innovation_log is None  # can_fuse (the log is kept in Python)
+        a[17], a[18] = (e._gnss_t if fusing else math.inf), fusing
         return tuple(a)
 
     def python_part(self, x: np.ndarray) -> bool:
