@@ -132,6 +132,7 @@ class Ekf:
         self._set_fusion_figures()
         self.gyro = np.zeros(3)
         self._align: dict[str, list] = {"acc": [], "gyro": [], "mag": [], "baro": []}
+        self._align_dt = 0  # the sum of the still samples' dt in _align["acc"], in their order
         self.baro_ref = math.nan
         self._gps_ok_since = math.nan
         self._gps_prev: tuple | None = None
@@ -489,10 +490,12 @@ class Ekf:
         if not still:
             for v in a.values():
                 v.clear()
+            self._align_dt = 0
             return
         a["acc"].append((s[I_DT], acc.copy()))
         a["gyro"].append(gyro.copy())
-        if sum(d for d, _ in a["acc"]) < ALIGN_S or len(a["mag"]) < 5 or len(a["baro"]) < 5:
+        self._align_dt += s[I_DT]
+        if self._align_dt < ALIGN_S or len(a["mag"]) < 5 or len(a["baro"]) < 5:
             return
         f = np.mean([v for _, v in a["acc"]], axis=0)
         roll = math.atan2(-f[1], -f[2])
@@ -558,6 +561,7 @@ class Ekf:
         self.gyro = gyro - self.X[X_BG:X_BG + 3]
         for v in a.values():
             v.clear()
+        self._align_dt = 0
 
     # ---- outputs ----------------------------------------------------------------------
     @property
