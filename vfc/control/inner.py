@@ -35,10 +35,10 @@ from ..clock import due_tick
 from ..estimator import core as ekf_core
 from ..estimator import ekf as ekf_py
 from ..estimator.core import (
-    AF_ACC, AF_BARO, AF_BARO_PRM, AF_BIAS, AF_BUF, AF_EARTH, AF_FK, AF_GYRO, AF_HEALTH, AF_IMU_PRM, AF_K, AF_MAG, AF_MASK,
-    AF_MNOISE, AF_MOFF, AF_OUT, AF_P, AF_REC, AF_RNG, AF_RNG_PRM, AF_SAMPLE, AF_SCHED, AF_VERT, AF_WALK, AF_X, AI_GOT,
-    AI_IDX, AI_IMU, AI_NI, AI_QI, BUF_CAP, H_RNG_D, H_RNG_T, MEAS_BARO, MEAS_CLIP, MEAS_MAG, MEAS_RNG, N_E, N_F, N_H, N_K,
-    N_REC, N_V, N_X, PAUSED, X_Q, horizon_reach, imu_predict, queue_push,
+    AF_ACC, AF_BARO, AF_BARO_PRM, AF_BIAS, AF_BUF, AF_EARTH, AF_FK, AF_GYRO, AF_HEALTH, AF_IMU_PRM, AF_K, AF_MAG,
+    AF_MASK, AF_MNOISE, AF_MOFF, AF_OUT, AF_P, AF_REC, AF_RNG, AF_RNG_PRM, AF_SAMPLE, AF_SCHED, AF_VERT, AF_WALK,
+    AF_X, AI_GOT, AI_IDX, AI_IMU, AI_NI, AI_QI, BUF_CAP, H_RNG_D, H_RNG_T, MEAS_BARO, MEAS_CLIP, MEAS_MAG, MEAS_RNG,
+    N_E, N_F, N_H, N_K, N_REC, N_V, N_X, PAUSED, X_Q, horizon_reach, imu_predict, queue_push,
 )
 from ..estimator.ekf import GNSS_DATA_TIMEOUT_S
 from . import attitude, mixer, position, rate
@@ -275,8 +275,8 @@ def run_between_sensing(x, buf, prm, dt, tick, end, physics_hz, att, att_hz, rat
     rec = fa[AF_REC:AF_REC + N_REC * 5].reshape((N_REC, 5))
     hh, vert = fa[AF_HEALTH:AF_HEALTH + N_H], fa[AF_VERT:AF_VERT + N_V * 3].reshape((N_V, 3))
     mask = fa[AF_MASK:AF_MASK + N_E]
-    imu, ni, bi, mi, ri = ia[AI_IMU:AI_IMU + 5], ia[AI_NI:AI_NI + 1], ia[AI_NI + 1:AI_NI + 2], ia[AI_NI + 2:AI_NI + 3], \
-        ia[AI_NI + 3:AI_NI + 4]
+    imu, ni, bi = ia[AI_IMU:AI_IMU + 5], ia[AI_NI:AI_NI + 1], ia[AI_NI + 1:AI_NI + 2]
+    mi, ri = ia[AI_NI + 2:AI_NI + 3], ia[AI_NI + 3:AI_NI + 4]
     got, idx, qi = ia[AI_GOT:AI_GOT + 3], ia[AI_IDX:AI_IDX + 2], ia[AI_QI:AI_QI + 2]
     u = np.empty(4)
     imu[2] = 0

@@ -595,6 +595,28 @@ def fuse_zero_velocity(X, P, prm, mask):
         fuse(X, P, H, -X[X_V + i], 0.01, 5.0, prm, mask)
 
 @njit(cache=_CACHE)
+def fuse_gnss(X, P, z, v_noise, v_gate, p_noise, p_gate, prm, mask, res):
+    """A fix's six fusions (Ekf._fuse_gnss): velocity N, E, D (noise x 1.6 down), then position N, E, D (noise
+    x 2 down, against position + the receiver's bias); z = (n, e, d, vn, ve, vd). Row i of res: (innovation,
+    its variance, test ratio, accepted 1/0), velocities in rows 0..2, positions in 3..5."""
+    for i in range(3):
+        H = np.zeros(N_E)
+        H[E_V + i] = 1.0
+        innov = z[3 + i] - X[X_V + i]
+        r = v_noise * (1.6 if i == 2 else 1.0)
+        ratio, var, ok = fuse(X, P, H, innov, r * r, v_gate, prm, mask)
+        res[i, 0], res[i, 1], res[i, 2], res[i, 3] = innov, var, ratio, ok
+    for i in range(3):
+        H = np.zeros(N_E)
+        H[E_P + i] = 1.0
+        H[E_BN + i] = 1.0
+        innov = z[i] - X[X_P + i] - X[X_BN + i]
+        r = p_noise * (2.0 if i == 2 else 1.0)
+        ratio, var, ok = fuse(X, P, H, innov, r * r, p_gate, prm, mask)
+        res[3 + i, 0], res[3 + i, 1], res[3 + i, 2], res[3 + i, 3] = innov, var, ratio, ok
+
+
+@njit(cache=_CACHE)
 def still(gyro, acc, g) -> bool:
     """The IMU's at-rest test (with the land detector's verdict, EKF2's at-rest flag): rates under 0.05 rad/s
     and specific force within 0.5 m/s^2 of g."""

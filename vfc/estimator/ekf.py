@@ -27,7 +27,7 @@ from .core import (
     K_ACC_NOISE, K_ACC_NOISE_NOM, K_BARO_BRW, K_G, K_GPSB_SD, K_GPSB_TAU, K_GYR_B_LIM, K_GYR_B_NOISE, K_GYR_NOISE,
     K_PREDICT_DT, MEAS_BARO, MEAS_CLIP, MEAS_GNSS, MEAS_MAG, MEAS_RNG, N_E, N_F, N_K, N_Q, N_X, V_BARO, V_GPS_POS,
     V_GPS_VEL, V_RNG, X_BG, X_BN, X_P, X_Q, X_V, advance, before_fusion, check_vertical_accel, fuse, fuse_queued,
-    fuse_scalar, fuse_zero_velocity, imu_step, new_health, new_vert, predict_cov, queue_next_t, queue_push,
+    fuse_gnss, fuse_scalar, fuse_zero_velocity, imu_step, new_health, new_vert, predict_cov, queue_next_t, queue_push,
     reintegrate, rot, still,
 )
 from .params import EkfParams
@@ -63,6 +63,7 @@ ACC_STALE_COUNT = 100
 # EKF2's height timeout, bad vertical accelerometer and clipping checks: vfc.estimator.core (health)
 VERT_SOURCES = {"baro": V_BARO, "gps_pos2": V_GPS_POS, "gps_vel2": V_GPS_VEL, "range": V_RNG}  # -> Ekf.vert row
 SCALAR_NAME = {MEAS_BARO: "baro", MEAS_MAG: "heading", MEAS_RNG: "range"}
+GNSS_NAMES = ("gps_vel0", "gps_vel1", "gps_vel2", "gps_pos0", "gps_pos1", "gps_pos2")  # core.fuse_gnss rows
 SCALAR_RATIO = {MEAS_BARO: "hgt_test_ratio", MEAS_MAG: "hdg_test_ratio", MEAS_RNG: "rng_test_ratio"}
 
 
@@ -142,6 +143,7 @@ class Ekf:
         self._fused_t = {"hpos": -math.inf, "hvel": -math.inf}
         self._gnss_t = -math.inf  # time of validity of the newest fix queued
         self._gnss_z: tuple | None = None  # the newest fix fused (n, e, d, vn, ve, vd)
+        self._gnss_res = np.zeros((6, 4))  # its fusions (core.fuse_gnss)
         self.health = new_health()  # EKF2's height timeout, bad vertical accel and clip checks (core.H_*)
         self.vert = new_vert()      # the newest vertical innovations they read (core.V_*)
         self._mask = ALL_STATES.copy()  # fusion gain mask (accel bias axes out while inhibited), in place
@@ -413,28 +415,17 @@ class Ekf:
         used = False
         fused = [False] * 6  # vel NED, pos NED
         self._gnss_z = z
-        for i in range(3):
-            H = np.zeros(N_E)
-            H[E_V + i] = 1.0
-            innov = z[3 + i] - X[X_V + i]
-            r = p.EKF2_GPS_V_NOISE * (1.6 if i == 2 else 1.0)
-            ratio, var, ok = fuse(X, P, H, innov, r * r, p.EKF2_GPS_V_GATE, self.k, self._mask)
-            vel_ratio = max(vel_ratio, ratio)
-            used |= ok > 0
-            fused[i] = ok > 0
-            self._record(f"gps_vel{i}", innov, var, ratio)
-        for i in range(3):
-            H = np.zeros(N_E)
-            H[E_P + i] = 1.0
-            H[E_BN + i] = 1.0
-            innov = z[i] - X[X_P + i] - X[X_BN + i]
-            r = p.EKF2_GPS_P_NOISE * (2.0 if i == 2 else 1.0)
-            ratio, var, ok = fuse(X, P, H, innov, r * r, p.EKF2_GPS_P_GATE, self.k, self._mask)
-            if i < 2:
+        res = self._gnss_res
+        fuse_gnss(X, P, z, p.EKF2_GPS_V_NOISE, p.EKF2_GPS_V_GATE, p.EKF2_GPS_P_NOISE, p.EKF2_GPS_P_GATE, self.k,
+                  self._mask, res)
+        for i, (innov, var, ratio, ok) in enumerate(res.tolist()):
+            if i < 3:
+                vel_ratio = max(vel_ratio, ratio)
+            elif i < 5:
                 pos_ratio = max(pos_ratio, ratio)
             used |= ok > 0
-            fused[3 + i] = ok > 0
-            self._record(f"gps_pos{i}", innov, var, ratio)
+            fused[i] = ok > 0
+            self._record(GNSS_NAMES[i], innov, var, ratio)
         st.vel_test_ratio, st.pos_test_ratio = vel_ratio, pos_ratio
         if used:
             st.last_aid_t = self.t_delayed

@@ -99,7 +99,7 @@ class Sensing:
                 and vars(self.ekf).keys().isdisjoint(_EKF_TAPS))
 
     def compiled_args(self) -> tuple:
-        """The arrays and figures run_between_sensing reads and updates in place, from `imu` on."""
+        """The arrays and figures run_between_sensing reads and updates in place, from `fa` on."""
         sn, e = self.sensors, self.ekf
         st, sb, sm, sr = self._streams
         self._imu[0], self._imu[1] = self.count, self.next_tick
