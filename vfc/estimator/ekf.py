@@ -21,19 +21,18 @@ from sim.sensors.layout import (
 )
 
 from .core import (
-    ALL_STATES, BADACC_BIAS_PNOISE, E_BA, E_BB, E_BG, E_BN, E_P, E_TH, E_V, F_BARO_GATE, F_BARO_R, F_DECL,
+    ALL_STATES, BUF_CAP, BADACC_BIAS_PNOISE, E_BA, E_BB, E_BG, E_BN, E_P, E_TH, E_V, F_BARO_GATE, F_BARO_R, F_DECL,
     F_GPS_VZ_R, F_HDG_GATE, F_MAG_R, F_MIN_RNG, F_RNG_GATE, F_RNG_HMAX, F_RNG_R, H_BAD_CLIP, H_BAD_VERT, H_CLIPPED,
     H_GNSS_V, H_GNSS_VZ, H_HGT_T, H_RESET_T, H_RESETS, H_RNG_D, H_RNG_T, H_VA_GOOD_T, K_ACC_B_LIM, K_ACC_B_NOISE,
     K_ACC_NOISE, K_ACC_NOISE_NOM, K_BARO_BRW, K_G, K_GPSB_SD, K_GPSB_TAU, K_GYR_B_LIM, K_GYR_B_NOISE, K_GYR_NOISE,
     K_PREDICT_DT, MEAS_BARO, MEAS_CLIP, MEAS_GNSS, MEAS_MAG, MEAS_RNG, N_E, N_F, N_K, N_Q, N_X, V_BARO, V_GPS_POS,
     V_GPS_VEL, V_RNG, X_BG, X_BN, X_P, X_Q, X_V, advance, before_fusion, check_vertical_accel, fuse, fuse_queued,
-    fuse_scalar, fuse_zero_velocity, imu_step, new_health, new_vert, predict_cov, queue_next_t, queue_push,
+    fuse_gnss, fuse_scalar, fuse_zero_velocity, imu_step, new_health, new_vert, predict_cov, queue_next_t, queue_push,
     reintegrate, rot, still,
 )
 from .params import EkfParams
 
 ALIGN_S = 1.0          # seconds of still IMU data averaged for the tilt (and compass heading) alignment
-BUF_CAP = 512          # IMU ring buffer, samples (>= horizon x IMU rate)
 QUEUE_CAP = 256        # measurement queue rows (it holds the horizon's ~0.12 s: a few tens); grown if ever full
 G0 = 9.80665
 
@@ -64,6 +63,7 @@ ACC_STALE_COUNT = 100
 # EKF2's height timeout, bad vertical accelerometer and clipping checks: vfc.estimator.core (health)
 VERT_SOURCES = {"baro": V_BARO, "gps_pos2": V_GPS_POS, "gps_vel2": V_GPS_VEL, "range": V_RNG}  # -> Ekf.vert row
 SCALAR_NAME = {MEAS_BARO: "baro", MEAS_MAG: "heading", MEAS_RNG: "range"}
+GNSS_NAMES = ("gps_vel0", "gps_vel1", "gps_vel2", "gps_pos0", "gps_pos1", "gps_pos2")  # core.fuse_gnss rows
 SCALAR_RATIO = {MEAS_BARO: "hgt_test_ratio", MEAS_MAG: "hdg_test_ratio", MEAS_RNG: "rng_test_ratio"}
 
 
@@ -133,6 +133,7 @@ class Ekf:
         self._set_fusion_figures()
         self.gyro = np.zeros(3)
         self._align: dict[str, list] = {"acc": [], "gyro": [], "mag": [], "baro": []}
+        self._align_dt = 0  # the sum of the still samples' dt in _align["acc"], in their order
         self.baro_ref = math.nan
         self._gps_ok_since = math.nan
         self._gps_prev: tuple | None = None
@@ -142,6 +143,7 @@ class Ekf:
         self._fused_t = {"hpos": -math.inf, "hvel": -math.inf}
         self._gnss_t = -math.inf  # time of validity of the newest fix queued
         self._gnss_z: tuple | None = None  # the newest fix fused (n, e, d, vn, ve, vd)
+        self._gnss_res = np.zeros((6, 4))  # its fusions (core.fuse_gnss)
         self.health = new_health()  # EKF2's height timeout, bad vertical accel and clip checks (core.H_*)
         self.vert = new_vert()      # the newest vertical innovations they read (core.V_*)
         self._mask = ALL_STATES.copy()  # fusion gain mask (accel bias axes out while inhibited), in place
@@ -382,9 +384,10 @@ class Ekf:
         self.health[H_GNSS_V] = 1.0 if gnss else 0.0
         self.health[H_GNSS_VZ] = self._gnss_z[5] if gnss else 0.0
 
-    def _sync_health(self) -> None:
-        """The status flags and reset counter from the compiled health checks' state (after fusions)."""
-        h, st = self.health, self.status
+    def _sync_health(self) -> list[float]:
+        """The status flags and reset counter from the compiled health checks' state (after fusions); returns
+        that state as floats."""
+        h, st = self.health.tolist(), self.status
         st.bad_acc_vertical = bool(h[H_BAD_VERT])
         st.bad_acc_clipping = bool(h[H_BAD_CLIP])
         st.clipped = int(h[H_CLIPPED])
@@ -396,6 +399,7 @@ class Ekf:
             # the reset follows its barometer fusion's record at the same horizon time: the ratio reads 0 then
             if st.innovations.get("baro", (math.inf,))[0] <= h[H_RESET_T]:
                 st.hgt_test_ratio = 0.0
+        return h
 
     def record_scalar(self, kind: int, innov: float, var: float, ratio: float) -> None:
         """The status of a barometer, compass or range fusion (vfc.estimator.core.fuse_queued's result; that
@@ -411,28 +415,17 @@ class Ekf:
         used = False
         fused = [False] * 6  # vel NED, pos NED
         self._gnss_z = z
-        for i in range(3):
-            H = np.zeros(N_E)
-            H[E_V + i] = 1.0
-            innov = z[3 + i] - X[X_V + i]
-            r = p.EKF2_GPS_V_NOISE * (1.6 if i == 2 else 1.0)
-            ratio, var, ok = fuse(X, P, H, innov, r * r, p.EKF2_GPS_V_GATE, self.k, self._mask)
-            vel_ratio = max(vel_ratio, ratio)
-            used |= ok > 0
-            fused[i] = ok > 0
-            self._record(f"gps_vel{i}", innov, var, ratio)
-        for i in range(3):
-            H = np.zeros(N_E)
-            H[E_P + i] = 1.0
-            H[E_BN + i] = 1.0
-            innov = z[i] - X[X_P + i] - X[X_BN + i]
-            r = p.EKF2_GPS_P_NOISE * (2.0 if i == 2 else 1.0)
-            ratio, var, ok = fuse(X, P, H, innov, r * r, p.EKF2_GPS_P_GATE, self.k, self._mask)
-            if i < 2:
+        res = self._gnss_res
+        fuse_gnss(X, P, z, p.EKF2_GPS_V_NOISE, p.EKF2_GPS_V_GATE, p.EKF2_GPS_P_NOISE, p.EKF2_GPS_P_GATE, self.k,
+                  self._mask, res)
+        for i, (innov, var, ratio, ok) in enumerate(res.tolist()):
+            if i < 3:
+                vel_ratio = max(vel_ratio, ratio)
+            elif i < 5:
                 pos_ratio = max(pos_ratio, ratio)
             used |= ok > 0
-            fused[3 + i] = ok > 0
-            self._record(f"gps_pos{i}", innov, var, ratio)
+            fused[i] = ok > 0
+            self._record(GNSS_NAMES[i], innov, var, ratio)
         st.vel_test_ratio, st.pos_test_ratio = vel_ratio, pos_ratio
         if used:
             st.last_aid_t = self.t_delayed
@@ -488,10 +481,12 @@ class Ekf:
         if not still:
             for v in a.values():
                 v.clear()
+            self._align_dt = 0
             return
         a["acc"].append((s[I_DT], acc.copy()))
         a["gyro"].append(gyro.copy())
-        if sum(d for d, _ in a["acc"]) < ALIGN_S or len(a["mag"]) < 5 or len(a["baro"]) < 5:
+        self._align_dt += s[I_DT]
+        if self._align_dt < ALIGN_S or len(a["mag"]) < 5 or len(a["baro"]) < 5:
             return
         f = np.mean([v for _, v in a["acc"]], axis=0)
         roll = math.atan2(-f[1], -f[2])
@@ -557,6 +552,7 @@ class Ekf:
         self.gyro = gyro - self.X[X_BG:X_BG + 3]
         for v in a.values():
             v.clear()
+        self._align_dt = 0
 
     # ---- outputs ----------------------------------------------------------------------
     @property
