@@ -155,6 +155,11 @@ def _check(client: Client, telemetry: dict[str, list], sysid: int, prefix: str =
         checked += 1
     assert checked > 20
     pt = [t for t, _ in poses]
+    # a pose goes out on every position or attitude update and holds the position of the latest
+    # LOCAL_POSITION_NED until the next one: up to one of its periods old
+    lpn_ms = sorted(m.time_boot_ms for m in telemetry["LOCAL_POSITION_NED"])
+    hold = max(b - a for a, b in zip(lpn_ms, lpn_ms[1:])) * 1e-3
+    print(f"LOCAL_POSITION_NED up to {hold * 1e3:.0f} ms apart")
     checked = 0
     for m in telemetry["LOCAL_POSITION_NED"]:
         t = epoch + m.time_boot_ms * 1_000_000
@@ -165,7 +170,7 @@ def _check(client: Client, telemetry: dict[str, list], sysid: int, prefix: str =
         j = min(near, key=lambda j: abs(pt[j] - t))
         p, dt = poses[j][1].pose.position, abs(pt[j] - t) * 1e-9
         speed = (m.vx ** 2 + m.vy ** 2 + m.vz ** 2) ** 0.5
-        tol = _moved(speed, dt) + 0.002
+        tol = _moved(speed, dt + hold) + 0.002
         assert abs(p.x - m.y) <= tol and abs(p.y - m.x) <= tol  # ENU = (E, N, U)
         assert abs(p.z + m.z) <= tol
         checked += 1
@@ -203,6 +208,8 @@ def test_ground_watch_serves_what_the_station_receives_for_each_vehicle():
     watch_port = free_udp_port()
     a, b = 176, 177
     with VehicleProcess(instance=a, speed=2.0, extra=["--gcs", f"127.0.0.1:{watch_port}"]) as va:
+        with Station(va.url) as s0:  # A is up (and sending to the watch's port) before the watch starts
+            s0.wait_vehicle(20.0, 1 + a)
         watch = subprocess.Popen([sys.executable, "-m", "ground.cli", "watch", "--url",
                                   f"udpin:127.0.0.1:{watch_port}", "--foxglove", "127.0.0.1:0", "--duration",
                                   str(FLY_S + 25)], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
@@ -210,7 +217,7 @@ def test_ground_watch_serves_what_the_station_receives_for_each_vehicle():
         vb = None
         try:
             port = _url_from(watch, watch.stderr)
-            time.sleep(2.0)  # A is the first vehicle the watch sees: the plain /vehicle/* names are A's
+            time.sleep(2.0)  # A is the first vehicle the watch hears: the plain /vehicle/* names are A's
             vb = VehicleProcess(instance=b, speed=2.0, extra=["--gcs", f"127.0.0.1:{watch_port}"])
             with Station(vb.url) as sb:  # B is up and heard before the client subscribes to its channels
                 sb.wait_vehicle(20.0, 1 + b)
