@@ -92,6 +92,9 @@ def _interrupted_t(line: str) -> float:
     return float(m.group(1))
 
 
+# exit status 130, or death by SIGINT, which a shell reports as the same $? = 130 (a CI run ended that way, after
+# the one-line message, when the Ctrl-C landed while `vfc demo` imported its libraries)
+INTERRUPTED = (130, -signal.SIGINT)
 VFC = [sys.executable, "-m", "cliutil.entry", "vfc"]
 GROUND = [sys.executable, "-m", "cliutil.entry", "ground"]
 
@@ -106,7 +109,7 @@ def test_vfc_fly_interrupted(tmp_path, point):
     trace, log = tmp_path / "t.csv", tmp_path / "t.mcap"
     run = Interrupted([*VFC, "fly", str(MISSIONS / "l-flight.plan"), "--speed", "20", "--progress",
                        "--trace", str(trace), "--log", str(log)], FLY_POINTS[point])
-    assert run.sent and run.rc == 130, (run.stdout[-1500:], run.err[-1500:])
+    assert run.sent and run.rc in INTERRUPTED, (run.stdout[-1500:], run.err[-1500:])
     assert len(run.lines) == 1 and "Traceback" not in run.err
     t_stop = _interrupted_t(run.lines[0])
     t = _trace(trace)
@@ -129,7 +132,7 @@ DEMO_POINTS = {"early": lambda s: s["wall"] > 1.0,
 def test_vfc_demo_interrupted(tmp_path, point, instance):
     run = Interrupted([*VFC, "demo", "--instance", str(instance), "--output-dir", str(tmp_path), "--progress"],
                       DEMO_POINTS[point])
-    assert run.sent and run.rc == 130, (run.stdout[-1500:], run.err[-1500:])
+    assert run.sent and run.rc in INTERRUPTED, (run.stdout[-1500:], run.err[-1500:])
     assert len(run.lines) == 1 and "Traceback" not in run.err, run.err
     assert "interrupted" in run.lines[0]
     log = tmp_path / "demo.mcap"
@@ -158,7 +161,7 @@ def test_ground_fly_interrupted_says_what_the_vehicle_does(tmp_path, point, inst
     with VehicleProcess(instance, speed=5.0) as vehicle:
         log = tmp_path / "g.mcap"
         run = _ground_fly(vehicle, log, GROUND_POINTS[point])
-        assert run.sent and run.rc == 130, (run.stdout[-1500:], run.err[-1500:])
+        assert run.sent and run.rc in INTERRUPTED, (run.stdout[-1500:], run.err[-1500:])
         assert len(run.lines) == 1 and "Traceback" not in run.err, run.err
         line = run.lines[0]
         assert re.match(r"ground( fly)?: interrupted", line), line
