@@ -26,12 +26,19 @@ def test_leaving_the_fence_circle_holds_the_vehicle_and_says_why():
         st.goto(lat, lon, 2.0)  # 15 m north: through the 6 m fence
         assert wait_until(lambda: st.pump(0.05) is not None and any("Geofence" in t for _, _, t in v.statustext),
                           20.0)
-        st.pump(3.0)
-        for _ in range(40):
+        # it brakes and holds at the edge: read every position report until it is stopped (a loaded machine
+        # may hand the station its telemetry late), never farther than 1 m past the fence
+        farthest = [0.0]
+
+        def stopped() -> bool:
             st.pump(0.05)
+            pos = v.last("LOCAL_POSITION_NED")
+            farthest[0] = max(farthest[0], math.hypot(pos.x, pos.y))
+            return math.hypot(pos.vx, pos.vy) < 0.05 and v.mode == "Hold"
+
+        assert wait_until(stopped, 20.0), (v.mode, v.last("LOCAL_POSITION_NED"))
         pos = v.last("LOCAL_POSITION_NED")
-        assert v.mode == "Hold"
-        assert 6.0 < math.hypot(pos.x, pos.y) < 7.0 and math.hypot(pos.vx, pos.vy) < 0.05  # stopped at the edge
+        assert 6.0 < math.hypot(pos.x, pos.y) < 7.0 and farthest[0] < 7.0, farthest  # stopped at the edge
         st.close()
 
 
