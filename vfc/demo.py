@@ -5,6 +5,10 @@ mission with the ground station at a speed factor that keeps it under a
 minute, records everything the station sees to `demo.mcap`, writes the plots,
 prints the mission report and where everything is, and shuts the autopilot down.
 QGroundControl, if running, sees the same flight live on UDP 14550.
+
+It flies on ideal sensors unless --sensors says otherwise (every other command
+flies `default`): seed 001's requirements are centimetres and assume perfect
+state knowledge, which a consumer Pixhawk's GNSS (0.5 m of wander) does not give.
 """
 
 from __future__ import annotations
@@ -20,6 +24,14 @@ import time
 from pathlib import Path
 
 MISSION = Path(__file__).resolve().parent.parent / "missions" / "l-flight.plan"
+SENSORS = "ideal"  # seed 001's L verdicts are centimetres: on `default` GNSS half of them fail
+SENSORS_WHY = {  # the line the demo prints about the profile it flies
+    "ideal": "seed 001's requirements assume perfect state knowledge; --sensors default flies a consumer "
+             "Pixhawk's sensors",
+    "rtk": "RTK GNSS and a range finder through the EKF",
+    "default": "a consumer Pixhawk's u-blox GNSS, MEMS IMU, baro and compass through the EKF; seed 001's "
+               "centimetre requirements assume perfect state knowledge",
+}
 
 
 def _free_port() -> int:
@@ -89,9 +101,10 @@ def _cmd(args: argparse.Namespace) -> int:
     port = _free_port()
     speed = "max" if math.isinf(args.speed) else f"{args.speed:g}"
     cmd = [sys.executable, "-m", "vfc.cli", "run", "--speed", speed, "--instance", str(args.instance),
-           "--gcs", f"127.0.0.1:{port}", "--gcs", "127.0.0.1:14550"] + (
-           ["--sensors", args.sensors] if args.sensors else [])
-    print(f"starting the autopilot: vfc run --speed {speed} (QGroundControl on UDP 14550 sees it live)")
+           "--gcs", f"127.0.0.1:{port}", "--gcs", "127.0.0.1:14550", "--sensors", args.sensors]
+    print(f"starting the autopilot: vfc run --speed {speed} --sensors {args.sensors} "
+          f"(QGroundControl on UDP 14550 sees it live)")
+    print(f"sensors: {args.sensors} ({SENSORS_WHY[args.sensors]})")
     url = f"udpin:127.0.0.1:{port}"
     rc = 0
     report = None
@@ -165,7 +178,8 @@ def register(sub) -> None:
     p.add_argument("--instance", type=int, default=0, help="vfc run instance (sysid 1+N, 0-249)")
     from .estimator.onboard import add_sensor_option
 
-    add_sensor_option(p)
+    add_sensor_option(p, SENSORS, ", as seed 001's requirements assume perfect state knowledge; every other "
+                                  "command flies default")
     p.add_argument("--output-dir", default=".", help="where demo.mcap and demo-plots/ go (default: here)")
     p.add_argument("--force", action="store_true", help="replace an existing demo.mcap (default: a free name)")
     p.add_argument("--progress", action="store_true", help="show the progress bar even when not on a terminal")

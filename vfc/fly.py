@@ -28,7 +28,7 @@ from sim.sensors import SensorProfileError
 
 from . import mission as mi
 from .clock import Pacer
-from .estimator.onboard import add_sensor_option, choose_profile
+from .estimator.onboard import SENSOR_NAMES, add_sensor_option, choose_profile
 from .failures import format_failures, parse_fail
 from .flight import Flight
 from .modes import Mode
@@ -154,7 +154,8 @@ def prepare(args: argparse.Namespace) -> tuple[Flight, object]:
     airborne = args.load_angles is not None
     if flight.sensing is not None:
         if airborne:
-            raise FlyError("--load-angles starts in the air: it needs --sensors ideal (the estimator aligns at rest)")
+            raise FlyError(f"--load-angles starts in the air: it needs --sensors ideal (the estimator aligns at "
+                           f"rest; this run's profile is {SENSOR_NAMES[int(params.get('VFC_SENSORS'))]})")
         # as on a real vehicle: wait on the ground until the estimator has aligned and GNSS passed its checks
         flight.run(until=lambda f: not f.sensing.preflight_failure(), t_max=SENSOR_READY_S)
         if flight.sensing.preflight_failure():
@@ -291,6 +292,7 @@ def fly(args: argparse.Namespace) -> tuple[dict, Flight]:
     wall = time.perf_counter() - t0
     progress.close()
     report = evaluate(flight, args.mission, plan.items, wall, plan.judged_by)
+    report["sensors"] = SENSOR_NAMES[int(flight.params.get("VFC_SENSORS"))]  # the profile flown (choose_profile)
     if stop.at is not None:
         report["interrupted_at_s"] = round(float(stop.at), 3)
     if flight.failures.injected or getattr(args, "fail", None):
@@ -329,6 +331,7 @@ def _cmd(args: argparse.Namespace) -> int:
         print(json.dumps(report))
     else:
         print(format_report(report))
+        print(f"sensors: {report['sensors']}")
         for line in format_failures(report):
             print(line)
         if report.get("trace"):

@@ -344,8 +344,10 @@ _E = _Ekf()
 _GATE = "Innovation gate in standard deviations for"
 # fmt: off
 SENSING_PARAMS: tuple[ParamDef, ...] = (
-    _int("VFC_SENSORS", 0, 0, 2, "", "Sensor profile: the autopilot flies on perfect sensing or on the EKF",
-         {0: "ideal", 1: "rtk", 2: "default"}),
+    # vfc: 2 (`default`, a consumer Pixhawk's sensors through the EKF) is what every command flies unless told
+    # otherwise; `vfc demo` alone passes --sensors ideal (seed 001's centimetre verdicts assume perfect sensing)
+    _int("VFC_SENSORS", 2, 0, 2, "", "Sensor profile: 0 ideal (perfect sensing), 1 rtk, 2 default (u-blox GNSS, "
+         "MEMS IMU, baro, compass through the EKF)", {0: "ideal", 1: "rtk", 2: "default"}),
     _real("EKF2_PREDICT_US", _E.EKF2_PREDICT_US, 1000.0, 20000.0, "us", "EKF covariance prediction period"),
     _real("EKF2_GYR_NOISE", _E.EKF2_GYR_NOISE, 0.0001, 0.1, "rad/s", "Rate gyro noise for covariance prediction"),
     _real("EKF2_ACC_NOISE", _E.EKF2_ACC_NOISE, 0.01, 1.0, "m/s^2", "Accelerometer noise for covariance prediction"),

@@ -391,9 +391,10 @@ def choose_profile(name: str | None, params, user_set=()) -> SensorConfig:
     return profile(name)
 
 
-def add_sensor_option(p) -> None:
-    """The --sensors option of `vfc fly`, `vfc run` and `vfc demo`."""
-    p.add_argument("--sensors", choices=SENSOR_NAMES, default=None, metavar="NAME",
+def add_sensor_option(p, default: str | None = None, why: str = "") -> None:
+    """The --sensors option of `vfc fly`, `vfc run` and `vfc demo`: None leaves the choice to VFC_SENSORS
+    (2 = default unless a parameter file says otherwise); `vfc demo` gives its own default and the reason."""
+    told = f"default: {default}{why}" if default else "default: parameter VFC_SENSORS, 2 = default"
+    p.add_argument("--sensors", choices=SENSOR_NAMES, default=default, metavar="NAME",
                    help="sensor profile: ideal (perfect sensing, no estimator), rtk (RTK GNSS + range finder) "
-                        "or default (u-blox GNSS, MEMS IMU, baro, compass) through the EKF "
-                        "(default: parameter VFC_SENSORS, 0 = ideal)")
+                        f"or default (u-blox GNSS, MEMS IMU, baro, compass) through the EKF ({told})")
