@@ -100,8 +100,8 @@ class BootClock(threading.Thread):
 def run_once(foxglove: bool) -> dict:
     gcs = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     gcs.bind(("127.0.0.1", 0))
-    cmd = [sys.executable, "-m", "vfc.cli", "run", "--speed", "max", "--instance", str(INSTANCE),
-           "--gcs", f"127.0.0.1:{gcs.getsockname()[1]}"] + (["--foxglove", "127.0.0.1:0"] if foxglove else [])
+    cmd = [sys.executable, "-m", "vfc.cli", "run", "--speed", "max", "--instance", str(INSTANCE), "--sensors", "ideal",
+           "--gcs", f"127.0.0.1:{gcs.getsockname()[1]}"]  # ideal: as the README's figure was measured + (["--foxglove", "127.0.0.1:0"] if foxglove else [])
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=ROOT,
                             env=dict(os.environ, PYTHONUNBUFFERED="1"))
     first = proc.stdout.readline()

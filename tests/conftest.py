@@ -13,10 +13,13 @@ MISSIONS = ROOT / "missions"
 
 
 def fly_args(mission: str, **kw) -> argparse.Namespace:
+    """`vfc fly MISSION`'s arguments, on ideal sensors unless `sensors=` says otherwise: the suite's figures
+    (seed verdicts, centimetre limits, bit-exact reproductions) are perfect sensing's, while the command
+    itself flies `default` (tests/test_default_profile.py)."""
     args = dict(mission=MISSIONS / mission if not Path(mission).is_absolute() else Path(mission),
                 vehicle="f450", load_mass=None, load_angles=None, degrees=False, speed=math.inf, seed=0,
-                wind=None, gust=0.0, drag=None, param=None, battery_soc=None, timeout=1200.0, json=False, trace=None, log=None,
-                progress=False)
+                sensors="ideal", wind=None, gust=0.0, drag=None, param=None, battery_soc=None, timeout=1200.0,
+                json=False, trace=None, log=None, progress=False)
     args.update(kw)
     return argparse.Namespace(**args)
 

@@ -129,7 +129,7 @@ def _nav(command, alt=1.0, lat=47.3978, lon=8.5456, **params) -> MissionItem:
 def test_unflyable_items_are_refused_with_index_and_reason(tmp_path, capsys, item, reason):
     path = tmp_path / "bad.plan"
     save_plan(_mission_with(item), path)
-    assert main(["fly", str(path)]) == 2
+    assert main(["fly", str(path), "--sensors", "ideal"]) == 2
     err = capsys.readouterr().err.strip()
     assert reason in err and "\n" not in err
 

@@ -45,7 +45,7 @@ def _plan_with(tmp: Path, name: str, change) -> str:
 def work(tmp_path_factory):
     """A folder of precious files: a real recording, its .tlog, a trace, a parameter file, plans, junk."""
     d = tmp_path_factory.mktemp("bad")
-    assert vfc_main(["fly", str(MISSIONS / "payload-setpoint.plan"), "--log", str(d / "keep.mcap"),
+    assert vfc_main(["fly", str(MISSIONS / "payload-setpoint.plan"), "--sensors", "ideal", "--log", str(d / "keep.mcap"),
                      "--trace", str(d / "keep.csv")]) == 0
     (d / "keep.tlog").write_bytes(_tlog())
     (d / "keep.params").write_text("# my notes: do not lose\n1\t1\tMPC_XY_P\t0.9\t9\nFOO_BAR 3\n")
@@ -84,7 +84,7 @@ def cases(d: Path) -> list[tuple[str, list[str], int, str]]:
                                   "empty.plan", "random.bin", "deep.plan", "big10k.plan", "minus50.plan",
                                   "speed0.plan", "badvalue.params", "abc.params", "key.hex")}
     nodir = "/nonexistent/d"
-    fly = ["fly", hover]
+    fly = ["fly", hover, "--sensors", "ideal"]
     c = [
         # vfc fly: output paths, checked before flying
         ("vfc", [*fly, "--trace", f"{nodir}/t.csv"], U, nodir),

@@ -29,6 +29,7 @@ mission = "{L}"
 seed = 0
 [fixed]
 FD_ACT_EN = 1
+sensors = "ideal"
 [axes]
 fail = [[], "motor:off:1@item=3"]
 """

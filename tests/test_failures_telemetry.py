@@ -168,7 +168,7 @@ def test_vfc_run_fail_fires_once_armed_and_reacts_as_the_command():
 
 
 def test_vfc_run_refuses_a_fault_it_cannot_apply():
-    r = subprocess.run([sys.executable, "-m", "vfc.cli", "run", "--fail", "gps:off@5"], cwd=ROOT,
+    r = subprocess.run([sys.executable, "-m", "vfc.cli", "run", "--sensors", "ideal", "--fail", "gps:off@5"], cwd=ROOT,
                        capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and r.stderr.count("\n") == 1, r.stderr
     assert "--fail gps:off@5" in r.stderr and "needs simulated sensors" in r.stderr and "Traceback" not in r.stderr
@@ -225,7 +225,7 @@ def test_reposition_flies_its_param1_ground_speed():
     from vfc.cli import build_parser
     from vfc.run import prepare_run
 
-    flight, _, _ = prepare_run(build_parser().parse_args(["run"]))
+    flight, _, _ = prepare_run(build_parser().parse_args(["run", "--sensors", "ideal"]))
     w = Watched(flight)
     lat0, lon0, alt0 = flight.home
     nan = float("nan")

@@ -16,7 +16,7 @@ REQUIRED_TRACE = ["t", "x", "y", "z", "vx", "vy", "vz", "roll", "pitch", "yaw", 
 
 def test_json_report_and_50hz_trace_csv(tmp_path, capsys):
     trace = tmp_path / "t.csv"
-    rc = main(["fly", str(MISSIONS / "hover.plan"), "--json", "--trace", str(trace)])
+    rc = main(["fly", str(MISSIONS / "hover.plan"), "--sensors", "ideal", "--json", "--trace", str(trace)])
     out = capsys.readouterr().out.strip().splitlines()
     assert rc == 0 and len(out) == 1
     report = json.loads(out[0])
@@ -37,7 +37,7 @@ def test_json_report_and_50hz_trace_csv(tmp_path, capsys):
 
 def test_load_run_trace_has_the_load_columns(tmp_path, capsys):
     trace = tmp_path / "load.csv"
-    main(["fly", str(MISSIONS / "payload-setpoint.plan"), "--vehicle", "slung", "--load-mass", "0.3",
+    main(["fly", str(MISSIONS / "payload-setpoint.plan"), "--sensors", "ideal", "--vehicle", "slung", "--load-mass", "0.3",
           "--load-angles", "0,-90", "--degrees", "--trace", str(trace)])
     header = trace.read_text().splitlines()[0].split(",")
     assert {"load_alpha", "load_beta", "load_x", "load_y", "load_z"} <= set(header)

@@ -52,7 +52,7 @@ def _sdk_schemas() -> dict[str, bytes]:
 def logs(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("fglogs")
     vehicle = tmp / "vehicle.mcap"
-    res = subprocess.run([sys.executable, "-m", "vfc.cli", "fly", str(MISSION), "--log", str(vehicle)],
+    res = subprocess.run([sys.executable, "-m", "vfc.cli", "fly", str(MISSION), "--sensors", "ideal", "--log", str(vehicle)],
                          capture_output=True, text=True, timeout=180)
     assert res.returncode == 0, res.stdout + res.stderr
     station = tmp / "ground.mcap"

@@ -58,7 +58,7 @@ def test_ground_fly_log_holds_every_received_frame_byte_for_byte(tmp_path, capsy
     station_port = free_udp_port()
     tap_port = free_udp_port()
     tap = None
-    proc = subprocess.Popen([sys.executable, "-m", "vfc.cli", "run", "--instance", "47", "--speed", "8",
+    proc = subprocess.Popen([sys.executable, "-m", "vfc.cli", "run", "--instance", "47", "--speed", "8", "--sensors", "ideal",
                              "--gcs", f"127.0.0.1:{tap_port}"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                             text=True)
     try:
@@ -90,7 +90,7 @@ def test_ground_fly_log_holds_every_received_frame_byte_for_byte(tmp_path, capsy
 
 def test_vehicle_side_logs_carry_the_internal_channels(tmp_path):
     log = tmp_path / "fly.mcap"
-    res = subprocess.run([sys.executable, "-m", "vfc.cli", "fly", str(MISSIONS / "hover.plan"), "--log", str(log)],
+    res = subprocess.run([sys.executable, "-m", "vfc.cli", "fly", str(MISSIONS / "hover.plan"), "--sensors", "ideal", "--log", str(log)],
                          capture_output=True, text=True, timeout=120)
     assert res.returncode == 0, res.stdout + res.stderr
     with LogReader(log) as r:

@@ -107,7 +107,7 @@ FLY_POINTS = {"early": lambda s: s["item"] >= 0 and s["wall"] > 1.0,
 @pytest.mark.parametrize("point", list(FLY_POINTS))
 def test_vfc_fly_interrupted(tmp_path, point):
     trace, log = tmp_path / "t.csv", tmp_path / "t.mcap"
-    run = Interrupted([*VFC, "fly", str(MISSIONS / "l-flight.plan"), "--speed", "20", "--progress",
+    run = Interrupted([*VFC, "fly", str(MISSIONS / "l-flight.plan"), "--sensors", "ideal", "--speed", "20", "--progress",
                        "--trace", str(trace), "--log", str(log)], FLY_POINTS[point])
     assert run.sent and run.rc in INTERRUPTED, (run.stdout[-1500:], run.err[-1500:])
     assert len(run.lines) == 1 and "Traceback" not in run.err

@@ -18,13 +18,15 @@ from pathlib import Path
 
 os.environ["MAVLINK20"] = "1"
 from vfc.link.mavlink import mav  # noqa: E402  (after MAVLINK20; registers PROTOCOL_VERSION for decoding)
+from vehicle_proc import pin_sensors  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 HOME = (47.397742, 8.545594, 488.0)
 
 
 class Vehicle:
-    """`vfc run` as a subprocess, the way users start it."""
+    """`vfc run` as a subprocess, the way users start it (on ideal sensors unless `extra` names a profile:
+    vehicle_proc.pin_sensors)."""
 
     def __init__(self, instance: int, gcs_port: int, speed: str = "5", extra: tuple[str, ...] = ()):
         self.instance = instance
@@ -42,7 +44,7 @@ class Vehicle:
             speed,
             "--gcs",
             f"127.0.0.1:{gcs_port}",
-            *extra,
+            *pin_sensors(list(extra)),
         ]
         self.proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         line = self.proc.stdout.readline()

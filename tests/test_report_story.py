@@ -13,7 +13,7 @@ from vfc.cli import main
 
 
 def test_the_critical_battery_report_shows_the_failsafe(capsys):
-    rc = main(["fly", str(MISSIONS / "l-flight.plan"), "--battery-soc", "0.085"])
+    rc = main(["fly", str(MISSIONS / "l-flight.plan"), "--sensors", "ideal", "--battery-soc", "0.085"])
     out = capsys.readouterr().out.splitlines()
     assert rc == 1
     messages = out[out.index("autopilot messages:") + 1:-1]
@@ -25,7 +25,7 @@ def test_the_critical_battery_report_shows_the_failsafe(capsys):
 
 
 def test_report_lines_say_the_limit_once_with_yes_no_and_kilojoules(capsys):
-    main(["fly", str(MISSIONS / "l-flight.plan")])
+    main(["fly", str(MISSIONS / "l-flight.plan"), "--sensors", "ideal"])
     out = capsys.readouterr().out.splitlines()
     verdicts = [line for line in out if line.startswith(("  PASS", "  FAIL"))]
     assert len(verdicts) == 14

@@ -42,7 +42,7 @@ def test_every_shipped_mission_flies_under_every_shipped_vehicle(mission, vehicl
 
 
 def test_a_payload_plan_without_a_load_reports_its_load_verdicts_not_applicable_and_exits_0(capsys):
-    rc = main(["fly", str(MISSIONS / "payload-setpoint.plan")])
+    rc = main(["fly", str(MISSIONS / "payload-setpoint.plan"), "--sensors", "ideal"])
     out = capsys.readouterr().out
     assert rc == 0
     assert "n/a   set-point: load hangs below the vehicle at the end: not applicable: no slung load" in out
@@ -74,12 +74,12 @@ def test_no_declaration_gives_the_generic_verdicts_and_says_so(tmp_path, capsys)
     plan = mf.load(MISSIONS / "circle.plan")
     plan.requirements = None
     mf.save_plan(plan, tmp_path / "circle.plan")
-    rc = main(["fly", str(tmp_path / "circle.plan")])
+    rc = main(["fly", str(tmp_path / "circle.plan"), "--sensors", "ideal"])
     out = capsys.readouterr().out
     assert rc == 0 and "requirements: - (none declared (generic verdicts only))" in out
     assert out.strip().splitlines()[-1] == "4 passed, 0 failed"
     # ... and --requirements names a set for a plan without one
-    rc = main(["fly", str(tmp_path / "circle.plan"), "--requirements", "circle", "--json"])
+    rc = main(["fly", str(tmp_path / "circle.plan"), "--sensors", "ideal", "--requirements", "circle", "--json"])
     report = json.loads(capsys.readouterr().out)
     assert rc == 0 and report["requirements"] == {"name": "circle", "from": "--requirements",
                                                   "limits": REQUIREMENTS["circle"].limits}
@@ -87,7 +87,7 @@ def test_no_declaration_gives_the_generic_verdicts_and_says_so(tmp_path, capsys)
 
 
 def test_requirements_that_do_not_fit_the_plan_are_not_applicable_not_a_crash(capsys):
-    rc = main(["fly", str(MISSIONS / "hover.plan"), "--requirements", "circle"])
+    rc = main(["fly", str(MISSIONS / "hover.plan"), "--sensors", "ideal", "--requirements", "circle"])
     out = capsys.readouterr().out
     assert rc == 0
     assert ("n/a   circle requirements: not applicable: the plan has no NAV_LOITER_TURNS or DO_ORBIT item"

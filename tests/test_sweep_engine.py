@@ -32,6 +32,7 @@ seed = 3
 [fixed]
 load_alpha = 0.0
 gust = 0.3
+sensors = "ideal"  # airborne starts need perfect sensing
 [axes]
 load_mass = [0.3, 1.0]
 load_beta = [-0.5, -1.571, -3.14]

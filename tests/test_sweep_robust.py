@@ -27,6 +27,7 @@ mission = "{SETPOINT}"
 vehicle = "slung"
 [fixed]
 load_alpha = 0.0
+sensors = "ideal"  # airborne starts need perfect sensing
 [axes]
 load_mass = [0.3, 1.0]
 load_beta = [-0.5, -1.571, -3.14]
@@ -142,7 +143,7 @@ def test_a_run_whose_worker_keeps_dying_is_retried_a_bounded_number_of_times_the
     from distributed import Client
 
     spec = tmp_path / "two.toml"  # two hovers of about a second each: time to catch the first in flight
-    spec.write_text(f'[study]\nmission = "{ROOT / "missions" / "hover.plan"}"\n[fixed]\ndrag = 0.25\n'
+    spec.write_text(f'[study]\nmission = "{ROOT / "missions" / "hover.plan"}"\n[fixed]\ndrag = 0.25\nsensors = "ideal"\n'
                     f'[axes]\ngust = [0.0, 0.5]\n')
     study = load_study(spec)
     victim = study.runs[0]

@@ -20,6 +20,7 @@ mission = "{SETPOINT}"
 vehicle = "slung"
 [fixed]
 load_alpha = 0.0
+sensors = "ideal"
 [axes]
 load_mass = [0.3, 1.0]
 load_beta = [-0.5, -1.571, -3.14]

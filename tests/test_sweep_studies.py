@@ -42,7 +42,7 @@ def seed000(tmp_path_factory):
 
 
 def direct_fly(*argv) -> subprocess.Popen:
-    return subprocess.Popen([BIN / "vfc", "fly", *map(str, argv), "--json"], stdout=subprocess.PIPE, text=True)
+    return subprocess.Popen([BIN / "vfc", "fly", *map(str, argv), "--sensors", "ideal", "--json"], stdout=subprocess.PIPE, text=True)
 
 
 def read_trace(path: Path) -> dict[str, np.ndarray]:

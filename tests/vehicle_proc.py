@@ -18,15 +18,25 @@ def free_udp_port() -> int:
     return port
 
 
-class VehicleProcess:
-    """`vfc run --instance N --gcs 127.0.0.1:PORT --speed X` and the URL a station listens on."""
+def pin_sensors(argv: list[str], profile: str = "ideal") -> list[str]:
+    """`vfc run` / `vfc fly` arguments with `--sensors ideal` added unless they name a profile: the suite's
+    vehicles fly on perfect sensing (arming at once, centimetre verdicts) where the command's own default is
+    `default`; tests/test_default_profile.py checks that default."""
+    return list(argv) if "--sensors" in argv else [*argv, "--sensors", profile]
 
-    def __init__(self, instance: int, speed: float = 1.0, extra: list[str] | None = None):
+
+class VehicleProcess:
+    """`vfc run --instance N --gcs 127.0.0.1:PORT --speed X` (on ideal sensors unless `extra` names a
+    profile, see pin_sensors; `sensors=None` leaves the command's default) and the URL a station listens on."""
+
+    def __init__(self, instance: int, speed: float = 1.0, extra: list[str] | None = None,
+                 sensors: str | None = "ideal"):
         self.instance = instance
         self.gcs_port = free_udp_port()
         self.url = f"udpin:127.0.0.1:{self.gcs_port}"
+        extra = list(extra or [])
         cmd = [sys.executable, "-m", "vfc.cli", "run", "--instance", str(instance), "--speed", str(speed),
-               "--gcs", f"127.0.0.1:{self.gcs_port}", *(extra or [])]
+               "--gcs", f"127.0.0.1:{self.gcs_port}", *(pin_sensors(extra, sensors) if sensors else extra)]
         self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                                      env=dict(os.environ, PYTHONUNBUFFERED="1"))
 

@@ -371,25 +371,41 @@ def build_args(kind: str, inputs: dict, base: Path) -> argparse.Namespace:
     return ns
 
 
+def sensor_profile(ns: argparse.Namespace) -> str:
+    """The sensor profile a `vfc fly` run flies: its --sensors, else VFC_SENSORS among its parameters, else
+    that parameter's default (as vfc.estimator.onboard.choose_profile picks it)."""
+    from vfc.estimator.onboard import SENSOR_NAMES
+    from vfc.params import ParamRegistry
+
+    if ns.sensors:
+        return ns.sensors
+    given = dict(ns.param or ())
+    return SENSOR_NAMES[int(given.get("VFC_SENSORS", ParamRegistry().defaults()["VFC_SENSORS"]))]
+
+
 def flight_identity(kind: str, ns: argparse.Namespace) -> dict:
     """What a run flies, as JSON: the options that differ from the command's defaults, with files named by
-    their content hash (so a moved spec resumes and an edited mission flies again)."""
+    their content hash (so a moved spec resumes and an edited mission flies again), and the sensor profile
+    by name however it was chosen. `ideal`, which every run flew before `default` became the default, is
+    left out, so that a study pinned to it keeps the derived seeds (and the figures) it had."""
     defaults = vars(build_args(kind, {}, Path.cwd()))
     out = {}
     for name, value in sorted(vars(ns).items()):
-        if name in ("seed", "func", "json", "trace", "log", "progress", "speed", "csv", "seeds"):
+        if name in ("seed", "func", "json", "trace", "log", "progress", "speed", "csv", "seeds", "sensors"):
             continue
         if name == "param" and value:
             from vfc.params import ParamRegistry
 
             d = ParamRegistry().defaults()
-            value = [[n, v] for n, v in value if float(v) != float(d[n])] or None
+            value = [[n, v] for n, v in value if n != "VFC_SENSORS" and float(v) != float(d[n])] or None
         if isinstance(value, Path) or (name in ("mission", "trajectory") and isinstance(value, str)):
             value = f"{Path(value).name}#{_file_digest(Path(value))}"
         elif name == "vehicle" and isinstance(value, str) and value.endswith(".toml"):
             value = f"{Path(value).name}#{_file_digest(Path(value))}"
         if value != defaults.get(name) and not (value is None and name == "param"):
             out[name] = _jsonable(value)
+    if kind == "fly" and sensor_profile(ns) != "ideal":
+        out["sensors"] = sensor_profile(ns)
     return out
 
 
@@ -550,6 +566,8 @@ def _expand(path: Path, spec: dict, digest: str) -> Study:
             cols["mission"] = Path(str(cols["mission"])).name
         if kind == "fly" and "vehicle" not in cols:
             cols["vehicle"] = ns.vehicle
+        if kind == "fly":
+            cols["sensors"] = sensor_profile(ns)
         cols["seed"] = seed
         runs.append(Run(len(runs), case, cols, seed, key, ns))
     return Study(path=path, name=str(study.get("name", path.stem)),
