@@ -111,6 +111,9 @@ def test_vfc_demo_flies_reports_and_leaves_the_log_and_plots(tmp_path):
                           "--speed", "8"], capture_output=True, text=True, timeout=240)
     assert res.returncode == 0, res.stdout[-3000:] + res.stderr[-3000:]
     assert "passed, 0 failed" in res.stdout
+    # it flies ideal unless told (every other command flies `default`) and says why, in one line
+    assert res.stdout.count("sensors: ideal (seed 001's requirements assume perfect state knowledge; "
+                            "--sensors default flies a consumer Pixhawk's sensors)\n") == 1, res.stdout[:600]
     assert (tmp_path / "demo.mcap").stat().st_size > 100_000
     pngs = sorted(p.name for p in (tmp_path / "demo-plots").glob("*.png"))
     assert {"altitude.png", "track_xy.png", "landing_descent.png", "energy.png"} <= set(pngs)

@@ -330,8 +330,8 @@ def _cmd(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(report))
     else:
-        print(format_report(report))
-        print(f"sensors: {report['sensors']}")
+        header, _, rest = format_report(report).partition("\n")
+        print(f"{header}\nsensors: {report['sensors']}\n{rest}")  # the profile under the header
         for line in format_failures(report):
             print(line)
         if report.get("trace"):

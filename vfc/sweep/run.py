@@ -55,7 +55,8 @@ def fly_row(args: argparse.Namespace) -> dict:
     row = {"all_pass": all_passed(report), "n_verdicts": len(verdicts), "n_failed": len(failed),
            "failed": "; ".join(failed), "sim_time_s": report["sim_time_s"],
            "energy_used_j": report["energy_used_j"], "energy_left_j": report["energy_left_j"],
-           "crashed": report["crashed"], "fly_wall_s": report["wall_time_s"]}
+           "crashed": report["crashed"], "fly_wall_s": report["wall_time_s"],
+           "sensors": report["sensors"]}  # the profile flown (the input column names the one chosen: the same)
     for v in verdicts:
         s = slug(v["name"])
         row[s] = v["value"]
