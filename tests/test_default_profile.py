@@ -68,6 +68,11 @@ def test_the_help_and_the_parameter_say_default_and_demo_says_ideal_and_why(caps
         pass
     text = " ".join(capsys.readouterr().out.split())
     assert "(default: ideal, as seed 001's requirements assume perfect state knowledge" in text
+    try:
+        main(["sweep", "--help"])
+    except SystemExit:
+        pass
+    assert "the `default` sensor profile unless it sets sensors" in " ".join(capsys.readouterr().out.split())
 
 
 def test_vfc_run_without_sensors_has_a_receiver_and_refuses_to_arm_until_the_ekf_is_ready():
