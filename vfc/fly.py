@@ -39,6 +39,11 @@ from .report import evaluate, format_report
 SENSOR_READY_S = 60.0  # sim seconds to wait on the ground for the estimator before giving up
 
 
+def sensor_name(params) -> str:
+    """The sensor profile a flight's parameters say it flies (choose_profile writes it to VFC_SENSORS)."""
+    return SENSOR_NAMES[int(params.get("VFC_SENSORS"))]
+
+
 class FlyError(Exception):
     """A run that cannot start; str() is one line."""
 
@@ -155,7 +160,7 @@ def prepare(args: argparse.Namespace) -> tuple[Flight, object]:
     if flight.sensing is not None:
         if airborne:
             raise FlyError(f"--load-angles starts in the air: it needs --sensors ideal (the estimator aligns at "
-                           f"rest; this run's profile is {SENSOR_NAMES[int(params.get('VFC_SENSORS'))]})")
+                           f"rest; this run's profile is {sensor_name(params)})")
         # as on a real vehicle: wait on the ground until the estimator has aligned and GNSS passed its checks
         flight.run(until=lambda f: not f.sensing.preflight_failure(), t_max=SENSOR_READY_S)
         if flight.sensing.preflight_failure():
@@ -292,7 +297,7 @@ def fly(args: argparse.Namespace) -> tuple[dict, Flight]:
     wall = time.perf_counter() - t0
     progress.close()
     report = evaluate(flight, args.mission, plan.items, wall, plan.judged_by)
-    report["sensors"] = SENSOR_NAMES[int(flight.params.get("VFC_SENSORS"))]  # the profile flown (choose_profile)
+    report["sensors"] = sensor_name(flight.params)  # the profile flown
     if stop.at is not None:
         report["interrupted_at_s"] = round(float(stop.at), 3)
     if flight.failures.injected or getattr(args, "fail", None):

@@ -98,8 +98,8 @@ def prepare_run(args: argparse.Namespace):
 
 
 def _cmd(args: argparse.Namespace) -> int:
-    from .estimator.onboard import SENSOR_NAMES
     from .flight import warm_up
+    from .fly import sensor_name
     from .link.connection import Link
     from .link.endpoint import Endpoint
 
@@ -159,7 +159,8 @@ def _cmd(args: argparse.Namespace) -> int:
     speed = "max" if math.isinf(args.speed) else f"{args.speed:g}x"
     print(
         f"vfc run: sysid {sysid}, {vehicle.name} at {args.home[0]:.7f},{args.home[1]:.7f},{args.home[2]:g}, "
-        f"speed {speed}; sensors {SENSOR_NAMES[int(flight.params.get('VFC_SENSORS'))]}; GCS udp :{GCS_BIND_BASE + n} -> {', '.join(f'{h}:{p}' for h, p in gcs)}; "
+        f"speed {speed}; sensors {sensor_name(flight.params)}; "
+        f"GCS udp :{GCS_BIND_BASE + n} -> {', '.join(f'{h}:{p}' for h, p in gcs)}; "
         f"API udp :{API_BIND_BASE + n} -> 127.0.0.1:{API_PORT_BASE + n}"
         f"{'; signing on' if key else ''}"
         f"{f'; Foxglove {log.rec.live.url}' if log is not None and log.rec.live is not None else ''}",

@@ -170,7 +170,8 @@ def register(sub) -> None:
                     "--scheduler for a running cluster), and write a row per run to DIR/table.csv and "
                     "DIR/table.parquet (journal DIR/runs.jsonl, written as runs finish), DIR/summary.md and "
                     "DIR/figures/. Runs fly `vfc fly`'s defaults for what the spec does not set: the "
-                    "`default` sensor profile unless it sets sensors (or VFC_SENSORS). Exit 0 when every run ran, 1 when a run failed (its row holds the error), "
+                    "`default` sensor profile unless it sets sensors (or VFC_SENSORS). Exit 0 when every run "
+                    "ran, 1 when a run failed (its row holds the error), "
                     "2 for a bad spec or option (one line naming the key), 130 when interrupted "
                     "(--resume flies the rest). See docs/sweeps.md.")
     p.add_argument("spec", type=Path, help="study spec (TOML), e.g. studies/seed000-payload.toml")
