@@ -7,6 +7,9 @@ the EKF is run over them (vfc.estimator.replay). Figures are on the true state.
 """
 
 import math
+import multiprocessing
+import os
+from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 import pytest
@@ -98,13 +101,27 @@ def run_seed(truth: np.ndarray, seed: int, prm: EkfParams = EkfParams()) -> dict
     }
 
 
+_TRUTHS: dict[str, np.ndarray] = {}
+
+
+def _keep_truths(truths: dict[str, np.ndarray]) -> None:
+    _TRUTHS.update(truths)
+
+
+def _run_kept(mission: str, seed: int) -> dict:
+    return run_seed(_TRUTHS[mission], seed)
+
+
 @pytest.fixture(scope="module")
 def results():
-    res = {}
-    for m in MISSIONS:
-        truth = fly_truth(m)
-        res[m] = [run_seed(truth, seed) for seed in range(SEEDS)]
-    return res
+    """The 60 replays (about 4 s each) on every core: each is independent and deterministic, so the
+    figures are those of one process (test_same_seed_same_estimate... replays one again in this one)."""
+    truths = {m: fly_truth(m) for m in MISSIONS}
+    workers = max(1, min(2, os.cpu_count() or 1))
+    with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"),
+                             initializer=_keep_truths, initargs=(truths,)) as pool:
+        jobs = {m: [pool.submit(_run_kept, m, seed) for seed in range(SEEDS)] for m in MISSIONS}
+        return {m: [job.result(timeout=900) for job in jobs[m]] for m in MISSIONS}
 
 
 def pooled(runs: list[dict], key: str) -> float:
