@@ -50,6 +50,10 @@ def test_vfc_fly_without_sensors_flies_default_through_the_estimator(tmp_path, c
         r = json.loads(capsys.readouterr().out)
         assert r["sensors"] == name
         assert (_armed_at(r) < 0.1) == (name == "ideal"), r["messages"]
+    # the text report says which profile flew and what that means for seed 001's centimetre limits
+    main(["fly", str(MISSIONS / "hover.plan"), "--timeout", "12"])
+    assert ("sensors: default (a consumer Pixhawk's u-blox GNSS, MEMS IMU, baro and compass through the EKF; "
+            "seed 001's centimetre limits assume --sensors ideal)") in capsys.readouterr().out.splitlines()
 
 
 def test_the_help_and_the_parameter_say_default_and_demo_says_ideal_and_why(capsys):

@@ -44,6 +44,14 @@ def sensor_name(params) -> str:
     return SENSOR_NAMES[int(params.get("VFC_SENSORS"))]
 
 
+PROFILE_NOTES = {  # what the report's sensors line says of each profile
+    "ideal": "perfect sensing: the autopilot reads the true state",
+    "rtk": "RTK GNSS and a range finder through the EKF",
+    "default": "a consumer Pixhawk's u-blox GNSS, MEMS IMU, baro and compass through the EKF; seed 001's "
+               "centimetre limits assume --sensors ideal",
+}
+
+
 class FlyError(Exception):
     """A run that cannot start; str() is one line."""
 
@@ -336,7 +344,7 @@ def _cmd(args: argparse.Namespace) -> int:
         print(json.dumps(report))
     else:
         header, _, rest = format_report(report).partition("\n")
-        print(f"{header}\nsensors: {report['sensors']}\n{rest}")  # the profile under the header
+        print(f"{header}\nsensors: {report['sensors']} ({PROFILE_NOTES[report['sensors']]})\n{rest}")
         for line in format_failures(report):
             print(line)
         if report.get("trace"):
