@@ -41,7 +41,8 @@ class Trace:
 
     Recording copies the state and a few autopilot fields (cheap: it runs at 50 Hz
     inside the loop); the derived columns (Euler angles, battery power, voltage)
-    are computed vectorised when asked for.
+    are computed vectorised when asked for. On sensors the estimate's output state and
+    covariance diagonal are kept the same way, and its EST_COLUMNS derived when asked for.
     """
 
     def __init__(self, plant: Plant):
@@ -49,7 +50,7 @@ class Trace:
         self.columns = TRACE_COLUMNS + (LOAD_COLUMNS if plant.vehicle.load else ())
         self.states: list[np.ndarray] = []
         self.extra: list[tuple] = []  # (mode label, mission seq, armed, sp_x, sp_y, sp_z, sp_yaw)
-        self.est: list[tuple] | None = None  # EST_COLUMNS rows, when flying on sensors
+        self.est: list[tuple] | None = None  # Sensing.trace_row's raw rows, when flying on sensors
         self._cache: dict[str, np.ndarray] | None = None
 
     def record(self, x: np.ndarray, extra: tuple) -> None:
@@ -65,7 +66,9 @@ class Trace:
             self._cache = _columns(self.plant, np.array(self.states).reshape(-1, len(self.plant.initial_state())),
                                    self.extra)
             if self.est is not None:
-                est = np.array(self.est, dtype=float).reshape(-1, len(EST_COLUMNS))
+                from .estimator.onboard import est_columns
+
+                est = np.array([est_columns(r) for r in self.est], dtype=float).reshape(-1, len(EST_COLUMNS))
                 self._cache.update({name: est[:, i] for i, name in enumerate(EST_COLUMNS)})
         return self._cache
 

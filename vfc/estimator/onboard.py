@@ -206,21 +206,10 @@ class Sensing:
         return y
 
     def trace_row(self) -> tuple:
-        """The estimate and its 1-sigma for the trace's EST_COLUMNS (vfc.flight)."""
+        """What the trace's EST_COLUMNS need of this tick, raw: the output state and, once aligned, the
+        covariance's diagonal (as floats); `est_columns` derives the columns when the trace is read."""
         e = self.ekf
-        o = e.out.tolist()  # (floats: the same values, cheaper than numpy scalars at the trace rate)
-        p, v, q = o[X_P:X_P + 3], o[X_V:X_V + 3], o[X_Q:X_Q + 4]
-        w, x, y, z = q
-        roll = math.atan2(2 * (y * z + w * x), 1 - 2 * (x * x + y * y))
-        pitch = -math.asin(max(-1.0, min(1.0, 2 * (x * z - w * y))))
-        yaw = math.atan2(2 * (x * y + w * z), 1 - 2 * (y * y + z * z))
-        if e.status.tilt_aligned:  # (Ekf.sigmas' figures, without its dict)
-            d = e.P.diagonal().tolist()
-            sd = (math.sqrt(d[E_P] + d[E_P + 1]), math.sqrt(d[E_P + 2]), math.sqrt(d[E_V] + d[E_V + 1]),
-                  math.sqrt(d[E_TH] + d[E_TH + 1] + d[E_TH + 2]))
-        else:
-            sd = (math.nan, math.nan, math.nan, math.nan)
-        return (p[0], p[1], p[2], v[0], v[1], v[2], roll, pitch, yaw, *sd)
+        return e.out.tolist(), (e.P.diagonal().tolist() if e.status.tilt_aligned else None)
 
     def preflight_failure(self) -> str:
         """PX4's pre-flight message for the first estimator or GNSS check that fails, or ''."""
@@ -365,6 +354,22 @@ class Sensing:
     @property
     def gyro_bias(self) -> np.ndarray:
         return self.ekf.X[X_BG:X_BG + 3]
+
+
+def est_columns(raw: tuple) -> tuple:
+    """The estimate and its 1-sigma for the trace's EST_COLUMNS (vfc.flight) from a `Sensing.trace_row`."""
+    o, d = raw
+    p, v, q = o[X_P:X_P + 3], o[X_V:X_V + 3], o[X_Q:X_Q + 4]
+    w, x, y, z = q
+    roll = math.atan2(2 * (y * z + w * x), 1 - 2 * (x * x + y * y))
+    pitch = -math.asin(max(-1.0, min(1.0, 2 * (x * z - w * y))))
+    yaw = math.atan2(2 * (x * y + w * z), 1 - 2 * (y * y + z * z))
+    if d is not None:  # (Ekf.sigmas' figures, without its dict)
+        sd = (math.sqrt(d[E_P] + d[E_P + 1]), math.sqrt(d[E_P + 2]), math.sqrt(d[E_V] + d[E_V + 1]),
+              math.sqrt(d[E_TH] + d[E_TH + 1] + d[E_TH + 2]))
+    else:
+        sd = (math.nan, math.nan, math.nan, math.nan)
+    return (p[0], p[1], p[2], v[0], v[1], v[2], roll, pitch, yaw, *sd)
 
 
 SENSOR_NAMES = ("ideal", "rtk", "default")  # VFC_SENSORS values 0, 1, 2
