@@ -407,6 +407,16 @@ class Ekf:
         setattr(self.status, SCALAR_RATIO[kind], ratio)
         self._record(SCALAR_NAME[kind], innov, var, ratio, vert=False)
 
+    def record_fusions(self, rec: list) -> None:
+        """record_scalar for the compiled ticks' fusions (core.imu_predict's rec rows: horizon time, innovation,
+        variance, test ratio, 1 if fused), each at its own horizon time (no innovation log on that path)."""
+        st = self.status
+        for kind in (MEAS_BARO, MEAS_MAG, MEAS_RNG):
+            r = rec[kind]
+            if r[4]:
+                setattr(st, SCALAR_RATIO[kind], r[3])
+                st.innovations[SCALAR_NAME[kind]] = (r[0], r[1], r[2], r[3])
+
     def _fuse_gnss(self, z) -> None:
         p, X, P, st = self.prm, self.X, self.P, self.status
         if not st.gnss_fusing:

@@ -21,7 +21,7 @@ from sim.sensors.layout import (
 )
 
 from .core import (
-    ARENA_F, ARENA_I, CORRECTED, E_BG, E_P, E_TH, E_V, H_RNG_D, H_RNG_T, MEAS_BARO, MEAS_MAG, MEAS_RNG, X_BA, X_BG, X_P,
+    ARENA_F, ARENA_I, CORRECTED, E_BG, E_P, E_TH, E_V, H_RNG_D, H_RNG_T, X_BA, X_BG, X_P,
     X_Q, X_V, adopt, rot,
 )
 from .ekf import GPS_FAIL_TEXT, Ekf
@@ -46,9 +46,10 @@ class Sensing:
         self.next_tick = 0
         self.x_prev: np.ndarray | None = None
         self.fixes: list[np.ndarray] = []  # GNSS fixes delivered since the last update
-        self.last_imu: np.ndarray | None = None
-        self.last_baro: np.ndarray | None = None
-        self.last_mag: np.ndarray | None = None
+        self._last_imu: np.ndarray | None = None  # (last_imu, last_baro, last_mag)
+        self._last_baro: np.ndarray | None = None
+        self._last_mag: np.ndarray | None = None
+        self._fresh = 0  # samples the compiled ticks left in _sample, _baro, _mag, _rng, not yet copied (bits 1-8)
         self._sent = {"mag": None, "baro": None}  # samples already reported in HIGHRES_IMU
         self.last_fix: np.ndarray | None = None
         self._streams = tuple(self.sensors.streams[k] for k in ("imu", "baro", "mag", "rng"))
@@ -79,10 +80,15 @@ class Sensing:
             return
         self.ekf.landed = landed
         self.fixes.clear()
+        if self._fresh:  # (the fault table's last good values first)
+            self._copy_fresh()
         imu, got = feed(self.ekf, self.sensors, self.x_prev, x, self.fixes)
-        self.last_imu = imu if imu is not None else self.last_imu
-        self.last_baro = got.baro if got.baro is not None else self.last_baro
-        self.last_mag = got.mag if got.mag is not None else self.last_mag
+        if imu is not None:
+            self._last_imu = imu
+        if got.baro is not None:
+            self._last_baro = got.baro
+        if got.mag is not None:
+            self._last_mag = got.mag
         if self.fixes:
             self.last_fix = self.fixes[-1]
         self.x_prev = x.copy()
@@ -144,47 +150,69 @@ class Sensing:
         return True
 
     def compiled_done(self) -> None:
-        """Bring the Python side up to date after run_between_sensing flew IMU ticks (what `update` keeps)."""
+        """Bring the Python side up to date after run_between_sensing flew IMU ticks (what `update` keeps; the
+        newest samples are copied out when read: _copy_fresh)."""
         count, next_tick, n, at_rest, _ = self._imu.tolist()
         if n == 0:
             return
         self.count, self.next_tick = count, next_tick
         sn = self.sensors
-        t_last = float(self.x_prev[S_TIME])
+        xp = self.x_prev
+        t_last = float(xp[S_TIME])
         if t_last + 1e-9 >= sn.sched[SC_GNSS]:  # (due only when the last IMU tick was `end`'s: sample_gnss's test)
-            sn.sample_gnss(self.x_prev, t_last)
-        for stream, i in zip(self._streams, self._ni.tolist()):
-            if i > stream.BLOCK:  # the IMU ticks ran on into the next block (two_blocks)
-                stream.next_block()
-                i -= stream.BLOCK
-            stream.i = i
-        last = sn.faults.last  # what the fault table keeps of an unfaulted sample
-        imu = self._sample.copy()
-        self.last_imu = imu
-        last["imu"] = last["gyro"] = last["accel"] = imu
-        got = self._got.tolist()
-        if got[0]:
-            self.last_baro = last["baro"] = self._baro.copy()
-        if got[1]:
-            self.last_mag = last["mag"] = self._mag.copy()
-        if got[2]:
-            last["rng"] = self._rng.copy()
+            sn.sample_gnss(xp, t_last)
+        st, sb, sm, sr = self._streams
+        i, sb.i, sm.i, sr.i = self._ni.tolist()  # (only the IMU's may run on into its next block: two_blocks)
+        if i > st.BLOCK:
+            st.next_block()
+            i -= st.BLOCK
+        st.i = i
+        b, m, r = self._got.tolist()
+        self._fresh |= 1 | (2 if b else 0) | (4 if m else 0) | (8 if r else 0)
         e = self.ekf
-        e.t = float(imu[I_T])
-        e.status.at_rest = bool(at_rest)
+        status = e.status
+        e.t = float(self._sample[I_T])
+        status.at_rest = bool(at_rest)
         e.gyro = self._gyro  # (the Python tick replaces it, never writes into it; compiled_args then copies back)
-        rec = self._rec.tolist()
-        for kind in (MEAS_BARO, MEAS_MAG, MEAS_RNG):
-            r = rec[kind]
-            if r[4]:
-                e.t_delayed = r[0]  # (the horizon time the fusion recorded)
-                e.record_scalar(kind, r[1], r[2], r[3])
+        e.record_fusions(self._rec.tolist())
         e.t_delayed = e._acc[4]
         h = e._sync_health()
         rt = h[H_RNG_T]
-        if rt > -math.inf and (e.status.last_range is None or e.status.last_range[0] != rt):
-            e.status.last_range = (rt, h[H_RNG_D])
+        if rt > -math.inf and (status.last_range is None or status.last_range[0] != rt):
+            status.last_range = (rt, h[H_RNG_D])
         self.fixes.clear()
+
+    def _copy_fresh(self) -> None:
+        """Copy out the newest samples the compiled ticks left (compiled_done marks them): last_imu, last_baro,
+        last_mag and the fault table's last good values (what `update` keeps of a Python tick's samples)."""
+        fresh, self._fresh = self._fresh, 0
+        last = self.sensors.faults.last
+        if fresh & 1:
+            self._last_imu = last["imu"] = last["gyro"] = last["accel"] = self._sample.copy()
+        if fresh & 2:
+            self._last_baro = last["baro"] = self._baro.copy()
+        if fresh & 4:
+            self._last_mag = last["mag"] = self._mag.copy()
+        if fresh & 8:
+            last["rng"] = self._rng.copy()
+
+    @property
+    def last_imu(self) -> np.ndarray | None:
+        if self._fresh:
+            self._copy_fresh()
+        return self._last_imu
+
+    @property
+    def last_baro(self) -> np.ndarray | None:
+        if self._fresh:
+            self._copy_fresh()
+        return self._last_baro
+
+    @property
+    def last_mag(self) -> np.ndarray | None:
+        if self._fresh:
+            self._copy_fresh()
+        return self._last_mag
 
     # ---- what the autopilot reads ------------------------------------------------------
     def state(self) -> tuple[tuple, tuple, tuple, tuple]:
