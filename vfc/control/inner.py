@@ -36,9 +36,9 @@ from ..estimator import core as ekf_core
 from ..estimator import ekf as ekf_py
 from ..estimator.core import (
     AF_ACC, AF_BARO, AF_BARO_PRM, AF_BIAS, AF_BUF, AF_EARTH, AF_FK, AF_GYRO, AF_HEALTH, AF_IMU_PRM, AF_K, AF_MAG,
-    AF_MASK, AF_MNOISE, AF_MOFF, AF_OUT, AF_P, AF_REC, AF_RNG, AF_RNG_PRM, AF_SAMPLE, AF_SCHED, AF_VERT, AF_WALK,
+    AF_GRES, AF_GZ, AF_MASK, AF_MNOISE, AF_MOFF, AF_OUT, AF_P, AF_REC, AF_RNG, AF_RNG_PRM, AF_SAMPLE, AF_SCHED, AF_VERT, AF_WALK,
     AF_X, AI_GOT, AI_IDX, AI_IMU, AI_NI, AI_QI, BUF_CAP, H_RNG_D, H_RNG_T, MEAS_BARO, MEAS_CLIP, MEAS_MAG, MEAS_RNG,
-    N_E, N_F, N_H, N_K, N_REC, N_V, N_X, PAUSED, X_Q, horizon_reach, imu_predict, queue_push,
+    GNSS_FUSED, N_E, N_F, N_H, N_K, N_REC, N_V, N_X, PAUSED, X_Q, horizon_reach, imu_predict, queue_push,
 )
 from ..estimator.ekf import GNSS_DATA_TIMEOUT_S
 from . import attitude, mixer, position, rate
@@ -252,8 +252,8 @@ def run_between_sensing(x, buf, prm, dt, tick, end, physics_hz, att, att_hz, rat
     - a GNSS fix reached by the fusion horizon: imu[4] = imu_predict's PAUSED code, the IMU tick done up to
       that fix, its tasks not; the caller fuses the fix, finishes the filter's step and calls again;
     - else, nothing of that tick done, for the Python path: a GNSS fix due to be sampled at a tick but `end` (at
-      `end` the caller samples it after: Sensors.sample_gnss), the horizon passing gnss_t +
-      GNSS_DATA_TIMEOUT_S (EKF2's "GNSS data stopped"), any fusion unless can_fuse, a noise block used up
+      `end` the caller samples it after: Sensors.sample_gnss), the horizon passing gnss_t (the newest fix's time
+      of validity) + GNSS_DATA_TIMEOUT_S while GNSS fuses (EKF2's "GNSS data stopped"), any fusion unless can_fuse, a noise block used up
       (noise, ni = [deviates used] for the IMU: one block, or two to run on into the next; poll_scalar's for
       the others), the IMU buffer or the queue full.
     imu: [count, next_tick] of the IMU schedule, imu[2]: the IMU ticks flown here, imu[3]: the last one's at-rest
@@ -275,6 +275,7 @@ def run_between_sensing(x, buf, prm, dt, tick, end, physics_hz, att, att_hz, rat
     rec = fa[AF_REC:AF_REC + N_REC * 5].reshape((N_REC, 5))
     hh, vert = fa[AF_HEALTH:AF_HEALTH + N_H], fa[AF_VERT:AF_VERT + N_V * 3].reshape((N_V, 3))
     mask = fa[AF_MASK:AF_MASK + N_E]
+    gres, gz = fa[AF_GRES:AF_GRES + 24].reshape((6, 4)), fa[AF_GZ:AF_GZ + 6]
     imu, ni, bi = ia[AI_IMU:AI_IMU + 5], ia[AI_NI:AI_NI + 1], ia[AI_NI + 1:AI_NI + 2]
     mi, ri = ia[AI_NI + 2:AI_NI + 3], ia[AI_NI + 3:AI_NI + 4]
     got, idx, qi = ia[AI_GOT:AI_GOT + 3], ia[AI_IDX:AI_IDX + 2], ia[AI_QI:AI_QI + 2]
@@ -300,7 +301,7 @@ def run_between_sensing(x, buf, prm, dt, tick, end, physics_hz, att, att_hz, rat
                     or idx[1] >= ebuf.shape[0] - 1 or qi[1] - qi[0] + 4 > queue.shape[0]):
                 return 0, k
             latest = horizon_reach(ebuf, idx, t - horizon)
-            if max(latest, acc[4]) - gnss_t > GNSS_DATA_TIMEOUT_S:
+            if gnss_fusing and max(latest, acc[4]) - gnss_t > GNSS_DATA_TIMEOUT_S:
                 return 0, k
             if not can_fuse and qi[0] < qi[1] and queue[qi[0], 0] <= latest:  # a fusion due
                 return 0, k
@@ -318,7 +319,8 @@ def run_between_sensing(x, buf, prm, dt, tick, end, physics_hz, att, att_hz, rat
                 hh[H_RNG_T], hh[H_RNG_D] = rng_out[R_T], rng_out[R_DIST]  # (EkfStatus.last_range)
             code = imu_predict(x_prev, x, g_true, bias, walk, imu_prm, noise[ni[0]:ni[0] + 12], landed,
                                sample, gyro_est, X, P, out, ebuf, idx, acc, horizon, queue, qi, kprm, fk, g_ekf,
-                               rec, hh, vert, mask, gnss_fusing)
+                               rec, hh, vert, mask, gnss_fusing, gres, gz)
+            gnss_fusing = (code & GNSS_FUSED) != 0
             if sample[I_CLIP] != 0.0:  # Ekf.imu's clipped-sample entry, handled at the horizon
                 queue_push(queue, qi, sample[I_T], MEAS_CLIP, sample[I_CLIP], sample[I_DT], 0.0, 0.0, 0.0, 0.0)
             ni[0] += 12

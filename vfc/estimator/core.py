@@ -334,7 +334,9 @@ MEAS_BARO, MEAS_MAG, MEAS_GNSS, MEAS_RNG = 0, 1, 2, 3
 MEAS_CLIP = 4  # not a measurement: an accelerometer sample that clipped, handled when the horizon reaches it
 F_BARO_R, F_BARO_GATE, F_MAG_R, F_HDG_GATE, F_RNG_R, F_RNG_GATE, F_RNG_HMAX, F_MIN_RNG, F_DECL = range(9)
 F_GPS_VZ_R = 9  # the vertical GNSS velocity's variance, (1.6 EKF2_GPS_V_NOISE)^2 (a height reset's)
-N_F = 10
+F_GPS_V_NOISE, F_GPS_V_GATE, F_GPS_P_NOISE, F_GPS_P_GATE = 10, 11, 12, 13  # EKF2_GPS_V_NOISE, _V_GATE, _P_NOISE, _P_GATE
+F_RESET_RV, F_RESET_RVD, F_RESET_RP = 14, 15, 16  # a reset to GNSS's velocity (horizontal, down), position variances
+N_F = 17
 
 
 @njit(cache=_CACHE)
@@ -438,7 +440,8 @@ H_CLIPPED = 10                # accelerometer samples that clipped since the sta
 H_RESETS, H_RESET_T = 11, 12  # height resets to the barometer, and the time of the latest
 H_GNSS_V, H_GNSS_VZ = 13, 14  # 1 while GNSS fuses and a fix was fused (then its vertical velocity): set by Ekf
 H_RNG_T, H_RNG_D = 15, 16     # the range finder's last valid reading: time, distance (EkfStatus.last_range)
-N_H = 17
+H_HPOS_T, H_HVEL_T = 17, 18   # horizon time GNSS horizontal position, velocity last passed their gates (resets)
+N_H = 19
 # the vertical innovation sources: the reference kind (pressure, GNSS, ground) and the sign making "up" positive
 V_BARO, V_GPS_POS, V_GPS_VEL, V_RNG = 0, 1, 2, 3
 V_KIND = (0, 1, 1, 2)
@@ -451,7 +454,7 @@ def new_health() -> np.ndarray:
     h[H_HGT_T] = h[H_VA_BAD_T] = h[H_CLIP_STEP] = h[H_RESET_T] = -math.inf
     h[H_CLIP_T:H_CLIP_T + 3] = -math.inf
     h[H_VA_GOOD_T] = math.inf  # none yet: not bad
-    h[H_RNG_T] = -math.inf
+    h[H_RNG_T] = h[H_HPOS_T] = h[H_HVEL_T] = -math.inf
     return h
 
 
@@ -616,6 +619,47 @@ def fuse_gnss(X, P, z, v_noise, v_gate, p_noise, p_gate, prm, mask, res):
         res[3 + i, 0], res[3 + i, 1], res[3 + i, 2], res[3 + i, 3] = innov, var, ratio, ok
 
 
+# EKF2's aiding timeouts (constants in PX4's ekf): reset_timeout_max: GNSS velocity and position both rejected this
+# long (or the position alone for twice as long) -> reset velocity and horizontal position to GNSS
+RESET_TIMEOUT_S = 7.0
+
+
+@njit(cache=_CACHE)
+def fuse_gnss_queued(z0, z1, z2, z3, z4, z5, X, P, prm, fk, hh, vert, mask, res, now):
+    """Ekf._fuse of a queued GNSS fix z = (n, e, d, vn, ve, vd) at the fusion horizon `now`: its six fusions
+    (fuse_gnss, results in res), the vertical ones' innovations for the bad vertical accelerometer check, the
+    gated times (hh: H_HVEL_T, H_HPOS_T, H_HGT_T), that check, and EKF2's reset of the velocity and horizontal
+    position to the fix after RESET_TIMEOUT_S of rejected GNSS (shouldResetGpsFusion; only once GNSS fusion
+    ran). Leaves the fix's vertical velocity for a height reset (H_GNSS_V, H_GNSS_VZ). Returns True if it reset
+    (the status, the records and the counters are Ekf.gnss_fused's)."""
+    before_fusion(hh, mask, prm, now)
+    z = np.empty(6)
+    z[0], z[1], z[2], z[3], z[4], z[5] = z0, z1, z2, z3, z4, z5
+    fuse_gnss(X, P, z, fk[F_GPS_V_NOISE], fk[F_GPS_V_GATE], fk[F_GPS_P_NOISE], fk[F_GPS_P_GATE], prm, mask, res)
+    vert[V_GPS_VEL, 0], vert[V_GPS_VEL, 1], vert[V_GPS_VEL, 2] = now, res[2, 0], res[2, 1]
+    vert[V_GPS_POS, 0], vert[V_GPS_POS, 1], vert[V_GPS_POS, 2] = now, res[5, 0], res[5, 1]
+    if res[0, 3] > 0 and res[1, 3] > 0:
+        hh[H_HVEL_T] = now
+    if res[3, 3] > 0 and res[4, 3] > 0:
+        hh[H_HPOS_T] = now
+    if res[5, 3] > 0:
+        hh[H_HGT_T] = now
+    check_vertical_accel(hh, vert, mask, prm, now)
+    hh[H_GNSS_V], hh[H_GNSS_VZ] = 1.0, z5
+    hpos, hvel = hh[H_HPOS_T], hh[H_HVEL_T]
+    if not (hpos > -math.inf and (min(now - hpos, now - hvel) > RESET_TIMEOUT_S or now - hpos > 2 * RESET_TIMEOUT_S)):
+        return False
+    # (EKF2 resetVelocityToGnss, resetHorizontalPositionToGnss)
+    reset_state(X, P, X_V, E_V, z3, fk[F_RESET_RV])
+    reset_state(X, P, X_V + 1, E_V + 1, z4, fk[F_RESET_RV])
+    reset_state(X, P, X_V + 2, E_V + 2, z5, fk[F_RESET_RVD])
+    p0, p1 = z0 - X[X_BN], z1 - X[X_BN + 1]
+    reset_state(X, P, X_P, E_P, p0, fk[F_RESET_RP])
+    reset_state(X, P, X_P + 1, E_P + 1, p1, fk[F_RESET_RP])
+    hh[H_HPOS_T] = hh[H_HVEL_T] = now
+    return True
+
+
 @njit(cache=_CACHE)
 def still(gyro, acc, g) -> bool:
     """The IMU's at-rest test (with the land detector's verdict, EKF2's at-rest flag): rates under 0.05 rad/s
@@ -624,21 +668,23 @@ def still(gyro, acc, g) -> bool:
             and abs(math.sqrt(acc[0] * acc[0] + acc[1] * acc[1] + acc[2] * acc[2]) - g) < 0.5)
 
 
-PAUSED, CORRECTED = 2, 4  # imu_predict's return bits
+PAUSED, CORRECTED, GNSS_FUSED = 2, 4, 8  # imu_predict's return bits
 
 
 @njit(cache=_CACHE)
 def imu_predict(x0, x1, g_true, bias, walk, imu_prm, w, landed, sample, gyro_est, X, P, out, buf, idx,
-                acc, horizon, queue, qi, prm, fk, g, rec, hh, vert, mask, gnss_fusing):
+                acc, horizon, queue, qi, prm, fk, g, rec, hh, vert, mask, gnss_fusing, gres, gz):
     """One IMU tick: the sensor's sample for the interval between the true states x0 and x1
     (sim.sensors.suite.Sensors.imu with 12 deviates w), then the aligned filter's step (vfc.estimator.ekf.
     Ekf.imu): prediction, every queued barometer, compass and range measurement and clipped sample the horizon
-    reaches (fuse_queued; queue, qi: Ekf's, see queue_push) up to a GNSS fix, at rest before GNSS fuses
+    reaches (fuse_queued; queue, qi: Ekf's, see queue_push) and one GNSS fix (fuse_gnss_queued: its rows in gres,
+    the fix in gz, rec[MEAS_GNSS] = (horizon time, reset 1/0, -, -, 1)), at rest before GNSS fuses
     the zero-velocity fusion, the output recomputed after a correction.
     The same calls in the same order. The sample goes into `sample`, the bias-corrected rates into gyro_est,
     each fusion's (horizon time, innovation, variance, test ratio, 1) into rec[kind]. Returns the at-rest flag
-    (bit 0), plus PAUSED if it stopped at a GNSS fix the horizon reached (the rest of the step is Ekf.resume's, in
-    Python: the fix's fusion, then on as Ekf.imu goes; CORRECTED: a fusion before it corrected the state)."""
+    (bit 0), GNSS_FUSED while GNSS fuses, plus PAUSED if it stopped at a second GNSS fix the horizon reached (the
+    rest of the step is Ekf.resume's, in Python: the fix's fusion, then on as Ekf.imu goes; CORRECTED: a fusion
+    before it corrected the state)."""
     t = x1[S_TIME]
     s = imu_tick(t, t - x0[S_TIME], x0[S_QUAT:S_QUAT + 4], x1[S_QUAT:S_QUAT + 4], x0[S_VEL:S_VEL + 3],
                  x1[S_VEL:S_VEL + 3], g_true, bias, walk, imu_prm, w)
@@ -657,8 +703,19 @@ def imu_predict(x0, x1, g_true, bias, walk, imu_prm, w, landed, sample, gyro_est
         while qi[0] < qi[1] and queue[qi[0], 0] <= td:
             j = qi[0]
             kind = int(queue[j, 1])
-            if kind == MEAS_GNSS:  # Ekf.resume goes on from here, in Python
-                return (1 if at_rest else 0) | PAUSED | (CORRECTED if corrected else 0)
+            if kind == MEAS_GNSS:
+                if rec[MEAS_GNSS, 4] != 0.0:  # a second fix this stretch: Ekf.resume goes on from here, in Python
+                    return (1 if at_rest else 0) | PAUSED | (CORRECTED if corrected else 0) | (
+                        GNSS_FUSED if gnss_fusing else 0)
+                qi[0] += 1
+                for i in range(6):
+                    gz[i] = queue[j, 2 + i]
+                reset = fuse_gnss_queued(gz[0], gz[1], gz[2], gz[3], gz[4], gz[5], X, P, prm, fk, hh, vert, mask, gres,
+                                         td)
+                rec[MEAS_GNSS, 0], rec[MEAS_GNSS, 1], rec[MEAS_GNSS, 4] = td, 1.0 if reset else 0.0, 1.0
+                gnss_fusing = True  # (Ekf.gnss_fused keeps the status)
+                corrected = True
+                continue
             qi[0] += 1
             fused, innov, var, ratio = fuse_queued(kind, queue[j, 2], queue[j, 3], queue[j, 4], X, P, prm, fk, hh,
                                                    vert, mask, td)
@@ -669,7 +726,7 @@ def imu_predict(x0, x1, g_true, bias, walk, imu_prm, w, landed, sample, gyro_est
     if corrected:
         m = idx[1]
         reintegrate(X, buf, (idx[0] - m) % buf.shape[0], m, buf.shape[0], g, out)
-    return 1 if at_rest else 0
+    return (1 if at_rest else 0) | (GNSS_FUSED if gnss_fusing else 0)
 
 
 # ---- the arrays the compiled IMU ticks keep (vfc.control.inner.run_between_sensing), as views of two arrays ----
@@ -686,7 +743,7 @@ ARENA_F = (
     ("sensing", "_rng", N_RNG), ("sensing", "_sample", N_IMU), ("sensing", "_gyro", 3), ("ekf", "X", N_X),
     ("ekf", "P", N_E * N_E), ("ekf", "out", N_X), ("ekf", "buf", BUF_CAP * 8), ("ekf", "_acc", 5), ("ekf", "k", N_K),
     ("ekf", "fk", N_F), ("sensing", "_rec", N_REC * 5), ("ekf", "health", N_H), ("ekf", "vert", N_V * 3),
-    ("ekf", "_mask", N_E))
+    ("ekf", "_mask", N_E), ("ekf", "_gnss_res", 24), ("sensing", "_gz", 6))
 ARENA_I = (("sensing", "_imu", 5), ("sensing", "_ni", 4), ("sensing", "_got", 3), ("ekf", "idx", 2), ("ekf", "qi", 2))
 
 
@@ -700,7 +757,7 @@ def _offsets(layout) -> tuple[int, ...]:
 
 (AF_BIAS, AF_WALK, AF_IMU_PRM, AF_SCHED, AF_BARO_PRM, AF_EARTH, AF_MOFF, AF_MNOISE, AF_RNG_PRM, AF_BARO, AF_MAG, AF_RNG,
  AF_SAMPLE, AF_GYRO, AF_X, AF_P, AF_OUT, AF_BUF, AF_ACC, AF_K, AF_FK, AF_REC, AF_HEALTH, AF_VERT, AF_MASK,
- N_AF) = _offsets(ARENA_F)
+ AF_GRES, AF_GZ, N_AF) = _offsets(ARENA_F)
 AI_IMU, AI_NI, AI_GOT, AI_IDX, AI_QI, N_AI = _offsets(ARENA_I)
 
 

@@ -22,12 +22,13 @@ from sim.sensors.layout import (
 
 from .core import (
     ALL_STATES, BUF_CAP, BADACC_BIAS_PNOISE, E_BA, E_BB, E_BG, E_BN, E_P, E_TH, E_V, F_BARO_GATE, F_BARO_R, F_DECL,
-    F_GPS_VZ_R, F_HDG_GATE, F_MAG_R, F_MIN_RNG, F_RNG_GATE, F_RNG_HMAX, F_RNG_R, H_BAD_CLIP, H_BAD_VERT, H_CLIPPED,
+    F_GPS_P_GATE, F_GPS_P_NOISE, F_GPS_V_GATE, F_GPS_V_NOISE, F_GPS_VZ_R, F_HDG_GATE, F_MAG_R, F_MIN_RNG, F_RESET_RP, F_RESET_RV, F_RESET_RVD, F_RNG_GATE, F_RNG_HMAX, F_RNG_R,
+    H_BAD_CLIP, H_BAD_VERT, H_CLIPPED,
     H_GNSS_V, H_GNSS_VZ, H_HGT_T, H_RESET_T, H_RESETS, H_RNG_D, H_RNG_T, H_VA_GOOD_T, K_ACC_B_LIM, K_ACC_B_NOISE,
     K_ACC_NOISE, K_ACC_NOISE_NOM, K_BARO_BRW, K_G, K_GPSB_SD, K_GPSB_TAU, K_GYR_B_LIM, K_GYR_B_NOISE, K_GYR_NOISE,
     K_PREDICT_DT, MEAS_BARO, MEAS_CLIP, MEAS_GNSS, MEAS_MAG, MEAS_RNG, N_E, N_F, N_K, N_Q, N_X, V_BARO, V_GPS_POS,
-    V_GPS_VEL, V_RNG, X_BG, X_BN, X_P, X_Q, X_V, advance, before_fusion, check_vertical_accel, fuse, fuse_queued,
-    fuse_gnss, fuse_scalar, fuse_zero_velocity, imu_step, new_health, new_vert, predict_cov, queue_next_t, queue_push,
+    V_GPS_VEL, V_RNG, X_BG, X_P, X_Q, X_V, advance, check_vertical_accel, fuse, fuse_gnss_queued,
+    fuse_queued, fuse_scalar, fuse_zero_velocity, imu_step, new_health, new_vert, predict_cov, queue_next_t, queue_push,
     reintegrate, rot, still,
 )
 from .params import EkfParams
@@ -52,8 +53,7 @@ _CHECK_BITS = (GPS_FAIL_NSATS, GPS_FAIL_PDOP, GPS_FAIL_HACC, GPS_FAIL_VACC, GPS_
                GPS_FAIL_VDRIFT, GPS_FAIL_HSPD, GPS_FAIL_VSPD)
 # EKF2's aiding timeouts (constants in PX4's ekf, not parameters)
 GNSS_DATA_TIMEOUT_S = 1.0   # no fix for 2 x GNSS_MAX_INTERVAL: "GNSS data stopped", fusion ends
-RESET_TIMEOUT_S = 7.0       # reset_timeout_max: GNSS velocity and position both rejected this long (or the
-                            # position alone for twice as long) -> reset velocity and position to GNSS
+# (and core.RESET_TIMEOUT_S: GNSS velocity and position rejected that long -> reset them to GNSS)
 # A stale accelerometer: PX4's sensors module (DataValidator, VALUE_EQUAL_COUNT_DEFAULT) flags an IMU whose
 # every axis repeats its last value this many samples running (a real sensor's noise never does); EKF2 does
 # not hear of it and integrates the frozen sample, learning its error as tilt. vfc goes further: the filter
@@ -138,9 +138,7 @@ class Ekf:
         self._gps_ok_since = math.nan
         self._gps_prev: tuple | None = None
         self._drift = np.zeros(6)  # low-passed GNSS position rate NEU and velocity NED, m/s
-        # time (fusion horizon) each aiding last passed its gate, for EKF2's timeouts and resets (the height's:
-        # in self.health)
-        self._fused_t = {"hpos": -math.inf, "hvel": -math.inf}
+        # the time (fusion horizon) each aiding last passed its gate, for EKF2's timeouts and resets: in self.health
         self._gnss_t = -math.inf  # time of validity of the newest fix queued
         self._gnss_z: tuple | None = None  # the newest fix fused (n, e, d, vn, ve, vd)
         self._gnss_res = np.zeros((6, 4))  # its fusions (core.fuse_gnss)
@@ -168,6 +166,7 @@ class Ekf:
         for kind in (MEAS_BARO, MEAS_CLIP):
             fuse_queued(kind, 1.0, 0.0025, 0.0, X, P, k, self.fk, hh, vert, mask, 0.0)
         check_vertical_accel(hh, vert, mask, k, 0.0)
+        fuse_gnss_queued(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, X, P, k, self.fk, hh, vert, mask, np.zeros((6, 4)), 0.0)
         reintegrate(X, buf, 0, 0, buf.shape[0], self.g, out)
         queue, qi = np.zeros((2, N_Q)), np.zeros(2, np.int64)
         queue_push(queue, qi, 0.0, MEAS_BARO, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
@@ -198,6 +197,10 @@ class Ekf:
         fk[F_RNG_R], fk[F_RNG_GATE] = p.EKF2_RNG_NOISE ** 2, p.EKF2_RNG_GATE
         fk[F_RNG_HMAX], fk[F_MIN_RNG], fk[F_DECL] = p.EKF2_RNG_A_HMAX, p.EKF2_MIN_RNG, self.decl
         fk[F_GPS_VZ_R] = (p.EKF2_GPS_V_NOISE * 1.6) ** 2
+        fk[F_GPS_V_NOISE], fk[F_GPS_V_GATE] = p.EKF2_GPS_V_NOISE, p.EKF2_GPS_V_GATE
+        fk[F_GPS_P_NOISE], fk[F_GPS_P_GATE] = p.EKF2_GPS_P_NOISE, p.EKF2_GPS_P_GATE
+        rv, rp = p.EKF2_GPS_V_NOISE ** 2, p.EKF2_GPS_P_NOISE ** 2
+        fk[F_RESET_RV], fk[F_RESET_RVD], fk[F_RESET_RP] = rv, rv * 1.6 ** 2, rp
 
     # ---- measurements in -----------------------------------------------------------
     def _push(self, t: float, kind: int, data) -> None:
@@ -361,9 +364,9 @@ class Ekf:
 
     def _fuse(self, kind: int, data) -> None:
         if kind == MEAS_GNSS:
-            before_fusion(self.health, self._mask, self.k, self.t_delayed)
-            self._fuse_gnss(data)
-            self._sync_health()
+            reset = fuse_gnss_queued(*data, self.X, self.P, self.k, self.fk, self.health, self.vert, self._mask,
+                                     self._gnss_res, self.t_delayed)
+            self.gnss_fused(data, self._gnss_res.tolist(), reset)
             return
         if kind == MEAS_MAG:
             d = (data[0], data[1], data[2])
@@ -417,71 +420,31 @@ class Ekf:
                 setattr(st, SCALAR_RATIO[kind], r[3])
                 st.innovations[SCALAR_NAME[kind]] = (r[0], r[1], r[2], r[3])
 
-    def _fuse_gnss(self, z) -> None:
-        p, X, P, st = self.prm, self.X, self.P, self.status
-        if not st.gnss_fusing:
-            st.gnss_fusing = True
+    def gnss_fused(self, z: tuple, res: list, reset: bool) -> None:
+        """The status of a fix's fusion (core.fuse_gnss_queued: res its rows, reset whether it reset the velocity
+        and position to the fix) at the horizon time t_delayed: the records, the test ratios, the aiding time,
+        the reset's counter."""
+        st, now = self.status, self.t_delayed
+        st.gnss_fusing = True
+        self._gnss_z = z
         pos_ratio = vel_ratio = 0.0
         used = False
-        fused = [False] * 6  # vel NED, pos NED
-        self._gnss_z = z
-        res = self._gnss_res
-        fuse_gnss(X, P, z, p.EKF2_GPS_V_NOISE, p.EKF2_GPS_V_GATE, p.EKF2_GPS_P_NOISE, p.EKF2_GPS_P_GATE, self.k,
-                  self._mask, res)
-        for i, (innov, var, ratio, ok) in enumerate(res.tolist()):
+        for i, (innov, var, ratio, ok) in enumerate(res):
             if i < 3:
                 vel_ratio = max(vel_ratio, ratio)
             elif i < 5:
                 pos_ratio = max(pos_ratio, ratio)
             used |= ok > 0
-            fused[i] = ok > 0
-            self._record(GNSS_NAMES[i], innov, var, ratio)
+            self._record(GNSS_NAMES[i], innov, var, ratio, vert=False)  # (the fusion kept self.vert's rows)
         st.vel_test_ratio, st.pos_test_ratio = vel_ratio, pos_ratio
         if used:
-            st.last_aid_t = self.t_delayed
-        now, ft = self.t_delayed, self._fused_t
-        if fused[0] and fused[1]:
-            ft["hvel"] = now
-        if fused[3] and fused[4]:
-            ft["hpos"] = now
-        self._height_fused(fused[5])
-        self._check_vertical_accel()
-        # EKF2's shouldResetGpsFusion: only after GNSS fusion once ran (the first fixes converge it anyway)
-        if ft["hpos"] > -math.inf and (min(now - ft["hpos"], now - ft["hvel"]) > RESET_TIMEOUT_S
-                                       or now - ft["hpos"] > 2 * RESET_TIMEOUT_S):
-            self._reset_to_gnss(z)
-
-    # ---- EKF2-style resets after a fusion timeout ---------------------------------------------------
-    def _height_fused(self, ok) -> None:
-        if ok:
-            self.health[H_HGT_T] = self.t_delayed
-
-    def _check_vertical_accel(self) -> None:
-        """EKF2's bad vertical accelerometer check on the newest (< 1 s old) vertical innovations (core)."""
-        check_vertical_accel(self.health, self.vert, self._mask, self.k, self.t_delayed)
+            st.last_aid_t = now
+        if reset:  # EKF2's shouldResetGpsFusion, after RESET_TIMEOUT_S of rejected GNSS
+            st.last_aid_t = now
+            st.vel_test_ratio = st.pos_test_ratio = 0.0
+            st.resets += 1
+            st.last_reset = "velocity and position to GNSS"
         self._sync_health()
-
-    def _reset_states(self, states, values, variances) -> None:
-        """Set error states' nominal values and make them uncorrelated with variance `variances`
-        (EKF2's resetXxxTo + covariance reset); the output predictor follows at the next reintegration."""
-        for i, x, v in zip(states, values, variances):
-            self.X[i[0]] = x
-            self.P[i[1], :] = 0.0
-            self.P[:, i[1]] = 0.0
-            self.P[i[1], i[1]] = v
-
-    def _reset_to_gnss(self, z) -> None:
-        """Velocity (3 axes) and horizontal position to the fix (EKF2 resetVelocityToGnss and
-        resetHorizontalPositionToGnss), after RESET_TIMEOUT_S of rejected GNSS."""
-        p, st = self.prm, self.status
-        rv, rp = p.EKF2_GPS_V_NOISE ** 2, p.EKF2_GPS_P_NOISE ** 2
-        self._reset_states([(X_V + i, E_V + i) for i in range(3)], z[3:6], [rv, rv, rv * 1.6 ** 2])
-        self._reset_states([(X_P + i, E_P + i) for i in range(2)], [z[i] - self.X[X_BN + i] for i in range(2)],
-                           [rp, rp])
-        self._fused_t["hpos"] = self._fused_t["hvel"] = st.last_aid_t = self.t_delayed
-        st.vel_test_ratio = st.pos_test_ratio = 0.0
-        st.resets += 1
-        st.last_reset = "velocity and position to GNSS"
 
     # ---- alignment ------------------------------------------------------------------
     def _try_align(self, s: np.ndarray) -> None:

@@ -21,7 +21,7 @@ from sim.sensors.layout import (
 )
 
 from .core import (
-    ARENA_F, ARENA_I, CORRECTED, E_BG, E_P, E_TH, E_V, H_RNG_D, H_RNG_T, X_BA, X_BG, X_P,
+    ARENA_F, ARENA_I, CORRECTED, E_BG, E_P, E_TH, E_V, H_RNG_D, H_RNG_T, MEAS_GNSS, X_BA, X_BG, X_P,
     X_Q, X_V, adopt, rot,
 )
 from .ekf import GPS_FAIL_TEXT, Ekf
@@ -59,7 +59,8 @@ class Sensing:
         self._got = np.zeros(3, np.int64)
         self._sample = np.zeros(N_IMU)
         self._gyro = np.zeros(3)
-        self._rec = np.zeros((4, 5))  # the last fusion of each scalar kind there (imu_predict)
+        self._rec = np.zeros((4, 5))  # the last fusion of each kind there (imu_predict)
+        self._gz = np.zeros(6)  # the GNSS fix fused there
         self._args: list | None = None  # compiled_args' list
         owners = {"sensors": self.sensors, "ekf": self.ekf, "sensing": self}
         self._fa = adopt(owners, ARENA_F, np.float64)  # those arrays, as views of two (run_between_sensing)
@@ -128,7 +129,7 @@ class Sensing:
         a[9], a[10], a[11] = sb.buf, sm.buf, sr.buf
         a[12], a[13], a[14] = e.baro_ref, e.horizon, e.queue
         a[15] = e.innovation_log is None  # can_fuse (the log is kept in Python)
-        a[17], a[18] = (e._gnss_t if fusing else math.inf), fusing
+        a[17], a[18] = e._gnss_t, fusing
         return tuple(a)
 
     def python_part(self, x: np.ndarray) -> bool:
@@ -174,7 +175,12 @@ class Sensing:
         e.t = float(self._sample[I_T])
         status.at_rest = bool(at_rest)
         e.gyro = self._gyro  # (the Python tick replaces it, never writes into it; compiled_args then copies back)
-        e.record_fusions(self._rec.tolist())
+        rec = self._rec.tolist()
+        e.record_fusions(rec)
+        g = rec[MEAS_GNSS]
+        if g[4]:  # a GNSS fix fused there (core.fuse_gnss_queued)
+            e.t_delayed = g[0]
+            e.gnss_fused(tuple(self._gz.tolist()), e._gnss_res.tolist(), g[1] != 0.0)
         e.t_delayed = e._acc[4]
         h = e._sync_health()
         rt = h[H_RNG_T]
