@@ -35,10 +35,11 @@ from ..clock import due_tick
 from ..estimator import core as ekf_core
 from ..estimator import ekf as ekf_py
 from ..estimator.core import (
-    AF_ACC, AF_BARO, AF_BARO_PRM, AF_BIAS, AF_BUF, AF_EARTH, AF_FK, AF_GYRO, AF_HEALTH, AF_IMU_PRM, AF_K, AF_MAG,
-    AF_GRES, AF_GZ, AF_MASK, AF_MNOISE, AF_MOFF, AF_OUT, AF_P, AF_REC, AF_RNG, AF_RNG_PRM, AF_SAMPLE, AF_SCHED, AF_VERT, AF_WALK,
-    AF_X, AI_GOT, AI_IDX, AI_IMU, AI_NI, AI_QI, BUF_CAP, H_RNG_D, H_RNG_T, MEAS_BARO, MEAS_CLIP, MEAS_MAG, MEAS_RNG,
-    GNSS_FUSED, N_E, N_F, N_H, N_K, N_REC, N_V, N_X, PAUSED, X_Q, horizon_reach, imu_predict, queue_push,
+    AF_ACC, AF_BARO, AF_BARO_PRM, AF_BIAS, AF_BUF, AF_EARTH, AF_FK, AF_GA, AF_GRES, AF_GYRO, AF_GZ, AF_HEALTH,
+    AF_IMU_PRM, AF_K, AF_MAG, AF_MASK, AF_MNOISE, AF_MOFF, AF_OUT, AF_P, AF_REC, AF_RNG, AF_RNG_PRM, AF_SAMPLE,
+    AF_SCHED, AF_VERT, AF_WALK, AF_X, AI_GOT, AI_IDX, AI_IMU, AI_NI, AI_QI, BUF_CAP, GA_DELAY, GA_DUE, GA_REST,
+    GA_ROW, GA_T, GNSS_FUSED, H_RNG_D, H_RNG_T, MEAS_BARO, MEAS_CLIP, MEAS_GNSS, MEAS_MAG, MEAS_RNG, N_E, N_F, N_GA,
+    N_H, N_K, N_REC, N_V, N_X, PAUSED, X_Q, horizon_reach, imu_predict, queue_push,
 )
 from ..estimator.ekf import GNSS_DATA_TIMEOUT_S
 from . import attitude, mixer, position, rate
@@ -247,8 +248,10 @@ def run_between_sensing(x, buf, prm, dt, tick, end, physics_hz, att, att_hz, rat
     tick, which the Python tick would run first (its first est() call).
 
     It stops early, physics done, at an IMU tick that needs Python:
-    - a GNSS fix arriving (gnss_due_t): imu[4] = 1, nothing of that tick done; the caller hands the fix to the
-      filter and calls again from that tick (Sensing.python_part);
+    - a GNSS fix arriving (gnss_due_t; or the fix prepared in fa's GA_ slots with the queue nearly full): imu[4] = 1,
+      nothing of that tick done; the caller hands the fix to the filter and calls again from that tick
+      (Sensing.python_part). The prepared fix (GA_) arriving is queued here, at its time of validity (Ekf.gnss), its
+      arrival tick's time and at-rest flag (imu[3] on entry: the status's) left for its checks (Ekf.gnss_queued);
     - a GNSS fix reached by the fusion horizon: imu[4] = imu_predict's PAUSED code, the IMU tick done up to
       that fix, its tasks not; the caller fuses the fix, finishes the filter's step and calls again;
     - else, nothing of that tick done, for the Python path: a GNSS fix due to be sampled at a tick but `end` (at
@@ -275,7 +278,7 @@ def run_between_sensing(x, buf, prm, dt, tick, end, physics_hz, att, att_hz, rat
     rec = fa[AF_REC:AF_REC + N_REC * 5].reshape((N_REC, 5))
     hh, vert = fa[AF_HEALTH:AF_HEALTH + N_H], fa[AF_VERT:AF_VERT + N_V * 3].reshape((N_V, 3))
     mask = fa[AF_MASK:AF_MASK + N_E]
-    gres, gz = fa[AF_GRES:AF_GRES + 24].reshape((6, 4)), fa[AF_GZ:AF_GZ + 6]
+    gres, gz, ga = fa[AF_GRES:AF_GRES + 24].reshape((6, 4)), fa[AF_GZ:AF_GZ + 6], fa[AF_GA:AF_GA + N_GA]
     imu, ni, bi = ia[AI_IMU:AI_IMU + 5], ia[AI_NI:AI_NI + 1], ia[AI_NI + 1:AI_NI + 2]
     mi, ri = ia[AI_NI + 2:AI_NI + 3], ia[AI_NI + 3:AI_NI + 4]
     got, idx, qi = ia[AI_GOT:AI_GOT + 3], ia[AI_IDX:AI_IDX + 2], ia[AI_QI:AI_QI + 2]
@@ -294,8 +297,17 @@ def run_between_sensing(x, buf, prm, dt, tick, end, physics_hz, att, att_hz, rat
             t = x[S_TIME]
             if ni[0] < NOISE_BLOCK < ni[0] + 12 and noise.shape[0] > NOISE_BLOCK:
                 ni[0] = NOISE_BLOCK  # on to the next block (NoiseStream.take; noise: NoiseStream.two_blocks)
-            if t + 1e-9 >= gnss_due_t:  # a fix arrives: the caller delivers it (Sensing.python_part) and
-                imu[4] = 1  # calls again from this tick
+            if t + 1e-9 >= ga[GA_DUE] and qi[1] - qi[0] + 5 <= queue.shape[0]:
+                # the prepared fix arrives: into the queue as Ekf.gnss puts it (its checks: Ekf.gnss_queued, after)
+                tv = t - ga[GA_DELAY]
+                if tv >= acc[4]:
+                    queue_push(queue, qi, tv, MEAS_GNSS, ga[GA_ROW], ga[GA_ROW + 1], ga[GA_ROW + 2], ga[GA_ROW + 3],
+                               ga[GA_ROW + 4], ga[GA_ROW + 5])
+                gnss_t = tv
+                ga[GA_T], ga[GA_REST] = t, imu[3]
+                ga[GA_DUE] = math.inf
+            if t + 1e-9 >= ga[GA_DUE] or t + 1e-9 >= gnss_due_t:  # a fix arrives: the caller delivers it
+                imu[4] = 1  # (Sensing.python_part) and calls again from this tick
                 return 0, k
             if ((k != end and t + 1e-9 >= sched[SC_GNSS]) or ni[0] + 12 > noise.shape[0]
                     or idx[1] >= ebuf.shape[0] - 1 or qi[1] - qi[0] + 4 > queue.shape[0]):

@@ -735,6 +735,10 @@ def imu_predict(x0, x1, g_true, bias, walk, imu_prm, w, landed, sample, gyro_est
 # costs ~0.15 us per array argument). Each entry: (owner, attribute, size); the owner is "sensors", "ekf" or
 # "sensing". The compiled side slices them out again at the offsets below.
 BUF_CAP = 512          # the filter's IMU ring buffer, samples (>= horizon x IMU rate)
+# Sensing._ga: the next GNSS fix, for the compiled IMU tick it arrives at to queue (Sensing.compiled_args): its
+# arrival time (inf: none), EKF2_GPS_DELAY s, its queue row (Ekf.gnss_row); out: the tick's time, at-rest flag
+GA_DUE, GA_DELAY, GA_ROW, GA_T, GA_REST = 0, 1, 2, 8, 9
+N_GA = 10
 N_REC = 4              # imu_predict's rec rows (one per measurement kind)
 ARENA_F = (
     ("sensors", "imu_bias", 6), ("sensors", "imu_walk", 2), ("sensors", "imu_prm", 6), ("sensors", "sched", N_SCHED),
@@ -743,7 +747,7 @@ ARENA_F = (
     ("sensing", "_rng", N_RNG), ("sensing", "_sample", N_IMU), ("sensing", "_gyro", 3), ("ekf", "X", N_X),
     ("ekf", "P", N_E * N_E), ("ekf", "out", N_X), ("ekf", "buf", BUF_CAP * 8), ("ekf", "_acc", 5), ("ekf", "k", N_K),
     ("ekf", "fk", N_F), ("sensing", "_rec", N_REC * 5), ("ekf", "health", N_H), ("ekf", "vert", N_V * 3),
-    ("ekf", "_mask", N_E), ("ekf", "_gnss_res", 24), ("sensing", "_gz", 6))
+    ("ekf", "_mask", N_E), ("ekf", "_gnss_res", 24), ("sensing", "_gz", 6), ("sensing", "_ga", N_GA))
 ARENA_I = (("sensing", "_imu", 5), ("sensing", "_ni", 4), ("sensing", "_got", 3), ("ekf", "idx", 2), ("ekf", "qi", 2))
 
 
@@ -757,7 +761,7 @@ def _offsets(layout) -> tuple[int, ...]:
 
 (AF_BIAS, AF_WALK, AF_IMU_PRM, AF_SCHED, AF_BARO_PRM, AF_EARTH, AF_MOFF, AF_MNOISE, AF_RNG_PRM, AF_BARO, AF_MAG, AF_RNG,
  AF_SAMPLE, AF_GYRO, AF_X, AF_P, AF_OUT, AF_BUF, AF_ACC, AF_K, AF_FK, AF_REC, AF_HEALTH, AF_VERT, AF_MASK,
- AF_GRES, AF_GZ, N_AF) = _offsets(ARENA_F)
+ AF_GRES, AF_GZ, AF_GA, N_AF) = _offsets(ARENA_F)
 AI_IMU, AI_NI, AI_GOT, AI_IDX, AI_QI, N_AI = _offsets(ARENA_I)
 
 

@@ -247,8 +247,19 @@ class Ekf:
         self._gnss_checks(s, t)
         if not self.status.gps_checks_passed or s[G_FIX] < 3 or not self.status.tilt_aligned:
             return
+        self._push(t, MEAS_GNSS, self.gnss_row(s))
+        self._gnss_t = t
+
+    def gnss_row(self, s: np.ndarray) -> tuple:
+        """The measurement a fix gives the filter: (n, e, d, vn, ve, vd) about home."""
         n, e, up = global_to_local(self.home, s[G_LAT], s[G_LON], s[G_ALT])
-        self._push(t, MEAS_GNSS, (n, e, -up, s[G_VEL], s[G_VEL + 1], s[G_VEL + 2]))
+        return n, e, -up, s[G_VEL], s[G_VEL + 1], s[G_VEL + 2]
+
+    def gnss_queued(self, s: np.ndarray, now: float) -> None:
+        """`gnss` for a fix the compiled IMU tick at `now` queued (its gnss_row: Sensing.compiled_args prepares
+        that only once the checks have passed, for a 3D fix): the checks, then the newest fix's time."""
+        t = now - self.prm.EKF2_GPS_DELAY * 1e-3
+        self._gnss_checks(s, t)
         self._gnss_t = t
 
     def _gnss_checks(self, s: np.ndarray, t: float) -> None:

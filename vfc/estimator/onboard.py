@@ -21,7 +21,7 @@ from sim.sensors.layout import (
 )
 
 from .core import (
-    ARENA_F, ARENA_I, CORRECTED, E_BG, E_P, E_TH, E_V, H_RNG_D, H_RNG_T, MEAS_GNSS, X_BA, X_BG, X_P,
+    ARENA_F, ARENA_I, CORRECTED, E_BG, E_P, E_TH, E_V, GA_DELAY, GA_DUE, GA_REST, GA_ROW, GA_T, H_RNG_D, H_RNG_T, MEAS_GNSS, N_GA, X_BA, X_BG, X_P,
     X_Q, X_V, adopt, rot,
 )
 from .ekf import GPS_FAIL_TEXT, Ekf
@@ -61,6 +61,8 @@ class Sensing:
         self._gyro = np.zeros(3)
         self._rec = np.zeros((4, 5))  # the last fusion of each kind there (imu_predict)
         self._gz = np.zeros(6)  # the GNSS fix fused there
+        self._ga = np.full(N_GA, math.nan)  # the next fix, for the compiled tick it arrives at to queue (core.GA_*)
+        self._ga_fix: np.ndarray | None = None  # the fix _ga holds the row of
         self._args: list | None = None  # compiled_args' list
         owners = {"sensors": self.sensors, "ekf": self.ekf, "sensing": self}
         self._fa = adopt(owners, ARENA_F, np.float64)  # those arrays, as views of two (run_between_sensing)
@@ -109,7 +111,7 @@ class Sensing:
         """The arrays and figures run_between_sensing reads and updates in place, from `fa` on."""
         sn, e = self.sensors, self.ekf
         st, sb, sm, sr = self._streams
-        self._imu[0], self._imu[1] = self.count, self.next_tick
+        self._imu[0], self._imu[1], self._imu[3] = self.count, self.next_tick, e.status.at_rest
         ni = self._ni
         ni[0], ni[1], ni[2], ni[3] = st.i, sb.i, sm.i, sr.i
         if e.gyro is not self._gyro:  # (compiled_done leaves the compiled ticks' own array there)
@@ -125,12 +127,30 @@ class Sensing:
                 cfg.rng.rate_hz if cfg.rng.enabled else 0.0, None, None, None, None, None, None, None, e.g, None, None]
         a[3] = self.x_prev
         a[5] = st.buf if st.i + 12 * 16 <= st.BLOCK else st.two_blocks()  # (a stretch: up to ~9 IMU ticks)
-        a[6] = sn.gnss_queue[0][G_TARR] if sn.gnss_queue else math.inf  # the next fix's arrival
+        a[6] = self._prepare_arrival()
         a[9], a[10], a[11] = sb.buf, sm.buf, sr.buf
         a[12], a[13], a[14] = e.baro_ref, e.horizon, e.queue
         a[15] = e.innovation_log is None  # can_fuse (the log is kept in Python)
         a[17], a[18] = e._gnss_t, fusing
         return tuple(a)
+
+    def _prepare_arrival(self) -> float:
+        """The next queued fix for the compiled tick it arrives at to queue (`_ga`, core.GA_*), if the filter would
+        take it whatever its checks say now (they have passed, and stay so; a 3D fix) and the one after arrives
+        well later; returns the arrival the compiled ticks must stop at instead (python_part), inf if none."""
+        q, ga, e = self.sensors.gnss_queue, self._ga, self.ekf
+        ga[GA_DUE] = math.inf
+        if not q:
+            return math.inf
+        fix = q[0]
+        t_next = q[1][G_TARR] if len(q) > 1 else math.inf
+        if not (e.status.gps_checks_passed and fix[G_FIX] >= 3 and t_next > fix[G_TARR] + 0.01):
+            return fix[G_TARR]
+        if self._ga_fix is not fix:
+            self._ga_fix = fix
+            ga[GA_ROW:GA_ROW + 6] = e.gnss_row(fix)
+        ga[GA_DUE], ga[GA_DELAY] = fix[G_TARR], e.prm.EKF2_GPS_DELAY * 1e-3
+        return t_next
 
     def python_part(self, x: np.ndarray) -> bool:
         """After run_between_sensing and compiled_done: if it stopped for a GNSS fix, arriving at an IMU tick (hand
@@ -153,11 +173,20 @@ class Sensing:
     def compiled_done(self) -> None:
         """Bring the Python side up to date after run_between_sensing flew IMU ticks (what `update` keeps; the
         newest samples are copied out when read: _copy_fresh)."""
+        sn, e = self.sensors, self.ekf
+        status = e.status
+        ga = self._ga
+        if ga[GA_T] == ga[GA_T]:  # the prepared fix arrived and was queued there: its checks (Ekf.gnss_queued)
+            ta = float(ga[GA_T])
+            ga[GA_T] = math.nan
+            status.at_rest = bool(ga[GA_REST])  # (as the checks saw it at that tick)
+            for fix in sn.arrivals(ta) or ():
+                e.gnss_queued(fix, ta)
+                self.last_fix = fix
         count, next_tick, n, at_rest, _ = self._imu.tolist()
         if n == 0:
             return
         self.count, self.next_tick = count, next_tick
-        sn = self.sensors
         xp = self.x_prev
         t_last = float(xp[S_TIME])
         if t_last + 1e-9 >= sn.sched[SC_GNSS]:  # (due only when the last IMU tick was `end`'s: sample_gnss's test)
@@ -170,8 +199,6 @@ class Sensing:
         st.i = i
         b, m, r = self._got.tolist()
         self._fresh |= 1 | (2 if b else 0) | (4 if m else 0) | (8 if r else 0)
-        e = self.ekf
-        status = e.status
         e.t = float(self._sample[I_T])
         status.at_rest = bool(at_rest)
         e.gyro = self._gyro  # (the Python tick replaces it, never writes into it; compiled_args then copies back)
