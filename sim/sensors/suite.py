@@ -170,6 +170,10 @@ class Sensors:
         self.gnss_sigma = np.array([gn.pos_gm_sigma_h, gn.pos_gm_sigma_h, gn.pos_gm_sigma_v])
         self.gnss_err = self.gnss_sigma * self.streams["gnss"].take(3)  # stationary at switch-on
         self.gnss_queue: deque[np.ndarray] = deque()
+        self._gnss_white = (gn.pos_white_h, gn.pos_white_h, gn.pos_white_v)
+        self._gnss_vel_noise = (gn.vel_noise_h, gn.vel_noise_h, gn.vel_noise_v)
+        self._gnss_acc = (math.sqrt(2 * (gn.pos_gm_sigma_h ** 2 + gn.pos_white_h ** 2)),  # (_gnss_fix's G_EPH,
+                          math.sqrt(gn.pos_gm_sigma_v ** 2 + gn.pos_white_v ** 2), math.sqrt(2) * gn.vel_noise_h)  # EPV, SACC)
         self.earth_field = earth_field(home[0], home[1], home[2], cfg.mag.epoch)
         self.mag_offset = np.array(cfg.mag.offset, float)
         self.mag_noise = np.array(cfg.mag.noise, float)
@@ -239,23 +243,21 @@ class Sensors:
         dt = t - self.sched[SC_LAST_GNSS]
         self.sched[SC_LAST_GNSS] = t
         self.gnss_err = gauss_markov(self.gnss_err, self.gnss_sigma, gn.pos_gm_tau, dt, s.take(3))
-        w = s.take(6)
-        out = np.zeros(N_GNSS)
-        out[G_T] = t
-        out[G_TARR] = t + gn.delay_s
-        white = (gn.pos_white_h, gn.pos_white_h, gn.pos_white_v)
-        vn = (gn.vel_noise_h, gn.vel_noise_h, gn.vel_noise_v)
-        ned = [x[S_POS + i] + self.gnss_err[i] + white[i] * w[i] for i in range(3)]
+        w, err = s.take(6).tolist(), self.gnss_err.tolist()  # (floats: the same sums, cheaper than numpy scalars)
+        pos, vel = x[S_POS:S_POS + 3].tolist(), x[S_VEL:S_VEL + 3].tolist()
+        white, vn = self._gnss_white, self._gnss_vel_noise
+        ned = [pos[i] + err[i] + white[i] * w[i] for i in range(3)]
+        row = [0.0] * N_GNSS
+        row[G_T] = t
+        row[G_TARR] = t + gn.delay_s
         for i in range(3):
-            out[G_NED + i] = ned[i]
-            out[G_VEL + i] = x[S_VEL + i] + vn[i] * w[3 + i]
-        out[G_LAT], out[G_LON], out[G_ALT] = ned_to_global(self.home, ned)
+            row[G_NED + i] = ned[i]
+            row[G_VEL + i] = vel[i] + vn[i] * w[3 + i]
+        row[G_LAT], row[G_LON], row[G_ALT] = ned_to_global(self.home, ned)
         locked = t >= gn.lock_time_s
-        out[G_FIX] = gn.fix_type if locked else 1  # 1 = GPS_FIX_TYPE_NO_FIX
-        out[G_SATS] = gn.satellites if locked else 0
-        out[G_HDOP], out[G_VDOP] = (gn.hdop, gn.vdop) if locked else (99.99, 99.99)
+        row[G_FIX] = gn.fix_type if locked else 1  # 1 = GPS_FIX_TYPE_NO_FIX
+        row[G_SATS] = gn.satellites if locked else 0
+        row[G_HDOP], row[G_VDOP] = (gn.hdop, gn.vdop) if locked else (99.99, 99.99)
         # reported 1-sigma accuracies: horizontal DRMS and vertical RMS of the modelled error
-        out[G_EPH] = math.sqrt(2 * (gn.pos_gm_sigma_h ** 2 + gn.pos_white_h ** 2)) if locked else 99.0
-        out[G_EPV] = math.sqrt(gn.pos_gm_sigma_v ** 2 + gn.pos_white_v ** 2) if locked else 99.0
-        out[G_SACC] = math.sqrt(2) * gn.vel_noise_h if locked else 99.0
-        return out
+        row[G_EPH], row[G_EPV], row[G_SACC] = self._gnss_acc if locked else (99.0, 99.0, 99.0)
+        return np.array(row, dtype=float)
