@@ -276,6 +276,7 @@ class Flight:
         compiled = None
         n_tasks, outer = -1, sch.tasks
         counts = np.zeros((2, 2), dtype=np.int64)  # [count, next_tick] of the attitude and rate tasks
+        c_att, c_rate = counts[0], counts[1]  # (views made once: cheaper than per call)
         u = np.zeros(4)
         buf = np.empty_like(self.x)
         while True:
@@ -291,23 +292,21 @@ class Flight:
             k = min([t.next_tick for t in outer])
             if compiled:
                 c = ap.commander
-                counts[0] = att.count, att.next_tick
-                counts[1] = rate.count, rate.next_tick
+                c_att[0], c_att[1], c_rate[0], c_rate[1] = att.count, att.next_tick, rate.count, rate.next_tick
                 if sensing is None:
-                    status = run_between(self.x, buf, prm, dt, sch.tick, k, hz, counts[0], att_hz, counts[1],
+                    status = run_between(self.x, buf, prm, dt, sch.tick, k, hz, c_att, att_hz, c_rate,
                                          rate_hz, ap.loop, c.armed, ap.idling, c.landed, ap.loop_gains)
                 else:  # it may stop before k, at an IMU tick that needs the Python path
                     end, tick = k, sch.tick
                     while True:
-                        status, k = run_between_sensing(self.x, buf, prm, dt, tick, end, hz, counts[0], att_hz,
-                                                        counts[1], rate_hz, ap.loop, c.armed, ap.idling, c.landed,
+                        status, k = run_between_sensing(self.x, buf, prm, dt, tick, end, hz, c_att, att_hz,
+                                                        c_rate, rate_hz, ap.loop, c.armed, ap.idling, c.landed,
                                                         ap.loop_gains, *sensing.compiled_args())
                         sensing.compiled_done()
                         if status != 0 or not sensing.python_part(self.x):
                             break
                         tick = k  # a GNSS fix at tick k: delivered or fused, on from there
-                att.count, att.next_tick = int(counts[0, 0]), int(counts[0, 1])
-                rate.count, rate.next_tick = int(counts[1, 0]), int(counts[1, 1])
+                (att.count, att.next_tick), (rate.count, rate.next_tick) = counts.tolist()
             else:
                 status = 0
                 steps = k - sch.tick

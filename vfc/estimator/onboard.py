@@ -107,8 +107,8 @@ class Sensing:
                 and vars(self.sensors).keys().isdisjoint(_SENSOR_TAPS)
                 and vars(self.ekf).keys().isdisjoint(_EKF_TAPS))
 
-    def compiled_args(self) -> tuple:
-        """The arrays and figures run_between_sensing reads and updates in place, from `fa` on."""
+    def compiled_args(self) -> list:
+        """The arrays and figures run_between_sensing reads and updates in place, from `fa` on (one list, reused)."""
         sn, e = self.sensors, self.ekf
         st, sb, sm, sr = self._streams
         self._imu[0], self._imu[1], self._imu[3] = self.count, self.next_tick, e.status.at_rest
@@ -132,7 +132,7 @@ class Sensing:
         a[12], a[13], a[14] = e.baro_ref, e.horizon, e.queue
         a[15] = e.innovation_log is None  # can_fuse (the log is kept in Python)
         a[17], a[18] = e._gnss_t, fusing
-        return tuple(a)
+        return a
 
     def _prepare_arrival(self) -> float:
         """The next queued fix for the compiled tick it arrives at to queue (`_ga`, core.GA_*), if the filter would
