@@ -186,6 +186,11 @@ class Ekf:
         k[K_GYR_B_LIM], k[K_ACC_B_LIM] = prm.EKF2_GYR_B_LIM, prm.EKF2_ABL_LIM
         k[K_BARO_BRW] = prm.VFC_EKF_BARO_BRW
         self.horizon = prm.EKF2_GPS_DELAY * 1e-3 + 0.005
+        mask = 1 << GPS_FAIL_FIX  # the fail flags EKF2_GPS_CHECK asks for (and the fix type's, always)
+        for i, bit in enumerate(_CHECK_BITS):
+            if prm.EKF2_GPS_CHECK & (1 << i):
+                mask |= 1 << bit
+        self._gps_check_mask = mask
         if hasattr(self, "mag_h"):
             self._set_fusion_figures()
 
@@ -244,25 +249,31 @@ class Ekf:
     def gnss(self, s: np.ndarray, now: float) -> None:
         """A fix that reached the autopilot at `now`; its time of validity is now - EKF2_GPS_DELAY."""
         t = now - self.prm.EKF2_GPS_DELAY * 1e-3
-        self._gnss_checks(s, t)
+        neu = self.gnss_neu(s)
+        self._gnss_checks(s, t, neu)
         if not self.status.gps_checks_passed or s[G_FIX] < 3 or not self.status.tilt_aligned:
             return
-        self._push(t, MEAS_GNSS, self.gnss_row(s))
+        self._push(t, MEAS_GNSS, self.gnss_row(s, neu))
         self._gnss_t = t
 
-    def gnss_row(self, s: np.ndarray) -> tuple:
-        """The measurement a fix gives the filter: (n, e, d, vn, ve, vd) about home."""
-        n, e, up = global_to_local(self.home, s[G_LAT], s[G_LON], s[G_ALT])
-        return n, e, -up, s[G_VEL], s[G_VEL + 1], s[G_VEL + 2]
+    def gnss_neu(self, s: np.ndarray) -> tuple:
+        """A fix's (north, east, up) about home."""
+        return global_to_local(self.home, s[G_LAT], s[G_LON], s[G_ALT])
 
-    def gnss_queued(self, s: np.ndarray, now: float) -> None:
+    @staticmethod
+    def gnss_row(s: np.ndarray, neu: tuple) -> tuple:
+        """The measurement a fix gives the filter: (n, e, d, vn, ve, vd) about home (neu: gnss_neu's)."""
+        return neu[0], neu[1], -neu[2], s[G_VEL], s[G_VEL + 1], s[G_VEL + 2]
+
+    def gnss_queued(self, s: np.ndarray, now: float, neu: tuple) -> None:
         """`gnss` for a fix the compiled IMU tick at `now` queued (its gnss_row: Sensing.compiled_args prepares
         that only once the checks have passed, for a 3D fix): the checks, then the newest fix's time."""
         t = now - self.prm.EKF2_GPS_DELAY * 1e-3
-        self._gnss_checks(s, t)
+        self._gnss_checks(s, t, neu)
         self._gnss_t = t
 
-    def _gnss_checks(self, s: np.ndarray, t: float) -> None:
+    def _gnss_checks(self, s: np.ndarray, t: float, neu: tuple) -> None:
+        """PX4's GNSS quality checks on a fix valid at t (neu: its gnss_neu)."""
         p = self.prm
         flags = 0
         if s[G_FIX] < 3:
@@ -275,7 +286,7 @@ class Ekf:
             flags |= (1 << bit) if bad else 0
         # drift checks (PX4: only while at rest): the position rate and the velocity, each low-passed
         # as a vector (10 s time constant), then their horizontal norms and vertical magnitudes
-        n, e, up = global_to_local(self.home, s[G_LAT], s[G_LON], s[G_ALT])
+        n, e, up = neu
         if self._gps_prev is not None and self.status.at_rest and s[G_FIX] >= 3:
             t0, n0, e0, u0 = self._gps_prev
             dt = t - t0
@@ -289,11 +300,7 @@ class Ekf:
             for bit, v, lo in zip((GPS_FAIL_HDRIFT, GPS_FAIL_VDRIFT, GPS_FAIL_HSPD, GPS_FAIL_VSPD), metrics, lim):
                 flags |= (1 << bit) if v > lo else 0
         self._gps_prev = (t, n, e, up)
-        mask = 1 << GPS_FAIL_FIX
-        for i, bit in enumerate(_CHECK_BITS):
-            if p.EKF2_GPS_CHECK & (1 << i):
-                mask |= 1 << bit
-        flags &= mask
+        flags &= self._gps_check_mask
         st = self.status
         st.gps_fail_flags = flags
         if st.gps_checks_passed:

@@ -62,7 +62,8 @@ class Sensing:
         self._rec = np.zeros((4, 5))  # the last fusion of each kind there (imu_predict)
         self._gz = np.zeros(6)  # the GNSS fix fused there
         self._ga = np.full(N_GA, math.nan)  # the next fix, for the compiled tick it arrives at to queue (core.GA_*)
-        self._ga_fix: np.ndarray | None = None  # the fix _ga holds the row of
+        self._ga_fix: np.ndarray | None = None  # the fix _ga holds the row of, and its (north, east, up)
+        self._ga_neu: tuple = ()
         self._args: list | None = None  # compiled_args' list
         owners = {"sensors": self.sensors, "ekf": self.ekf, "sensing": self}
         self._fa = adopt(owners, ARENA_F, np.float64)  # those arrays, as views of two (run_between_sensing)
@@ -147,8 +148,8 @@ class Sensing:
         if not (e.status.gps_checks_passed and fix[G_FIX] >= 3 and t_next > fix[G_TARR] + 0.01):
             return fix[G_TARR]
         if self._ga_fix is not fix:
-            self._ga_fix = fix
-            ga[GA_ROW:GA_ROW + 6] = e.gnss_row(fix)
+            self._ga_fix, self._ga_neu = fix, e.gnss_neu(fix)
+            ga[GA_ROW:GA_ROW + 6] = e.gnss_row(fix, self._ga_neu)
         ga[GA_DUE], ga[GA_DELAY] = fix[G_TARR], e.prm.EKF2_GPS_DELAY * 1e-3
         return t_next
 
@@ -180,8 +181,8 @@ class Sensing:
             ta = float(ga[GA_T])
             ga[GA_T] = math.nan
             status.at_rest = bool(ga[GA_REST])  # (as the checks saw it at that tick)
-            for fix in sn.arrivals(ta) or ():
-                e.gnss_queued(fix, ta)
+            for fix in sn.arrivals(ta) or ():  # (the prepared one: the next arrives later)
+                e.gnss_queued(fix, ta, self._ga_neu)
                 self.last_fix = fix
         count, next_tick, n, at_rest, _ = self._imu.tolist()
         if n == 0:
