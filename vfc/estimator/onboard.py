@@ -21,7 +21,7 @@ from sim.sensors.layout import (
 )
 
 from .core import (
-    ARENA_F, ARENA_I, CORRECTED, E_BG, E_P, E_TH, E_V, H_RNG_D, H_RNG_T, MEAS_BARO, MEAS_MAG, MEAS_RNG, X_BA, X_BG, X_P,
+    ARENA_F, ARENA_I, CORRECTED, E_BG, E_P, E_TH, E_V, GA_DELAY, GA_DUE, GA_REST, GA_ROW, GA_T, H_RNG_D, H_RNG_T, MEAS_GNSS, N_GA, X_BA, X_BG, X_P,
     X_Q, X_V, adopt, rot,
 )
 from .ekf import GPS_FAIL_TEXT, Ekf
@@ -46,9 +46,10 @@ class Sensing:
         self.next_tick = 0
         self.x_prev: np.ndarray | None = None
         self.fixes: list[np.ndarray] = []  # GNSS fixes delivered since the last update
-        self.last_imu: np.ndarray | None = None
-        self.last_baro: np.ndarray | None = None
-        self.last_mag: np.ndarray | None = None
+        self._last_imu: np.ndarray | None = None  # (last_imu, last_baro, last_mag)
+        self._last_baro: np.ndarray | None = None
+        self._last_mag: np.ndarray | None = None
+        self._fresh = 0  # samples the compiled ticks left in _sample, _baro, _mag, _rng, not yet copied (bits 1-8)
         self._sent = {"mag": None, "baro": None}  # samples already reported in HIGHRES_IMU
         self.last_fix: np.ndarray | None = None
         self._streams = tuple(self.sensors.streams[k] for k in ("imu", "baro", "mag", "rng"))
@@ -58,7 +59,11 @@ class Sensing:
         self._got = np.zeros(3, np.int64)
         self._sample = np.zeros(N_IMU)
         self._gyro = np.zeros(3)
-        self._rec = np.zeros((4, 5))  # the last fusion of each scalar kind there (imu_predict)
+        self._rec = np.zeros((4, 5))  # the last fusion of each kind there (imu_predict)
+        self._gz = np.zeros(6)  # the GNSS fix fused there
+        self._ga = np.full(N_GA, math.nan)  # the next fix, for the compiled tick it arrives at to queue (core.GA_*)
+        self._ga_fix: np.ndarray | None = None  # the fix _ga holds the row of, and its (north, east, up)
+        self._ga_neu: tuple = ()
         self._args: list | None = None  # compiled_args' list
         owners = {"sensors": self.sensors, "ekf": self.ekf, "sensing": self}
         self._fa = adopt(owners, ARENA_F, np.float64)  # those arrays, as views of two (run_between_sensing)
@@ -79,10 +84,15 @@ class Sensing:
             return
         self.ekf.landed = landed
         self.fixes.clear()
+        if self._fresh:  # (the fault table's last good values first)
+            self._copy_fresh()
         imu, got = feed(self.ekf, self.sensors, self.x_prev, x, self.fixes)
-        self.last_imu = imu if imu is not None else self.last_imu
-        self.last_baro = got.baro if got.baro is not None else self.last_baro
-        self.last_mag = got.mag if got.mag is not None else self.last_mag
+        if imu is not None:
+            self._last_imu = imu
+        if got.baro is not None:
+            self._last_baro = got.baro
+        if got.mag is not None:
+            self._last_mag = got.mag
         if self.fixes:
             self.last_fix = self.fixes[-1]
         self.x_prev = x.copy()
@@ -98,11 +108,11 @@ class Sensing:
                 and vars(self.sensors).keys().isdisjoint(_SENSOR_TAPS)
                 and vars(self.ekf).keys().isdisjoint(_EKF_TAPS))
 
-    def compiled_args(self) -> tuple:
-        """The arrays and figures run_between_sensing reads and updates in place, from `fa` on."""
+    def compiled_args(self) -> list:
+        """The arrays and figures run_between_sensing reads and updates in place, from `fa` on (one list, reused)."""
         sn, e = self.sensors, self.ekf
         st, sb, sm, sr = self._streams
-        self._imu[0], self._imu[1] = self.count, self.next_tick
+        self._imu[0], self._imu[1], self._imu[3] = self.count, self.next_tick, e.status.at_rest
         ni = self._ni
         ni[0], ni[1], ni[2], ni[3] = st.i, sb.i, sm.i, sr.i
         if e.gyro is not self._gyro:  # (compiled_done leaves the compiled ticks' own array there)
@@ -118,12 +128,30 @@ class Sensing:
                 cfg.rng.rate_hz if cfg.rng.enabled else 0.0, None, None, None, None, None, None, None, e.g, None, None]
         a[3] = self.x_prev
         a[5] = st.buf if st.i + 12 * 16 <= st.BLOCK else st.two_blocks()  # (a stretch: up to ~9 IMU ticks)
-        a[6] = sn.gnss_queue[0][G_TARR] if sn.gnss_queue else math.inf  # the next fix's arrival
+        a[6] = self._prepare_arrival()
         a[9], a[10], a[11] = sb.buf, sm.buf, sr.buf
         a[12], a[13], a[14] = e.baro_ref, e.horizon, e.queue
         a[15] = e.innovation_log is None  # can_fuse (the log is kept in Python)
-        a[17], a[18] = (e._gnss_t if fusing else math.inf), fusing
-        return tuple(a)
+        a[17], a[18] = e._gnss_t, fusing
+        return a
+
+    def _prepare_arrival(self) -> float:
+        """The next queued fix for the compiled tick it arrives at to queue (`_ga`, core.GA_*), if the filter would
+        take it whatever its checks say now (they have passed, and stay so; a 3D fix) and the one after arrives
+        well later; returns the arrival the compiled ticks must stop at instead (python_part), inf if none."""
+        q, ga, e = self.sensors.gnss_queue, self._ga, self.ekf
+        ga[GA_DUE] = math.inf
+        if not q:
+            return math.inf
+        fix = q[0]
+        t_next = q[1][G_TARR] if len(q) > 1 else math.inf
+        if not (e.status.gps_checks_passed and fix[G_FIX] >= 3 and t_next > fix[G_TARR] + 0.01):
+            return fix[G_TARR]
+        if self._ga_fix is not fix:
+            self._ga_fix, self._ga_neu = fix, e.gnss_neu(fix)
+            ga[GA_ROW:GA_ROW + 6] = e.gnss_row(fix, self._ga_neu)
+        ga[GA_DUE], ga[GA_DELAY] = fix[G_TARR], e.prm.EKF2_GPS_DELAY * 1e-3
+        return t_next
 
     def python_part(self, x: np.ndarray) -> bool:
         """After run_between_sensing and compiled_done: if it stopped for a GNSS fix, arriving at an IMU tick (hand
@@ -144,47 +172,81 @@ class Sensing:
         return True
 
     def compiled_done(self) -> None:
-        """Bring the Python side up to date after run_between_sensing flew IMU ticks (what `update` keeps)."""
+        """Bring the Python side up to date after run_between_sensing flew IMU ticks (what `update` keeps; the
+        newest samples are copied out when read: _copy_fresh)."""
+        sn, e = self.sensors, self.ekf
+        status = e.status
+        ga = self._ga
+        if ga[GA_T] == ga[GA_T]:  # the prepared fix arrived and was queued there: its checks (Ekf.gnss_queued)
+            ta = float(ga[GA_T])
+            ga[GA_T] = math.nan
+            status.at_rest = bool(ga[GA_REST])  # (as the checks saw it at that tick)
+            for fix in sn.arrivals(ta) or ():  # (the prepared one: the next arrives later)
+                e.gnss_queued(fix, ta, self._ga_neu)
+                self.last_fix = fix
         count, next_tick, n, at_rest, _ = self._imu.tolist()
         if n == 0:
             return
         self.count, self.next_tick = count, next_tick
-        sn = self.sensors
-        t_last = float(self.x_prev[S_TIME])
+        xp = self.x_prev
+        t_last = float(xp[S_TIME])
         if t_last + 1e-9 >= sn.sched[SC_GNSS]:  # (due only when the last IMU tick was `end`'s: sample_gnss's test)
-            sn.sample_gnss(self.x_prev, t_last)
-        for stream, i in zip(self._streams, self._ni.tolist()):
-            if i > stream.BLOCK:  # the IMU ticks ran on into the next block (two_blocks)
-                stream.next_block()
-                i -= stream.BLOCK
-            stream.i = i
-        last = sn.faults.last  # what the fault table keeps of an unfaulted sample
-        imu = self._sample.copy()
-        self.last_imu = imu
-        last["imu"] = last["gyro"] = last["accel"] = imu
-        got = self._got.tolist()
-        if got[0]:
-            self.last_baro = last["baro"] = self._baro.copy()
-        if got[1]:
-            self.last_mag = last["mag"] = self._mag.copy()
-        if got[2]:
-            last["rng"] = self._rng.copy()
-        e = self.ekf
-        e.t = float(imu[I_T])
-        e.status.at_rest = bool(at_rest)
+            sn.sample_gnss(xp, t_last)
+        st, sb, sm, sr = self._streams
+        i, sb.i, sm.i, sr.i = self._ni.tolist()  # (only the IMU's may run on into its next block: two_blocks)
+        if i > st.BLOCK:
+            st.next_block()
+            i -= st.BLOCK
+        st.i = i
+        b, m, r = self._got.tolist()
+        self._fresh |= 1 | (2 if b else 0) | (4 if m else 0) | (8 if r else 0)
+        e.t = float(self._sample[I_T])
+        status.at_rest = bool(at_rest)
         e.gyro = self._gyro  # (the Python tick replaces it, never writes into it; compiled_args then copies back)
         rec = self._rec.tolist()
-        for kind in (MEAS_BARO, MEAS_MAG, MEAS_RNG):
-            r = rec[kind]
-            if r[4]:
-                e.t_delayed = r[0]  # (the horizon time the fusion recorded)
-                e.record_scalar(kind, r[1], r[2], r[3])
+        e.record_fusions(rec)
+        g = rec[MEAS_GNSS]
+        if g[4]:  # a GNSS fix fused there (core.fuse_gnss_queued)
+            e.t_delayed = g[0]
+            e.gnss_fused(tuple(self._gz.tolist()), e._gnss_res.tolist(), g[1] != 0.0)
         e.t_delayed = e._acc[4]
         h = e._sync_health()
         rt = h[H_RNG_T]
-        if rt > -math.inf and (e.status.last_range is None or e.status.last_range[0] != rt):
-            e.status.last_range = (rt, h[H_RNG_D])
+        if rt > -math.inf and (status.last_range is None or status.last_range[0] != rt):
+            status.last_range = (rt, h[H_RNG_D])
         self.fixes.clear()
+
+    def _copy_fresh(self) -> None:
+        """Copy out the newest samples the compiled ticks left (compiled_done marks them): last_imu, last_baro,
+        last_mag and the fault table's last good values (what `update` keeps of a Python tick's samples)."""
+        fresh, self._fresh = self._fresh, 0
+        last = self.sensors.faults.last
+        if fresh & 1:
+            self._last_imu = last["imu"] = last["gyro"] = last["accel"] = self._sample.copy()
+        if fresh & 2:
+            self._last_baro = last["baro"] = self._baro.copy()
+        if fresh & 4:
+            self._last_mag = last["mag"] = self._mag.copy()
+        if fresh & 8:
+            last["rng"] = self._rng.copy()
+
+    @property
+    def last_imu(self) -> np.ndarray | None:
+        if self._fresh:
+            self._copy_fresh()
+        return self._last_imu
+
+    @property
+    def last_baro(self) -> np.ndarray | None:
+        if self._fresh:
+            self._copy_fresh()
+        return self._last_baro
+
+    @property
+    def last_mag(self) -> np.ndarray | None:
+        if self._fresh:
+            self._copy_fresh()
+        return self._last_mag
 
     # ---- what the autopilot reads ------------------------------------------------------
     def state(self) -> tuple[tuple, tuple, tuple, tuple]:
@@ -206,21 +268,10 @@ class Sensing:
         return y
 
     def trace_row(self) -> tuple:
-        """The estimate and its 1-sigma for the trace's EST_COLUMNS (vfc.flight)."""
+        """What the trace's EST_COLUMNS need of this tick, raw: the output state and, once aligned, the
+        covariance's diagonal (as floats); `est_columns` derives the columns when the trace is read."""
         e = self.ekf
-        o = e.out.tolist()  # (floats: the same values, cheaper than numpy scalars at the trace rate)
-        p, v, q = o[X_P:X_P + 3], o[X_V:X_V + 3], o[X_Q:X_Q + 4]
-        w, x, y, z = q
-        roll = math.atan2(2 * (y * z + w * x), 1 - 2 * (x * x + y * y))
-        pitch = -math.asin(max(-1.0, min(1.0, 2 * (x * z - w * y))))
-        yaw = math.atan2(2 * (x * y + w * z), 1 - 2 * (y * y + z * z))
-        if e.status.tilt_aligned:  # (Ekf.sigmas' figures, without its dict)
-            d = e.P.diagonal().tolist()
-            sd = (math.sqrt(d[E_P] + d[E_P + 1]), math.sqrt(d[E_P + 2]), math.sqrt(d[E_V] + d[E_V + 1]),
-                  math.sqrt(d[E_TH] + d[E_TH + 1] + d[E_TH + 2]))
-        else:
-            sd = (math.nan, math.nan, math.nan, math.nan)
-        return (p[0], p[1], p[2], v[0], v[1], v[2], roll, pitch, yaw, *sd)
+        return e.out.tolist(), (e.P.diagonal().tolist() if e.status.tilt_aligned else None)
 
     def preflight_failure(self) -> str:
         """PX4's pre-flight message for the first estimator or GNSS check that fails, or ''."""
@@ -365,6 +416,22 @@ class Sensing:
     @property
     def gyro_bias(self) -> np.ndarray:
         return self.ekf.X[X_BG:X_BG + 3]
+
+
+def est_columns(raw: tuple) -> tuple:
+    """The estimate and its 1-sigma for the trace's EST_COLUMNS (vfc.flight) from a `Sensing.trace_row`."""
+    o, d = raw
+    p, v, q = o[X_P:X_P + 3], o[X_V:X_V + 3], o[X_Q:X_Q + 4]
+    w, x, y, z = q
+    roll = math.atan2(2 * (y * z + w * x), 1 - 2 * (x * x + y * y))
+    pitch = -math.asin(max(-1.0, min(1.0, 2 * (x * z - w * y))))
+    yaw = math.atan2(2 * (x * y + w * z), 1 - 2 * (y * y + z * z))
+    if d is not None:  # (Ekf.sigmas' figures, without its dict)
+        sd = (math.sqrt(d[E_P] + d[E_P + 1]), math.sqrt(d[E_P + 2]), math.sqrt(d[E_V] + d[E_V + 1]),
+              math.sqrt(d[E_TH] + d[E_TH + 1] + d[E_TH + 2]))
+    else:
+        sd = (math.nan, math.nan, math.nan, math.nan)
+    return (p[0], p[1], p[2], v[0], v[1], v[2], roll, pitch, yaw, *sd)
 
 
 SENSOR_NAMES = ("ideal", "rtk", "default")  # VFC_SENSORS values 0, 1, 2
