@@ -136,3 +136,14 @@ def test_a_study_that_names_no_sensors_flies_default(tmp_path):
     assert (keys["default"].key, keys["default"].seed) == (run.key, run.seed)
     assert keys["ideal"].key != run.key and keys["ideal"].seed != run.seed
     assert run_task(Task(0, keys["ideal"].key, "fly", keys["ideal"].args))["sensors"] == "ideal"
+
+
+def test_a_flight_built_without_sensors_flies_ideal_and_its_parameter_says_so():
+    from sim import load_vehicle
+    from vfc.flight import Flight
+    from vfc.fly import sensor_name
+
+    params = ParamRegistry()
+    assert params.get("VFC_SENSORS") == 2
+    flight = Flight(load_vehicle("f450"), params)  # library use: no sensors given is perfect sensing
+    assert flight.sensing is None and sensor_name(params) == "ideal"

@@ -177,6 +177,8 @@ class Flight:
             self.ap.takeoff_margin = 0.2
             self.trace.est = []
             self.trace.columns += EST_COLUMNS
+        elif params.get("VFC_SENSORS") != 0:
+            params.set("VFC_SENSORS", 0)  # perfect sensing (`ideal`): the parameter says what is flown
         self.ap.commander.update(self.est(), 0.0)
         if (any(env.wind) or env.gust_std > 0) and not vehicle.has_drag:
             self.ap.events.append(Event(0.0, "status", severity=4, text=(
