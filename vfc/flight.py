@@ -7,6 +7,7 @@ knows nothing of sockets: the MAVLink layer drives a Flight from outside.
 
 from __future__ import annotations
 
+import gc
 import math
 from typing import Callable
 
@@ -262,7 +263,22 @@ class Flight:
 
         Every tick where a Python task is due (navigator, position, trace, the MAVLink layer's)
         runs through the scheduler; the ticks in between, where only the attitude and rate loops
-        are due, run compiled with the physics in `run_between` (the same steps, the same order)."""
+        are due, run compiled with the physics in `run_between` (the same steps, the same order).
+
+        The objects alive before the flight (the modules', numba's: ~170k) are out of the cyclic garbage
+        collector's sight while it flies (gc.freeze, undone on return): a full collection of them stalls
+        the loop ~60 ms, and none of them becomes garbage in flight; the flight's own objects are collected
+        as usual."""
+        thaw = gc.isenabled() and gc.get_freeze_count() == 0
+        if thaw:
+            gc.freeze()
+        try:
+            self._run(until, t_max, progress, pacer)
+        finally:
+            if thaw:
+                gc.unfreeze()
+
+    def _run(self, until, t_max, progress, pacer) -> None:
         sch = self.scheduler
         if pacer is not None:
             self.pacer = pacer
