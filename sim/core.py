@@ -37,13 +37,9 @@ TAUT_BAND = 1e-3  # relative: a cable this close to its length counts as at its 
 SOC_KNEE = 0.05  # below this state of charge the cell voltage collapses linearly to 0 (past cut-off)
 
 _CACHE = True
-# The helpers of one RK4 step are inlined into it by numba (inline="always"): each call of a compiled function
-# counts references to its array arguments at entry and exit (atomic operations that LLVM cannot remove), and
-# they were more than half of a step's time. The arithmetic and its order are the same (gust_sin, which
-# contracts to fused multiply-adds, stays a call of its own).
 
 
-@njit(cache=_CACHE, inline="always")
+@njit(cache=_CACHE)
 def ocv_per_cell(prm, soc):
     """Open-circuit cell voltage by linear interpolation of the LiPo curve."""
     scale = 1.0
@@ -57,7 +53,7 @@ def ocv_per_cell(prm, soc):
     return scale * (prm[P_OCV + i] * (1.0 - f) + prm[P_OCV + i + 1] * f)
 
 
-@njit(cache=_CACHE, inline="always")
+@njit(cache=_CACHE)
 def battery_terminal(prm, energy, power):
     """(open-circuit V, terminal V, current A) for a load power in W.
 
@@ -115,7 +111,7 @@ def wind_at(prm, t, axis):
     return w
 
 
-@njit(cache=_CACHE, inline="always")
+@njit(cache=_CACHE)
 def wind_now(prm, t):
     """The wind (N, E, D) at t, remembered in prm's memo slots for the last t asked: RK4 asks for the same
     instant again where a step ends and the next begins (across batches too) and where the outputs are set.
@@ -134,13 +130,13 @@ def wind_now(prm, t):
     return wx, wy, wz
 
 
-@njit(cache=_CACHE, inline="always")
+@njit(cache=_CACHE)
 def windy(prm):
     """Any constant wind or gust (gusts have all their amplitudes set or none)."""
     return prm[P_WIND] != 0.0 or prm[P_WIND + 1] != 0.0 or prm[P_WIND + 2] != 0.0 or prm[P_GUST] != 0.0
 
 
-@njit(cache=_CACHE, inline="always")
+@njit(cache=_CACHE)
 def rotor_aero(prm, x, vc):
     """(thrust, tau_x, tau_y, tau_z, shaft power) of the rotors at the state's speeds.
 
@@ -176,14 +172,14 @@ def rotor_aero(prm, x, vc):
     return thrust, tx, ty, tz, pw
 
 
-@njit(cache=_CACHE, inline="always")
+@njit(cache=_CACHE)
 def wrench_from_speeds(prm, x):
     """Total thrust and body torques of the rotors' current speeds in still air (allocation A w^2)."""
     thrust, tx, ty, tz, pw = rotor_aero(prm, x, 0.0)
     return thrust, tx, ty, tz
 
 
-@njit(cache=_CACHE, inline="always")
+@njit(cache=_CACHE)
 def climb_speed(prm, x):
     """Axial speed of the air through the rotor disks, m/s, up positive: -(v - wind) . body z."""
     qw = x[S_QUAT]
@@ -197,7 +193,7 @@ def climb_speed(prm, x):
     return -((x[S_VEL] - wx) * r02 + (x[S_VEL + 1] - wy) * r12 + (x[S_VEL + 2] - wz) * r22)
 
 
-@njit(cache=_CACHE, inline="always")
+@njit(cache=_CACHE)
 def rotor_power(prm, x):
     """Shaft power of the rotors, W (momentum theory with the climb inflow, or seed 001 eq. 11)."""
     return rotor_aero(prm, x, climb_speed(prm, x))[4]
@@ -210,7 +206,7 @@ def derivative(x, u, mode, prm, out):
     derivative_in_wind(x, u, mode, prm, out, wx, wy, wz)
 
 
-@njit(cache=_CACHE, inline="always")
+@njit(cache=_CACHE)
 def derivative_in_wind(x, u, mode, prm, out, wx, wy, wz):
     """derivative() with the wind at this instant given (RK4's two mid-point stages share theirs)."""
     qw = x[S_QUAT]
@@ -398,7 +394,7 @@ def derivative_in_wind(x, u, mode, prm, out, wx, wy, wz):
     out[S_RATE + 2] = prm[P_JINV + 6] * hx + prm[P_JINV + 7] * hy + prm[P_JINV + 8] * hz
 
 
-@njit(cache=_CACHE, inline="always")
+@njit(cache=_CACHE)
 def set_outputs(x, prm):
     """The algebraic battery slots of a state: battery power (OCV * I) and terminal voltage."""
     pw = rotor_power(prm, x)
@@ -415,7 +411,7 @@ def set_outputs(x, prm):
         x[S_VOLT] = 0.0
 
 
-@njit(cache=_CACHE, inline="always")
+@njit(cache=_CACHE)
 def _set_algebraic_rotors(x, u, mode, prm):
     """Rotor speeds that are not integrated: ideal motors, or wrench-mode bookkeeping."""
     empty = prm[P_HAS_BATT] > 0.0 and x[S_ENERGY] <= 0.0
@@ -432,7 +428,7 @@ def _set_algebraic_rotors(x, u, mode, prm):
             x[S_ROTOR + i] = 0.0 if (empty or w2 <= 0.0) else math.sqrt(w2)
 
 
-@njit(cache=_CACHE, inline="always")
+@njit(cache=_CACHE)
 def _ground(x, prm):
     """Flat ground at z = 0 (NED, positive down): no sinking, a landed state, touchdown speed."""
     if x[S_POS + 2] < 0.0 and x[S_LANDED] == 0.0:
@@ -534,7 +530,7 @@ def rk4_step(x, u0, um, u1, mode, prm, dt, xn, outputs=True):
     return _rk4_step(x, u0, um, u1, mode, prm, dt, xn, outputs, np.empty((5, x.shape[0])))
 
 
-@njit(cache=_CACHE, inline="always")
+@njit(cache=_CACHE)
 def _rk4_step(x, u0, um, u1, mode, prm, dt, xn, outputs, work):
     """rk4_step with its scratch given (work: 5 state-sized rows, the four stages and the stage state), so a
     batch allocates it once, not at every step."""
