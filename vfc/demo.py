@@ -25,13 +25,8 @@ from pathlib import Path
 
 MISSION = Path(__file__).resolve().parent.parent / "missions" / "l-flight.plan"
 SENSORS = "ideal"  # seed 001's L verdicts are centimetres: on `default` GNSS half of them fail
-SENSORS_WHY = {  # the line the demo prints about the profile it flies
-    "ideal": "seed 001's requirements assume perfect state knowledge; --sensors default flies a consumer "
-             "Pixhawk's sensors",
-    "rtk": "RTK GNSS and a range finder through the EKF",
-    "default": "a consumer Pixhawk's u-blox GNSS, MEMS IMU, baro and compass through the EKF; seed 001's "
-               "centimetre requirements assume perfect state knowledge",
-}
+IDEAL_WHY = ("seed 001's requirements assume perfect state knowledge; --sensors default flies a consumer "
+             "Pixhawk's sensors")  # why the demo flies `ideal`; other profiles say what vfc fly's report says
 
 
 def _free_port() -> int:
@@ -104,7 +99,9 @@ def _cmd(args: argparse.Namespace) -> int:
            "--gcs", f"127.0.0.1:{port}", "--gcs", "127.0.0.1:14550", "--sensors", args.sensors]
     print(f"starting the autopilot: vfc run --speed {speed} --sensors {args.sensors} "
           f"(QGroundControl on UDP 14550 sees it live)")
-    print(f"sensors: {args.sensors} ({SENSORS_WHY[args.sensors]})")
+    from .fly import PROFILE_NOTES
+
+    print(f"sensors: {args.sensors} ({IDEAL_WHY if args.sensors == 'ideal' else PROFILE_NOTES[args.sensors]})")
     url = f"udpin:127.0.0.1:{port}"
     rc = 0
     report = None
