@@ -158,7 +158,8 @@ def register(subparsers: argparse._SubParsersAction, record=None, parents=()) ->
     p.set_defaults(func=_guard(_info))
     p = sub.add_parser("plot", help="write PNG figures of the flight",
                        description="Write PNG figures (altitude, track, 3D, attitude, velocity, power, energy, "
-                                   "landing descent, load swing) into a directory.")
+                                   "landing descent, load swing; on sensors the estimate vs the truth with its "
+                                   "1-sigma band, the estimation errors and the innovations) into a directory.")
     p.add_argument("file", help="the .mcap log")
     p.add_argument("-o", metavar="DIR", default="plots", help="output directory (default: plots)")
     p.set_defaults(func=_guard(_plot))

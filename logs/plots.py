@@ -1,5 +1,7 @@
 """`log plot`: PNG figures of a flight like the seeds' (altitude, XY track with the planned path, 3D
-trajectory, Euler angles, velocity and speed, power, energy, landing descent speed, load swing).
+trajectory, Euler angles, velocity and speed, power, energy, landing descent speed, load swing) and, for a
+vehicle log flown on simulated sensors, the estimate against the truth with its 1-sigma band, its errors
+inside that band, and the innovations with theirs and the test ratios.
 
 `plot_data` returns every array a figure draws, so a test can compare them with the decoded log; the
 figures only draw what it returns. The vehicle side's internal channels (logs.topics: true state, power,
@@ -79,7 +81,8 @@ def plot_data(r: LogReader) -> dict[str, Series]:
     """Every figure's arrays: {figure: {series: array, ..., "source": text}}; time in s from the log start."""
     t0 = r.start_ns
     names = {m: r.vehicle_topic(m) for m in _MESSAGES}
-    internal = [t for t in (topics.TRUE_STATE, topics.POWER, topics.LOAD, topics.FAILURES) if t in r.topics]
+    internal = [t for t in (topics.TRUE_STATE, topics.POWER, topics.LOAD, topics.FAILURES, topics.ESTIMATE)
+                if t in r.topics]
     got = r.json_topics([t for t in names.values() if t] + internal)
     msg = {m: got.get(t, []) if t else [] for m, t in names.items()}
     truth, power, load = (got.get(t, []) for t in (topics.TRUE_STATE, topics.POWER, topics.LOAD))
@@ -165,10 +168,70 @@ def plot_data(r: LogReader) -> dict[str, Series]:
     out["landing"] = {"t": tp[sel], "descent_cm_s": vd[sel] * 100.0, "limit_cm_s": LANDING_LIMIT_CM_S,
                       "window_s": (a, b), "source": f"{src}.vz"}
 
+    est = got.get(topics.ESTIMATE, []) if topics.ESTIMATE in r.topics else []
+    if est and truth:
+        out.update(_estimate_data(r, est, truth, t0))
     if load:
         out["load"] = {"t": _times(load, t0), "swing_deg": _col(load, "swing_deg"),
                        "alpha_deg": np.degrees(_col(load, "alpha")), "beta_deg": np.degrees(_col(load, "beta")),
                        "source": topics.LOAD}
+    return out
+
+
+def _quat(roll: np.ndarray, pitch: np.ndarray, yaw: np.ndarray) -> np.ndarray:
+    """Body-to-NED quaternions (w, x, y, z) of 3-2-1 Euler angles, one row each."""
+    cr, sr, cp, sp, cy, sy = (f(a / 2) for a in (roll, pitch, yaw) for f in (np.cos, np.sin))
+    return np.stack([cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy, cr * sp * cy + sr * cp * sy,
+                     cr * cp * sy - sr * sp * cy], axis=1)
+
+
+def attitude_error(est_rpy: tuple, true_rpy: tuple) -> np.ndarray:
+    """The estimate's attitude error as a rotation vector in NED (rad, rows n, e, d): q_est = exp(err) q_true,
+    the error the filter's sd_att_n/e/d are the 1-sigma of."""
+    qe, qt = _quat(*est_rpy), _quat(*true_rpy)
+    w1, v1 = qe[:, 0], qe[:, 1:]
+    w2, v2 = qt[:, 0], -qt[:, 1:]  # (the true attitude's inverse)
+    w = w1 * w2 - np.sum(v1 * v2, axis=1)
+    v = w1[:, None] * v2 + w2[:, None] * v1 + np.cross(v1, v2)
+    sign = np.where(w < 0, -1.0, 1.0)[:, None]
+    n = np.linalg.norm(v, axis=1)
+    angle = 2 * np.arctan2(n, np.abs(w))
+    scale = np.where(n > 1e-15, angle / np.where(n > 1e-15, n, 1.0), 2.0)
+    return v * sign * scale[:, None]
+
+
+def _estimate_data(r: LogReader, est: list, truth: list, t0: int) -> dict[str, Series]:
+    """The estimate against the truth at the same log times, its errors with the 1-sigma, and the innovations."""
+    at = {t: m for t, m in truth}
+    est = [(t, m) for t, m in est if t in at]
+    tru = [(t, at[t]) for t, _ in est]
+    t = _times(est, t0)
+    out: dict[str, Series] = {}
+    keys = ("x", "y", "z", "vx", "vy", "vz")
+    e = {k: _col(est, k) for k in keys}
+    g = {k: _col(tru, k) for k in keys}
+    sd = {k: _col(est, "sd_" + k) for k in keys}
+    rpy = tuple(_col(est, k) for k in ("roll", "pitch", "yaw"))
+    trpy = tuple(_col(tru, k) for k in ("roll", "pitch", "yaw"))
+    att = attitude_error(rpy, trpy) if len(t) else np.zeros((0, 3))
+    gnss = r.json_messages(topics.sensor_topic("gnss")) if topics.sensor_topic("gnss") in r.topics else []
+    out["estimate"] = {"t": t, **{f"est_{k}": e[k] for k in keys}, **{f"true_{k}": g[k] for k in keys},
+                       **{f"sd_{k}": sd[k] for k in keys},
+                       "gnss_t": _times(gnss, t0), "gnss_north": _col(gnss, "north"), "gnss_east": _col(gnss, "east"),
+                       "gnss_down": _col(gnss, "down"),
+                       "source": f"{topics.ESTIMATE} vs {topics.TRUE_STATE}; {topics.sensor_topic('gnss')}"}
+    out["estimate_error"] = {"t": t, **{f"err_{k}": e[k] - g[k] for k in keys}, **{f"sd_{k}": sd[k] for k in keys},
+                             "err_att_n_deg": np.degrees(att[:, 0]), "err_att_e_deg": np.degrees(att[:, 1]),
+                             "err_att_d_deg": np.degrees(att[:, 2]),
+                             **{f"sd_att_{a}_deg": np.degrees(_col(est, f"sd_att_{a}")) for a in "ned"},
+                             "source": f"{topics.ESTIMATE} - {topics.TRUE_STATE}"}
+    inn = r.json_messages(topics.INNOVATIONS) if topics.INNOVATIONS in r.topics else []
+    kinds: dict[str, list] = {}
+    for tt, m in inn:
+        kinds.setdefault(m["kind"], []).append((tt, m))
+    out["innovations"] = {"kinds": {k: {"t": _times(v, t0), "innovation": _col(v, "innovation"), "sd": _col(v, "sd"),
+                                        "test_ratio": _col(v, "test_ratio")} for k, v in kinds.items()},
+                          "source": topics.INNOVATIONS}
     return out
 
 
@@ -303,6 +366,8 @@ def write_plots(path: str | Path, out_dir: str | Path) -> list[Path]:
         ax.legend(loc="best")
         files.append(_save(fig, out_dir / "landing_descent.png", d["source"]))
 
+    if "estimate" in data:
+        files += _draw_estimate(data, name, out_dir)
     if "load" in data:
         d = data["load"]
         fig, (a1, a2) = _figure(f"Slung load swing — {name}", rows=2)
@@ -313,6 +378,87 @@ def write_plots(path: str | Path, out_dir: str | Path) -> list[Path]:
         a2.set(xlabel="time [s]", ylabel="cable angles [deg]")
         a2.legend(loc="best")
         files.append(_save(fig, out_dir / "load_swing.png", d["source"]))
+    return files
+
+
+INNOVATION_ROWS = (("GNSS velocity", ("gps_vel0", "gps_vel1", "gps_vel2"), "m/s"),
+                   ("GNSS position", ("gps_pos0", "gps_pos1", "gps_pos2"), "m"),
+                   ("height", ("baro", "range"), "m"), ("heading", ("heading",), "rad"))
+AXIS_NAME = {"n": "north", "e": "east", "d": "down"}
+AXIS_LABEL = {"gps_vel0": "north", "gps_vel1": "east", "gps_vel2": "down", "gps_pos0": "north", "gps_pos1": "east",
+              "gps_pos2": "down", "baro": "barometer", "range": "range finder", "heading": "compass"}
+
+
+def _band(ax, t, centre, sd, color, label) -> None:
+    ax.fill_between(t, centre - sd, centre + sd, color=color, alpha=0.22, lw=0, label=label)
+
+
+def _draw_estimate(data: dict[str, Series], name: str, out_dir: Path) -> list[Path]:
+    """Estimate vs truth with the 1-sigma band, the errors inside theirs, the innovations and test ratios."""
+    files = []
+    d = data["estimate"]
+    fig, axs = _figure(f"Estimate vs truth — {name}", rows=3)
+    for ax, k, sign, label, gk in zip(axs, ("x", "y", "z"), (1, 1, -1), ("north", "east", "up"),
+                                      ("gnss_north", "gnss_east", "gnss_down")):
+        if len(d["gnss_t"]):
+            ax.plot(d["gnss_t"], sign * d[gk], ".", ms=2, color="0.6", label="GNSS fix")
+        _band(ax, d["t"], sign * d[f"est_{k}"], d[f"sd_{k}"], "tab:blue", "estimate ± 1σ")
+        ax.plot(d["t"], sign * d[f"est_{k}"], color="tab:blue", lw=1.2, label="estimate")
+        ax.plot(d["t"], sign * d[f"true_{k}"], color="k", lw=1.0, ls="--", label="truth")
+        ax.set_ylabel(f"{label} [m]")
+    axs[0].legend(loc="upper right", ncol=4, fontsize=9)
+    axs[-1].set_xlabel("time [s]")
+    _mark_failures(axs, data["failures"])
+    files.append(_save(fig, out_dir / "estimate_vs_truth.png", d["source"]))
+
+    d = data["estimate_error"]
+    fig, axs = _figure(f"Estimation error and its 1-sigma — {name}", rows=4)
+    colors = dict(zip("ned", ("tab:blue", "tab:green", "tab:red")))
+    rows = ((("x", "n"), ("y", "e")), (("z", "d"),), (("vx", "n"), ("vy", "e"), ("vz", "d")))
+    for ax, row, label in zip(axs, rows, ("horizontal position error [m]", "height error (down) [m]",
+                                          "velocity error [m/s]")):
+        for k, a in row:
+            _band(ax, d["t"], 0.0 * d[f"sd_{k}"], d[f"sd_{k}"], colors[a], None)
+        for k, a in row:
+            ax.plot(d["t"], d[f"err_{k}"], color=colors[a], lw=1.0, label=AXIS_NAME[a])
+        ax.set_ylabel(label)
+        ax.legend(loc="upper right", ncol=3, fontsize=9)
+    for a in "ned":
+        _band(axs[3], d["t"], 0.0 * d[f"sd_att_{a}_deg"], d[f"sd_att_{a}_deg"], colors[a], None)
+    for a in "ned":
+        axs[3].plot(d["t"], d[f"err_att_{a}_deg"], color=colors[a], lw=1.0, label=f"about {AXIS_NAME[a]}")
+    axs[3].set(xlabel="time [s]", ylabel="attitude error [deg]")
+    axs[3].legend(loc="upper right", ncol=3, fontsize=9)
+    _mark_failures(axs, data["failures"])
+    files.append(_save(fig, out_dir / "estimate_error.png", d["source"] + "; shaded: the estimate's ±1σ"))
+
+    kinds = data["innovations"]["kinds"]
+    rows = [row for row in INNOVATION_ROWS if any(k in kinds for k in row[1])]
+    if rows:
+        fig, axs = _figure(f"Innovations and ±1σ — {name}", rows=len(rows) + 1)
+        for ax, (title, names, unit) in zip(axs, rows):
+            for k, c in zip(names, ("tab:blue", "tab:green", "tab:red")):
+                if k in kinds:
+                    v = kinds[k]
+                    ax.plot(v["t"], v["innovation"], ".", ms=2, color=c, label=AXIS_LABEL[k])
+                    ax.plot(v["t"], v["sd"], color=c, lw=0.8, alpha=0.7)
+                    ax.plot(v["t"], -v["sd"], color=c, lw=0.8, alpha=0.7)
+            ax.set_ylabel(f"{title} [{unit}]")
+            ax.legend(loc="upper right", ncol=3, fontsize=9)
+            shown = [np.abs(kinds[k][f]) for k in names if k in kinds for f in ("innovation", "sd")]
+            top = np.nanpercentile(np.concatenate(shown), 99.5) if shown else 0.0
+            if top > 0:  # (the first fusions after alignment, with metres of sigma, would flatten the rest)
+                ax.set_ylim(-1.3 * top, 1.3 * top)
+        ax = axs[-1]
+        for k, v in kinds.items():
+            ax.plot(v["t"], v["test_ratio"], ".", ms=2, label=k)
+        ax.axhline(1.0, color="tab:red", ls="--", lw=1.0, label="gate")
+        ax.set(xlabel="time [s]", ylabel="test ratio")
+        ax.set_yscale("symlog", linthresh=0.1)
+        ax.set_ylim(bottom=0.0)
+        ax.legend(loc="upper right", ncol=5, fontsize=8)
+        _mark_failures(axs, data["failures"])
+        files.append(_save(fig, out_dir / "innovations.png", data["innovations"]["source"]))
     return files
 
 

@@ -24,6 +24,18 @@ MOTORS = "/vfc/motors"  # omega: list of rotor speeds (rad/s)
 POWER = "/vfc/power"  # power_w, energy_used_j, energy_left_j, capacity_j, voltage_v, current_a
 LOAD = "/vfc/load"  # alpha, beta (rad), swing_deg
 FAILURES = "/vfc/failures"  # one message per injected fault: unit, type, instance, source (plots mark them)
+# on simulated sensors (vfc.estimator.record): the estimate beside TRUE_STATE, at the same times, with its
+# 1-sigma (sd_x .. sd_vz, sd_att_n/e/d: the attitude error about north, east, down), biases and status;
+# each innovation at its fusion horizon's time (kind, innovation, sd, test_ratio); each raw sample at its own
+ESTIMATE = "/vfc/estimate"
+INNOVATIONS = "/vfc/innovations"
+SENSORS = ("imu", "baro", "mag", "gnss", "range")
+
+
+def sensor_topic(sensor: str) -> str:
+    """The channel of one sensor's raw samples (SENSORS): /vfc/sensors/imu, ..."""
+    return f"/vfc/sensors/{sensor}"
+
 
 PREFIX = "/mavlink/"
 

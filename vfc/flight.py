@@ -52,7 +52,18 @@ class Trace:
         self.states: list[np.ndarray] = []
         self.extra: list[tuple] = []  # (mode label, mission seq, armed, sp_x, sp_y, sp_z, sp_yaw)
         self.est: list[tuple] | None = None  # Sensing.trace_row's raw rows, when flying on sensors
+        self.sensing = None  # a vfc.estimator.record.SensingRecord when the raw samples are kept too
+        self.sensing_rows: list[tuple] = []
         self._cache: dict[str, np.ndarray] | None = None
+
+    def keep_sensing(self, sensing) -> None:
+        """Also keep each row's newest raw sensor samples and the innovations fused since the row before
+        (vfc.estimator.record.SENSING_COLUMNS): `vfc fly --trace` on sensors."""
+        from .estimator.record import SENSING_COLUMNS, SensingRecord
+
+        self.sensing = SensingRecord(sensing)
+        self.columns += SENSING_COLUMNS
+        self.sensing_rows = [(math.nan,) * len(SENSING_COLUMNS)] * len(self.states)  # (rows before now)
 
     def record(self, x: np.ndarray, extra: tuple) -> None:
         self.states.append(x.copy())
@@ -71,6 +82,11 @@ class Trace:
 
                 est = np.array([est_columns(r) for r in self.est], dtype=float).reshape(-1, len(EST_COLUMNS))
                 self._cache.update({name: est[:, i] for i, name in enumerate(EST_COLUMNS)})
+            if self.sensing is not None:
+                from .estimator.record import SENSING_COLUMNS
+
+                raw = np.array(self.sensing_rows, dtype=float).reshape(-1, len(SENSING_COLUMNS))
+                self._cache.update({name: raw[:, i] for i, name in enumerate(SENSING_COLUMNS)})
         return self._cache
 
     def array(self, name: str) -> np.ndarray:
@@ -353,6 +369,8 @@ class Flight:
         self.trace.record(self.x, (ap.mode.label, ap.nav.current, int(ap.armed), sp[0], sp[1], sp[2], ap.yaw_sp))
         if self.sensing is not None:
             self.trace.est.append(self.sensing.trace_row())
+            if self.trace.sensing is not None:
+                self.trace.sensing_rows.append(self.trace.sensing.row())
 
     # ---- facts for reports --------------------------------------------------------
     @property

@@ -4,8 +4,10 @@ same Foxglove channels a ground log has, taken from the autopilot's state rather
 Same MCAP layout as the ground station's (the logs package owns it), written from the vehicle side, plus what
 only the vehicle knows: the true state, set-points, rotor speeds, power and energy, load angles. The viewer
 channels (/vehicle/tf, pose, gps, scene, log, state, attitude, setpoint) come from the autopilot's estimate
-(today the plant's true state: sensing is perfect) and its commander: mode by name, arming, the mission
-item, landed state and failsafes, and every text it says. log_time is simulated time (from the flight's
+(the plant's true state with perfect sensing) and its commander: mode by name, arming, the mission
+item, landed state and failsafes, and every text it says. On simulated sensors the log also holds the
+estimate with its 1-sigma beside the true state, every innovation and each sensor's raw samples
+(vfc.estimator.record; logs.topics.ESTIMATE, INNOVATIONS, sensor_topic). log_time is simulated time (from the flight's
 start, on the wall clock's epoch, equal to the time_boot_ms the telemetry carries), so the log reads on the
 vehicle's clock at any speed factor; publish_time is the wall time of writing.
 
@@ -64,6 +66,7 @@ class FlightLog:
         self._last_sample = -self._live_period_ns
         self._last_frame: dict[int, int] = {}
         self._faults = 0  # injected faults already written to topics.FAILURES
+        self._sensing = None  # a vfc.estimator.record.SensingRecord once the flight flies on sensors
         flight.add_task("flightlog", LIVE_HZ if self._decimate else INTERNAL_HZ, self._sample)
 
     def now_ns(self) -> int:
@@ -100,6 +103,8 @@ class FlightLog:
             "x": x[S_POS], "y": x[S_POS + 1], "z": x[S_POS + 2], "vx": x[S_VEL], "vy": x[S_VEL + 1],
             "vz": x[S_VEL + 2], "roll": roll, "pitch": pitch, "yaw": yaw, "p": x[S_RATE], "q": x[S_RATE + 1],
             "r": x[S_RATE + 2]})
+        if f.sensing is not None:
+            self._estimate(t_ns)
         (px, py, pz), (vx, vy, vz), _ = f.ap.sp
         rec.write_internal(topics.SETPOINT, t_ns, {"x": px, "y": py, "z": pz, "vx": vx, "vy": vy, "vz": vz,
                                                    "yaw": f.ap.yaw_sp})
@@ -116,6 +121,20 @@ class FlightLog:
             swing = math.degrees(math.acos(max(-1.0, min(1.0, r[2] / math.sqrt(float(r @ r))))))
             rec.write_internal(topics.LOAD, t_ns, {"alpha": alpha, "beta": beta, "swing_deg": swing})
         self._viewer(t_ns, (px, py, pz), f.ap.yaw_sp)
+
+    def _estimate(self, t_ns: int) -> None:
+        """The estimate at the true state's time; the samples and innovations new since the last, at theirs."""
+        if self._sensing is None:
+            from .estimator.record import SensingRecord
+
+            self._sensing = SensingRecord(self.flight.sensing)
+        rec, s = self.rec, self._sensing
+        rec.write_internal(topics.ESTIMATE, t_ns, s.estimate())
+        for sensor, t, values in s.samples():
+            rec.write_internal(topics.sensor_topic(sensor), self.t0_ns + int(t * 1e9), values)
+        for kind, t, innov, sd, ratio in s.innovations():
+            rec.write_internal(topics.INNOVATIONS, self.t0_ns + int(t * 1e9),
+                               {"kind": kind, "innovation": innov, "sd": sd, "test_ratio": ratio})
 
     def _viewer(self, t_ns: int, sp: tuple[float, float, float], yaw_sp: float) -> None:
         """The Foxglove channels from the autopilot's estimate and state, as a ground log has them."""

@@ -288,6 +288,8 @@ def fly(args: argparse.Namespace) -> tuple[dict, Flight]:
             return f.t > 1.0 and not f.ap.armed
         return f.ap.nav.mission_finished
 
+    if getattr(args, "trace", None) and flight.sensing is not None:
+        flight.trace.keep_sensing(flight.sensing)  # the raw samples and innovations beside the estimate
     log = None
     if getattr(args, "log", None):
         from .flightlog import FlightLog
@@ -391,7 +393,9 @@ def register(sub) -> None:
     p.add_argument("--timeout", type=float, default=3600.0, metavar="S", help="stop after this much sim time")
     p.add_argument("--json", action="store_true", help="print the report as one JSON object")
     p.add_argument("--trace", type=Path, metavar="FILE.csv",
-                   help="write the true state at 50 Hz as CSV (on sensors also est_* columns: the estimate and its 1-sigma)")
+                   help="write the true state at 50 Hz as CSV (on sensors also est_* columns: the estimate and its "
+                        "1-sigma; the newest raw samples imu_*, baro_*, mag_*, rng_*, gnss_*; innov_*, innov_sd_* "
+                        "and ratio_* of each innovation fused since the row before)")
     p.add_argument("--log", type=Path, metavar="FILE.mcap",
                    help="write an MCAP flight log (true state, set-points, motors, power, load; Foxglove-readable)")
     p.add_argument("--fail", type=parse_fail_arg, action="append", metavar="UNIT:TYPE[:N]@T[-T2]",
