@@ -15,7 +15,9 @@ wall schedule and log_time with --vehicle-time.
 
 Durability: a chunk is closed when it reaches `chunk_size` or has been open `chunk_age_s` of wall time,
 whichever comes first, and the file is flushed with it, so a killed recorder loses at most about that much;
-metadata (the vehicle's identity first) is flushed as soon as it is known.
+metadata (the vehicle's identity first) is flushed as soon as it is known. With `chunk_age_s=None` no thread
+watches the age: the owner closes old chunks itself (close_old_chunk with its own now), as a simulated flight
+on its own clock does so that the same flight gives the same bytes.
 """
 
 from __future__ import annotations
@@ -164,7 +166,7 @@ class Recorder:
     """
 
     def __init__(self, path: str | Path | None, *, side: str = "gcs", link: str = "",
-                 recording: dict[str, str] | None = None, chunk_age_s: float = DEFAULT_CHUNK_AGE_S,
+                 recording: dict[str, str] | None = None, chunk_age_s: float | None = DEFAULT_CHUNK_AGE_S,
                  chunk_size: int = DEFAULT_CHUNK_SIZE, clock: LogClock | None = None, live: Any = None,
                  derive: bool = True):
         if side not in ("gcs", "vehicle"):
@@ -238,9 +240,11 @@ class Recorder:
                 **(recording or {})})
         self._flush_locked()
         self._stop = threading.Event()
-        self._flusher = threading.Thread(target=self._flush_loop, args=(chunk_age_s,), daemon=True,
-                                         name="mcap-flush")
-        self._flusher.start()
+        self._flusher = None
+        if chunk_age_s is not None:
+            self._flusher = threading.Thread(target=self._flush_loop, args=(chunk_age_s,), daemon=True,
+                                             name="mcap-flush")
+            self._flusher.start()
 
     def _channel(self, topic: str, encoding: str, schema_id: int, metadata: dict[str, str],
                  live: bool = True) -> int:
@@ -566,7 +570,8 @@ class Recorder:
         if self._closed:
             return
         self._stop.set()
-        self._flusher.join()
+        if self._flusher is not None:
+            self._flusher.join()
         if self._params and not self._params_written:
             self.write_parameters(self._params)
         with self._lock:

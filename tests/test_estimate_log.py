@@ -15,6 +15,7 @@ import math
 
 import numpy as np
 import pytest
+from mcap.reader import make_reader
 
 from conftest import fly_args
 from logs import topics
@@ -205,3 +206,21 @@ def test_ideal_sensing_writes_no_estimate_and_the_trace_keeps_its_columns(tmp_pa
     with open(tmp_path / "i.csv") as fh:
         header = fh.readline().strip().split(",")
     assert header == list(flight.trace.columns) and not set(SENSING_COLUMNS) & set(header)
+
+
+def test_same_seed_same_log_bytes_other_seed_other_noise(tmp_path):
+    """Acceptance 9 for the log: `vfc fly --log` is on the simulated clock (log and publish times from
+    2026-01-01, the magnetic model's epoch), so the same flight and seed write the same bytes."""
+    paths = [tmp_path / f"{i}.mcap" for i in range(3)]
+    for p, seed in zip(paths, (7, 7, 8)):
+        fly(fly_args("hover.plan", sensors="default", seed=seed, log=p))
+    assert paths[0].read_bytes() == paths[1].read_bytes()
+    assert paths[0].read_bytes() != paths[2].read_bytes()
+    with LogReader(paths[0]) as a, LogReader(paths[2]) as b:
+        ia, ib = (r.json_messages(topics.sensor_topic("imu")) for r in (a, b))
+        start = a.start_ns
+    with open(paths[0], "rb") as fh:
+        pubs = {m.publish_time - m.log_time for _, _, m in make_reader(fh).iter_messages(topics=[topics.TRUE_STATE])}
+    assert [t for t, _ in ia[:1000]] == [t for t, _ in ib[:1000]]  # the same instants...
+    assert ia[100][1]["accel"] != ib[100][1]["accel"]  # ...other noise
+    assert start >= 1767225600 * 10 ** 9 and pubs == {0}

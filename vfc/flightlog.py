@@ -5,7 +5,12 @@ Same MCAP layout as the ground station's (the logs package owns it), written fro
 only the vehicle knows: the true state, set-points, rotor speeds, power and energy, load angles. The viewer
 channels (/vehicle/tf, pose, gps, scene, log, state, attitude, setpoint) come from the autopilot's estimate
 (the plant's true state with perfect sensing) and its commander: mode by name, arming, the mission
-item, landed state and failsafes, and every text it says. On simulated sensors the log also holds the
+item, landed state and failsafes, and every text it says.
+
+With `sim_clock` (`vfc fly`: a flight with no link, so nothing in it depends on the wall clock) the log is
+on the simulated clock alone: log_time and publish_time are simulated time from SIM_EPOCH_NS, chunks close
+by size and, paced, every DEFAULT_CHUNK_AGE_S x speed of simulated time, the session id is a digest of the
+flight's inputs, and the report keeps no wall-clock figures, so the same flight and seed give the same bytes. On simulated sensors the log also holds the
 estimate with its 1-sigma beside the true state, every innovation and each sensor's raw samples
 (vfc.estimator.record; logs.topics.ESTIMATE, INNOVATIONS, sensor_topic). log_time is simulated time (from the flight's
 start, on the wall clock's epoch, equal to the time_boot_ms the telemetry carries), so the log reads on the
@@ -22,14 +27,16 @@ list at the next sample).
 
 from __future__ import annotations
 
+import hashlib
 import math
 import time
+from datetime import UTC, datetime
 from pathlib import Path
 
 from logs import topics
 from logs.geodesy import local_to_global
 from logs.viewer import LOG_LEVEL
-from logs.writer import Recorder
+from logs.writer import DEFAULT_CHUNK_AGE_S, Recorder
 from sim.layout import S_LOAD_R, S_POS, S_RATE, S_ROTOR, S_VEL
 from sim.plant import load_angles
 
@@ -37,15 +44,38 @@ INTERNAL_HZ = 50.0
 LIVE_HZ = 25.0  # live-only: the channels sampled at most this often per wall second (and per second of sim time)
 LIVE_MAVLINK_HZ = 10.0  # live-only: each MAVLink message type decoded at most this often per wall second
 LANDED = {True: "on ground", False: "in air"}
+# a simulated flight's date: the World Magnetic Model epoch its compass is simulated at
+# (sim.sensors MagConfig.epoch, 2026.0)
+SIM_EPOCH_NS = int(datetime(2026, 1, 1, tzinfo=UTC).timestamp()) * 1_000_000_000
+WALL_CLOCK_REPORT_KEYS = ("wall_time_s", "realtime_factor", "loop_timing")
+
+
+class _SimClock:
+    """The recorder's clock on a simulated flight: its simulated time (publish_time = log_time)."""
+
+    def __init__(self, log: "FlightLog"):
+        self.log = log
+
+    def now_ns(self) -> int:
+        return self.log.now_ns()
 
 
 class FlightLog:
     def __init__(self, path: str | Path | None, flight, link: str = "", mission_file: str | Path | None = None,
-                 live=None):
+                 live=None, sim_clock: bool = False, speed: float = math.inf, inputs: str = ""):
         self.flight = flight
-        self.t0_ns = time.time_ns() - int(flight.t * 1e9)
-        self.rec = Recorder(path, side="vehicle", link=link, recording={"source": "vfc vehicle"}, live=live,
-                            derive=False)
+        self.sim_clock = sim_clock
+        recording = {"source": "vfc vehicle"}
+        if sim_clock:
+            self.t0_ns = SIM_EPOCH_NS
+            mission = Path(mission_file).read_bytes() if mission_file else b""
+            recording["session"] = hashlib.sha256(mission + inputs.encode() + repr(list(flight.params)).encode()
+                                                  ).hexdigest()[:32]
+            self._chunk_age_ns = int(DEFAULT_CHUNK_AGE_S * speed * 1e9) if math.isfinite(speed) else None
+        else:
+            self.t0_ns = time.time_ns() - int(flight.t * 1e9)
+        self.rec = Recorder(path, side="vehicle", link=link, recording=recording, live=live, derive=False,
+                            **({"clock": _SimClock(self), "chunk_age_s": None} if sim_clock else {}))
         v = flight.vehicle
         capacity = flight.e_cap
         self.rec.set_vehicle(name=v.name, battery_capacity_j=capacity, mass_kg=v.mass,
@@ -85,6 +115,8 @@ class FlightLog:
         self.rec.record_datagram(data, direction, vehicle_ns=self.now_ns())
 
     def _sample(self, _t: float) -> None:
+        if self.sim_clock and self._chunk_age_ns is not None:
+            self.rec.close_old_chunk(self._chunk_age_ns)
         if self._decimate:
             now = time.monotonic_ns()
             if now - self._last_sample < self._live_period_ns:
@@ -163,6 +195,8 @@ class FlightLog:
 
     def close(self, report: dict | None = None) -> None:
         if report is not None:
+            if self.sim_clock:  # (the machine's figures, not the flight's)
+                report = {k: v for k, v in report.items() if k not in WALL_CLOCK_REPORT_KEYS}
             self.rec.write_report(report)
         self.rec.close()
 

@@ -268,6 +268,15 @@ def _to_go(flight: Flight, item=None) -> str:
     return f"{left:6.1f} s to go" if math.isfinite(left) and left > 0 else ""
 
 
+_NOT_INPUTS = frozenset(("log", "trace", "json", "progress", "force", "timeout"))
+
+
+def _inputs(args: argparse.Namespace) -> str:
+    """What the flight is a function of, as text (the log's session id): every option but the outputs."""
+    return repr(sorted((k, v) for k, v in vars(args).items()
+                       if k not in _NOT_INPUTS and isinstance(v, (int, float, str, tuple, list, Path, type(None)))))
+
+
 def fly(args: argparse.Namespace) -> tuple[dict, Flight]:
     """Fly the mission the arguments name; (report, flight). A SIGINT stops the flight where it is: the
     report, the trace and the log hold what was flown, and report["interrupted_at_s"] says when."""
@@ -295,7 +304,8 @@ def fly(args: argparse.Namespace) -> tuple[dict, Flight]:
         from .flightlog import FlightLog
 
         try:
-            log = FlightLog(args.log, flight, mission_file=args.mission)
+            log = FlightLog(args.log, flight, mission_file=args.mission, sim_clock=True, speed=args.speed,
+                            inputs=_inputs(args))
         except OSError as exc:
             raise FlyError(f"--log {args.log}: {exc.strerror or exc}") from None
     t0 = time.perf_counter()
