@@ -4,17 +4,18 @@ same Foxglove channels a ground log has, taken from the autopilot's state rather
 Same MCAP layout as the ground station's (the logs package owns it), written from the vehicle side, plus what
 only the vehicle knows: the true state, set-points, rotor speeds, power and energy, load angles. The viewer
 channels (/vehicle/tf, pose, gps, scene, log, state, attitude, setpoint) come from the autopilot's estimate
-(the plant's true state with perfect sensing) and its commander: mode by name, arming, the mission
-item, landed state and failsafes, and every text it says.
+(the plant's true state with perfect sensing) and its commander: mode by name, arming, the mission item,
+landed state and failsafes, and every text it says. On simulated sensors the log also holds the estimate
+with its 1-sigma beside the true state, every innovation and each sensor's raw samples
+(vfc.estimator.record; logs.topics.ESTIMATE, INNOVATIONS, sensor_topic).
 
-With `sim_clock` (`vfc fly`: a flight with no link, so nothing in it depends on the wall clock) the log is
-on the simulated clock alone: log_time and publish_time are simulated time from SIM_EPOCH_NS, chunks close
-by size and, paced, every DEFAULT_CHUNK_AGE_S x speed of simulated time, the session id is a digest of the
-flight's inputs, and the report keeps no wall-clock figures, so the same flight and seed give the same bytes. On simulated sensors the log also holds the
-estimate with its 1-sigma beside the true state, every innovation and each sensor's raw samples
-(vfc.estimator.record; logs.topics.ESTIMATE, INNOVATIONS, sensor_topic). log_time is simulated time (from the flight's
-start, on the wall clock's epoch, equal to the time_boot_ms the telemetry carries), so the log reads on the
-vehicle's clock at any speed factor; publish_time is the wall time of writing.
+log_time is simulated time (from the flight's start, on the wall clock's epoch, equal to the time_boot_ms
+the telemetry carries), so the log reads on the vehicle's clock at any speed factor; publish_time is the
+wall time of writing. With `sim_clock` (`vfc fly`: a flight with no link, so nothing in it depends on the
+wall clock) the log is on the simulated clock alone: log_time and publish_time are simulated time from
+SIM_EPOCH_NS, chunks close by size and, paced, every DEFAULT_CHUNK_AGE_S x speed of simulated time, the
+session id is a digest of the flight's inputs and the report keeps no wall-clock figures, so the same
+flight and seed give the same bytes.
 
 With `live` (a logs.live.LiveServer) the same channels are served to Foxglove as they are written; with
 `path=None` only served, and then decimated so that serving costs the vehicle's loop little at any speed:
@@ -39,14 +40,15 @@ from logs.viewer import LOG_LEVEL
 from logs.writer import DEFAULT_CHUNK_AGE_S, Recorder
 from sim.layout import S_LOAD_R, S_POS, S_RATE, S_ROTOR, S_VEL
 from sim.plant import load_angles
+from sim.sensors.config import MagConfig
 
 INTERNAL_HZ = 50.0
 LIVE_HZ = 25.0  # live-only: the channels sampled at most this often per wall second (and per second of sim time)
 LIVE_MAVLINK_HZ = 10.0  # live-only: each MAVLink message type decoded at most this often per wall second
 LANDED = {True: "on ground", False: "in air"}
-# a simulated flight's date: the World Magnetic Model epoch its compass is simulated at
-# (sim.sensors MagConfig.epoch, 2026.0)
-SIM_EPOCH_NS = int(datetime(2026, 1, 1, tzinfo=UTC).timestamp()) * 1_000_000_000
+# a simulated flight's date: the start of the year of the World Magnetic Model epoch its compass is
+# simulated at (sim.sensors MagConfig.epoch, a decimal year: 2026.0, 2026-01-01T00:00Z)
+SIM_EPOCH_NS = int(datetime(int(MagConfig.epoch), 1, 1, tzinfo=UTC).timestamp()) * 1_000_000_000
 WALL_CLOCK_REPORT_KEYS = ("wall_time_s", "realtime_factor", "loop_timing")
 
 
