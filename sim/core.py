@@ -23,6 +23,9 @@ import math
 
 import numpy as np
 from numba import njit
+from numba.core import cgutils
+from numba.extending import intrinsic
+from numba.np.arrayobj import make_array
 
 from .layout import (
     ERR_INPUT, ERR_STATE, MODE_MOTOR, N_GUST, N_INTEGRATED, N_OCV, OK, P_AINV, P_CP,
@@ -37,6 +40,26 @@ TAUT_BAND = 1e-3  # relative: a cable this close to its length counts as at its 
 SOC_KNEE = 0.05  # below this state of charge the cell voltage collapses linearly to 0 (past cut-off)
 
 _CACHE = True
+
+
+@intrinsic
+def borrow(typingctx, arr):
+    """The same array without its reference count (a view of the same memory, meminfo and parent null), for a
+    compiled stretch to hand to the helpers it calls: numba increfs and decrefs every array argument of every
+    call that is not inlined (an atomic add each: over half of the plant's time), and skips both on a null
+    meminfo. Only while the array it views is alive: within the compiled call that borrows it."""
+
+    def codegen(context, builder, signature, args):
+        ty = signature.args[0]
+        src = make_array(ty)(context, builder, value=args[0])
+        dst = make_array(ty)(context, builder)
+        for name in ("nitems", "itemsize", "data", "shape", "strides"):
+            setattr(dst, name, getattr(src, name))
+        dst.meminfo = cgutils.get_null_value(dst.meminfo.type)
+        dst.parent = cgutils.get_null_value(dst.parent.type)
+        return dst._getvalue()
+
+    return arr(arr), codegen
 
 
 @njit(cache=_CACHE)
@@ -532,7 +555,7 @@ def rk4_step(x, u0, um, u1, mode, prm, dt, xn, outputs=True):
 
 @njit(cache=_CACHE)
 def _rk4_step(x, u0, um, u1, mode, prm, dt, xn, outputs, work):
-    """rk4_step with its scratch given (work: 5 state-sized rows, the four stages and the stage state), so a
+    """rk4_step with its scratch given (work: 5 state-sized rows or more, the four stages and the stage state), so a
     batch allocates it once, not at every step."""
     for i in range(4):
         if not (math.isfinite(u0[i]) and math.isfinite(um[i]) and math.isfinite(u1[i])):
@@ -602,10 +625,18 @@ def _rk4_step(x, u0, um, u1, mode, prm, dt, xn, outputs, work):
 @njit(cache=_CACHE)
 def rk4_run(x, u, mode, prm, dt, steps, xn):
     """`steps` RK4 steps with u held (zero-order hold) into xn; returns a status code."""
-    cur = x.copy()
+    return rk4_batch(x, u, mode, prm, dt, steps, xn, np.empty((6, x.shape[0])))
+
+
+@njit(cache=_CACHE)
+def rk4_batch(x, u, mode, prm, dt, steps, xn, work):
+    """rk4_run with its scratch given (work: 6 state-sized rows), so that a compiled stretch of many batches
+    allocates it once. Every array is borrowed (see `borrow`): the caller holds them for the call."""
+    x, u, prm, xn, work = borrow(x), borrow(u), borrow(prm), borrow(xn), borrow(work)
+    cur = work[5]
     for k in range(x.shape[0]):
+        cur[k] = x[k]
         xn[k] = x[k]
-    work = np.empty((5, x.shape[0]))
     for j in range(steps):
         status = _rk4_step(cur, u, u, u, mode, prm, dt, xn, False, work)
         if status != OK:

@@ -23,7 +23,7 @@ import sim.layout
 import sim.sensors.layout
 import sim.sensors.models
 import sim.sensors.suite
-from sim.core import rk4_run
+from sim.core import borrow, rk4_batch, rk4_run
 from sim.layout import MODE_MOTOR, S_QUAT, S_RATE, S_TIME, S_VOLT
 from sim.sensors.layout import (
     B_ALT, B_T, I_CLIP, I_DT, I_T, M_FIELD, M_T, N_BARO, N_IMU, N_MAG, N_RNG, R_DIST, R_T, R_VALID,
@@ -207,10 +207,10 @@ def _inner_tasks(s, g, k, att, att_hz, rate, rate_hz, physics_hz, q, rates, t, v
 
 
 @njit(cache=True)
-def _physics(x, buf, u, s, prm, dt, steps):
+def _physics(x, buf, u, s, prm, dt, steps, work):
     for i in range(4):
         u[i] = s[L_MOTOR + i]
-    status = rk4_run(x, u, MODE_MOTOR, prm, dt, steps, buf)
+    status = rk4_batch(x, u, MODE_MOTOR, prm, dt, steps, buf, work)
     x[:] = buf
     return status
 
@@ -223,11 +223,13 @@ def run_between(x, buf, prm, dt, tick, end, physics_hz, att, att_hz, rate, rate_
     in between, in that order. att and rate: int arrays [count, next_tick] of those tasks, updated in place;
     s, g: the loops' state and gains vectors; x is advanced in place (buf is scratch).
     Returns the plant's status (0: fine)."""
-    u = np.empty(4)
+    # the arguments are borrowed (sim.core.borrow: no reference counting below; Python holds them for the call)
+    x, buf, prm, att, rate, s, g = borrow(x), borrow(buf), borrow(prm), borrow(att), borrow(rate), borrow(s), borrow(g)
+    u, work = np.empty(4), np.empty((6, x.shape[0]))
     while True:
         k = min(att[1], rate[1], end)
         if k > tick:
-            status = _physics(x, buf, u, s, prm, dt, k - tick)
+            status = _physics(x, buf, u, s, prm, dt, k - tick, work)
             if status != 0:
                 return status
             tick = k
@@ -265,6 +267,11 @@ def run_between_sensing(x, buf, prm, dt, tick, end, physics_hz, att, att_hz, rat
     fa, ia: the arrays that stay the same (the sensors', the filter's, Sensing's), as views of one float and one int
     array (vfc.estimator.core.ARENA_F, ARENA_I: cheaper to pass than each of them).
     Returns (plant status, the tick reached)."""
+    # the arguments are borrowed (sim.core.borrow: no reference counting below; Python holds them for the call)
+    x, buf, prm, att, rate, s, g, fa, ia = (borrow(x), borrow(buf), borrow(prm), borrow(att), borrow(rate), borrow(s),
+                                            borrow(g), borrow(fa), borrow(ia))
+    x_prev, noise, bnoise, mbuf, rbuf, queue = (borrow(x_prev), borrow(noise), borrow(bnoise), borrow(mbuf),
+                                                borrow(rbuf), borrow(queue))
     bias, walk, imu_prm = fa[AF_BIAS:AF_BIAS + 6], fa[AF_WALK:AF_WALK + 2], fa[AF_IMU_PRM:AF_IMU_PRM + 6]
     sched, bp = fa[AF_SCHED:AF_SCHED + N_SCHED], fa[AF_BARO_PRM:AF_BARO_PRM + 5]
     earth, moff, mnoise = fa[AF_EARTH:AF_EARTH + 3], fa[AF_MOFF:AF_MOFF + 3], fa[AF_MNOISE:AF_MNOISE + 3]
@@ -282,14 +289,14 @@ def run_between_sensing(x, buf, prm, dt, tick, end, physics_hz, att, att_hz, rat
     imu, ni, bi = ia[AI_IMU:AI_IMU + 5], ia[AI_NI:AI_NI + 1], ia[AI_NI + 1:AI_NI + 2]
     mi, ri = ia[AI_NI + 2:AI_NI + 3], ia[AI_NI + 3:AI_NI + 4]
     got, idx, qi = ia[AI_GOT:AI_GOT + 3], ia[AI_IDX:AI_IDX + 2], ia[AI_QI:AI_QI + 2]
-    u = np.empty(4)
+    u, work = np.empty(4), np.empty((6, x.shape[0]))
     imu[2] = 0
     got[:] = 0
     rec[:, 4] = 0.0
     while True:
         k = min(att[1], rate[1], imu[1], end)
         if k > tick:
-            status = _physics(x, buf, u, s, prm, dt, k - tick)
+            status = _physics(x, buf, u, s, prm, dt, k - tick, work)
             if status != 0:
                 return status, k
             tick = k
