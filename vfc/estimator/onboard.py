@@ -65,6 +65,8 @@ class Sensing:
         self._ga_fix: np.ndarray | None = None  # the fix _ga holds the row of, and its (north, east, up)
         self._ga_neu: tuple = ()
         self._args: list | None = None  # compiled_args' list
+        self._arrival: tuple = ()  # what _prepare_arrival last decided, and on what (its memo)
+        self._taps = (vars(self.sensors).keys(), vars(self.ekf).keys())  # (live views: compiled_ok's test)
         owners = {"sensors": self.sensors, "ekf": self.ekf, "sensing": self}
         self._fa = adopt(owners, ARENA_F, np.float64)  # those arrays, as views of two (run_between_sensing)
         self._ia = adopt(owners, ARENA_I, np.int64)
@@ -105,8 +107,7 @@ class Sensing:
         return (self.ekf.status.tilt_aligned and not self.sensors.faults.faults and self.x_prev is not None
                 and self.next_tick == rate_next_tick
                 # and nobody has tapped the sensors or the filter (a test recording every sample)
-                and vars(self.sensors).keys().isdisjoint(_SENSOR_TAPS)
-                and vars(self.ekf).keys().isdisjoint(_EKF_TAPS))
+                and self._taps[0].isdisjoint(_SENSOR_TAPS) and self._taps[1].isdisjoint(_EKF_TAPS))
 
     def compiled_args(self) -> list:
         """The arrays and figures run_between_sensing reads and updates in place, from `fa` on (one list, reused)."""
@@ -140,17 +141,26 @@ class Sensing:
         take it whatever its checks say now (they have passed, and stay so; a 3D fix) and the one after arrives
         well later; returns the arrival the compiled ticks must stop at instead (python_part), inf if none."""
         q, ga, e = self.sensors.gnss_queue, self._ga, self.ekf
-        ga[GA_DUE] = math.inf
         if not q:
+            ga[GA_DUE] = math.inf
             return math.inf
         fix = q[0]
-        t_next = q[1][G_TARR] if len(q) > 1 else math.inf
-        if not (e.status.gps_checks_passed and fix[G_FIX] >= 3 and t_next > fix[G_TARR] + 0.01):
+        nxt = q[1] if len(q) > 1 else None
+        checks, prm = e.status.gps_checks_passed, e.prm
+        m = self._arrival  # (the same fixes, checks and parameters: the same answer)
+        if m and m[0] is fix and m[1] is nxt and m[2] is checks and m[3] is prm:
+            ga[GA_DUE] = m[4]
+            return m[5]
+        t_next = nxt[G_TARR] if nxt is not None else math.inf
+        if not (checks and fix[G_FIX] >= 3 and t_next > fix[G_TARR] + 0.01):
+            ga[GA_DUE] = math.inf
+            self._arrival = (fix, nxt, checks, prm, math.inf, fix[G_TARR])
             return fix[G_TARR]
         if self._ga_fix is not fix:
             self._ga_fix, self._ga_neu = fix, e.gnss_neu(fix)
             ga[GA_ROW:GA_ROW + 6] = e.gnss_row(fix, self._ga_neu)
         ga[GA_DUE], ga[GA_DELAY] = fix[G_TARR], e.prm.EKF2_GPS_DELAY * 1e-3
+        self._arrival = (fix, nxt, checks, prm, fix[G_TARR], t_next)
         return t_next
 
     def python_part(self, x: np.ndarray) -> bool:
