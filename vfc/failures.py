@@ -313,7 +313,7 @@ class Failures:
         if st.resets != self._resets:  # EKF2's resets after a fusion timeout: in the report, as PX4 logs them
             self._resets = st.resets
             self._note(f"estimator reset: {st.last_reset}")
-        eph = ekf.sigmas()["pos_h"] if st.tilt_aligned else math.inf
+        eph = ekf.pos_h_sigma if st.tilt_aligned else math.inf
         limit = self.params.get("COM_POS_FS_EPH")
         if self.position_valid:
             valid = ekf.local_position_valid and eph <= 2.5 * limit

@@ -558,6 +558,13 @@ class Ekf:
     def pos(self) -> np.ndarray:
         return self.out[X_P:X_P + 3]
 
+    @property
+    def pos_h_sigma(self) -> float:
+        """EKF2's pos_horiz_accuracy, sqrt(P_nn + P_ee) (what the failure detectors read at 20 Hz: one figure,
+        not sigmas' five)."""
+        P = self.P
+        return math.sqrt(P[E_P, E_P] + P[E_P + 1, E_P + 1])
+
     def sigmas(self) -> dict[str, float]:
         """1-sigma accuracies (EKF2's pos_horiz_accuracy is sqrt(P_nn + P_ee))."""
         d = self.P.diagonal().tolist()  # (floats: cheaper than numpy scalars here, the same values)
