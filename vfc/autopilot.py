@@ -19,12 +19,16 @@ from .control.inner import (
     L_MOTOR, L_QSP, L_RATE_FF, L_RATE_SP, L_SAT, L_THRUST, L_TORQUE, L_YAW_FF, attitude_step, new_state, pack_gains,
     position_step, rate_step, reset_rate,
 )
+from .control.fastcall import FastCall
 from .control.mixer import MixerConfig
 from .control.position import PositionGains, PositionState
 from .control.position import pack_gains as pack_position_gains
 from .control.rate import RateGains
 from .modes import Mode
 from .navigator import Est, Event, Navigator
+
+# the loops' compiled steps as the Python ticks call them (control.fastcall: no per-call type dispatch)
+_position_step, _attitude_step, _rate_step = (FastCall(f) for f in (position_step, attitude_step, rate_step))
 
 _NO_LOAD = (0.0, 0.0, 0.0)
 IDLE_FRACTION = 0.25  # armed on the ground: rotors idle at this fraction of hover speed
@@ -207,14 +211,14 @@ class Autopilot:
             return
         self.idling = False
         load = est.load_rel_vel
-        position_step(self.loop, self.pos_state.v, sp, est.pos, est.vel, est.q, load is not None,
+        _position_step(self.loop, self.pos_state.v, sp, est.pos, est.vel, est.q, load is not None,
                       _NO_LOAD if load is None else load, yaw, yaw_rate, dt, not on_ground,
                       self.pos_gain_vec_unloaded if self.nav.load_resting else self.pos_gain_vec)
 
     def attitude_task(self, est: Est) -> None:
-        attitude_step(self.loop, est.q, self.idling, self.loop_gains)
+        _attitude_step(self.loop, est.q, self.idling, self.loop_gains)
 
     def rate_task(self, est: Est, dt: float) -> tuple[float, float, float, float]:
         c = self.commander
-        rate_step(self.loop, est.rates, est.t, est.voltage, dt, c.armed, self.idling, c.landed, self.loop_gains)
+        _rate_step(self.loop, est.rates, est.t, est.voltage, dt, c.armed, self.idling, c.landed, self.loop_gains)
         return self.motor

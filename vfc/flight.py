@@ -22,11 +22,15 @@ from sim.layout import (
 from sim.layout import P_ECAP, P_HAS_BATT, S_POWER, S_VOLT
 
 from .autopilot import Autopilot, LoopRates
+from .control.fastcall import FastCall
 from .control.inner import run_between, run_between_sensing
 from .clock import Pacer, Scheduler, Task
 from .modes import Mode
 from .failures import Failures
 from .navigator import Est, Event
+
+# the compiled stretches as Flight._run calls them (control.fastcall: no per-call type dispatch)
+_run_between, _run_between_sensing = FastCall(run_between), FastCall(run_between_sensing)
 
 TRACE_COLUMNS = ("t", "x", "y", "z", "vx", "vy", "vz", "roll", "pitch", "yaw", "p", "q", "r",
                  "w1", "w2", "w3", "w4", "power_w", "energy_j", "voltage_v", "mode", "mission_seq", "landed",
@@ -328,12 +332,12 @@ class Flight:
                 c = ap.commander
                 c_att[0], c_att[1], c_rate[0], c_rate[1] = att.count, att.next_tick, rate.count, rate.next_tick
                 if sensing is None:
-                    status = run_between(self.x, buf, prm, dt, sch.tick, k, hz, c_att, att_hz, c_rate,
+                    status = _run_between(self.x, buf, prm, dt, sch.tick, k, hz, c_att, att_hz, c_rate,
                                          rate_hz, ap.loop, c.armed, ap.idling, c.landed, ap.loop_gains)
                 else:  # it may stop before k, at an IMU tick that needs the Python path
                     end, tick = k, sch.tick
                     while True:
-                        status, k = run_between_sensing(self.x, buf, prm, dt, tick, end, hz, c_att, att_hz,
+                        status, k = _run_between_sensing(self.x, buf, prm, dt, tick, end, hz, c_att, att_hz,
                                                         c_rate, rate_hz, ap.loop, c.armed, ap.idling, c.landed,
                                                         ap.loop_gains, *sensing.compiled_args())
                         sensing.compiled_done()
