@@ -303,8 +303,8 @@ class Failures:
         last = f.sensing.last_fix
         if last is not None and t - last[G_TARR] > GNSS_TIMEOUT_S:
             f.sensing.last_fix = None  # a silent receiver: GPS_RAW_INT reports no GPS, as PX4's does
-        mag = f.sensing.last_mag
-        mag_lost = mag is not None and t - float(mag[0]) > GNSS_TIMEOUT_S
+        mag_t = f.sensing.last_mag_time
+        mag_lost = mag_t is not None and t - mag_t > GNSS_TIMEOUT_S
         if mag_lost and not self._mag_lost and c.armed:  # PX4's health report; flight goes on, heading on gyros
             c.say(t, "Compass Sensor 0 missing", 4)
             self._note("compass lost: heading held on the gyros")

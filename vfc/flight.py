@@ -54,7 +54,7 @@ class Trace:
         self.plant = plant
         self.columns = TRACE_COLUMNS + (LOAD_COLUMNS if plant.vehicle.load else ())
         self.states: list[np.ndarray] = []
-        self.extra: list[tuple] = []  # (mode label, mission seq, armed, sp_x, sp_y, sp_z, sp_yaw)
+        self.extra: list[tuple] = []  # (mode, mission seq, armed, sp_x, sp_y, sp_z, sp_yaw); labels when asked
         self.est: list[tuple] | None = None  # Sensing.trace_row's raw rows, when flying on sensors
         self.sensing = None  # a vfc.estimator.record.SensingRecord when the raw samples are kept too
         self.sensing_rows: list[tuple] = []
@@ -126,7 +126,7 @@ def _columns(plant: Plant, xs: np.ndarray, extra: list[tuple]) -> dict[str, np.n
             "yaw": yaw, "p": xs[:, S_RATE], "q": xs[:, S_RATE + 1], "r": xs[:, S_RATE + 2],
             "w1": rotors[:, 0], "w2": rotors[:, 1], "w3": rotors[:, 2], "w4": rotors[:, 3],
             "power_w": p_batt, "energy_j": energy, "voltage_v": volt,
-            "mode": np.array(ex[0], dtype=object), "mission_seq": np.array(ex[1], dtype=float),
+            "mode": np.array([m.label for m in ex[0]], dtype=object), "mission_seq": np.array(ex[1], dtype=float),
             "landed": xs[:, S_LANDED], "armed": np.array(ex[2], dtype=float),
             "sp_x": np.array(ex[3], dtype=float), "sp_y": np.array(ex[4], dtype=float),
             "sp_z": np.array(ex[5], dtype=float), "sp_yaw": np.array(ex[6], dtype=float)}
@@ -370,7 +370,8 @@ class Flight:
     def _record(self) -> None:
         ap = self.ap
         sp = ap.sp[0]
-        self.trace.record(self.x, (ap.mode.label, ap.nav.current, int(ap.armed), sp[0], sp[1], sp[2], ap.yaw_sp))
+        c = ap.commander
+        self.trace.record(self.x, (c.mode, ap.nav.current, c.armed, sp[0], sp[1], sp[2], ap.yaw_sp))
         if self.sensing is not None:
             self.trace.est.append(self.sensing.trace_row())
             if self.trace.sensing is not None:

@@ -258,6 +258,14 @@ class Sensing:
             self._copy_fresh()
         return self._last_mag
 
+    @property
+    def last_mag_time(self) -> float | None:
+        """The newest compass sample's time (what the failure detectors watch at 20 Hz), without copying
+        the compiled ticks' newest samples out as last_mag does."""
+        if self._fresh & 4:
+            return float(self._mag[0])
+        return None if self._last_mag is None else float(self._last_mag[0])
+
     # ---- what the autopilot reads ------------------------------------------------------
     def state(self) -> tuple[tuple, tuple, tuple, tuple]:
         """(position NED, velocity NED, quaternion, bias-corrected body rates) of the output predictor."""
