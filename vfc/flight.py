@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import gc
 import math
+import time
 from typing import Callable
 
 import numpy as np
@@ -167,6 +168,7 @@ class Flight:
         self.x = self.plant.initial_state()
         self.e_cap = float(self.plant.params[P_ECAP]) if vehicle.battery else 0.0
         self.trace = Trace(self.plant)
+        self.wall_s = 0.0  # wall time spent flying (in run), s: the real-time factor's denominator for self.t
         self.failures = Failures(self)  # injected faults, scripted faults and the failure detectors
         self._est: Est | None = None
         self._est_tick = -1
@@ -292,9 +294,11 @@ class Flight:
         thaw = gc.isenabled() and gc.get_freeze_count() == 0
         if thaw:
             gc.freeze()
+        t0 = time.perf_counter()
         try:
             self._run(until, t_max, progress, pacer)
         finally:
+            self.wall_s += time.perf_counter() - t0
             if thaw:
                 gc.unfreeze()
 

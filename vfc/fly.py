@@ -308,13 +308,12 @@ def fly(args: argparse.Namespace) -> tuple[dict, Flight]:
                             inputs=_inputs(args))
         except OSError as exc:
             raise FlyError(f"--log {args.log}: {exc.strerror or exc}") from None
-    t0 = time.perf_counter()
     with stop:
         try:
             flight.run(until=finished, t_max=args.timeout, pacer=pacer)
         except KeyboardInterrupt:  # a second Ctrl-C, or one outside the main thread's handler
             stop.at = flight.t
-    wall = time.perf_counter() - t0
+    wall = flight.wall_s  # every second flown, the ground wait for the estimator included (sim_time_s's)
     progress.close()
     report = evaluate(flight, args.mission, plan.items, wall, plan.judged_by)
     report["sensors"] = sensor_name(flight.params)  # the profile flown
