@@ -22,6 +22,7 @@ No angle appears, so the load straight above (beta = -pi) is an ordinary state.
 import math
 
 import numpy as np
+from numba import config as numba_config
 from numba import njit
 from numba.core import cgutils
 from numba.extending import intrinsic
@@ -43,7 +44,7 @@ _CACHE = True
 
 
 @intrinsic
-def borrow(typingctx, arr):
+def _borrow(typingctx, arr):
     """The same array without its reference count (a view of the same memory, meminfo and parent null), for a
     compiled stretch to hand to the helpers it calls: numba increfs and decrefs every array argument of every
     call that is not inlined (an atomic add each: over half of the plant's time), and skips both on a null
@@ -60,6 +61,13 @@ def borrow(typingctx, arr):
         return dst._getvalue()
 
     return arr(arr), codegen
+
+
+if numba_config.DISABLE_JIT:  # (NUMBA_DISABLE_JIT=1: the plant interpreted, e.g. to debug it; no counts to skip)
+    def borrow(arr):
+        return arr
+else:
+    borrow = _borrow
 
 
 @njit(cache=_CACHE)
