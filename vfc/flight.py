@@ -59,6 +59,7 @@ class Trace:
         self.est: list[tuple] | None = None  # Sensing.trace_row's raw rows, when flying on sensors
         self.sensing = None  # a vfc.estimator.record.SensingRecord when the raw samples are kept too
         self.sensing_rows: list[tuple] = []
+        self.sensing_columns: tuple[str, ...] = ()
         self._cache: dict[str, np.ndarray] | None = None
 
     def keep_sensing(self, sensing) -> None:
@@ -67,6 +68,7 @@ class Trace:
         from .estimator.record import SENSING_COLUMNS, SensingRecord
 
         self.sensing = SensingRecord(sensing)
+        self.sensing_columns = SENSING_COLUMNS
         self.columns += SENSING_COLUMNS
         self.sensing_rows = [(math.nan,) * len(SENSING_COLUMNS)] * len(self.states)  # (rows before now)
 
@@ -88,10 +90,9 @@ class Trace:
                 est = np.array([est_columns(r) for r in self.est], dtype=float).reshape(-1, len(EST_COLUMNS))
                 self._cache.update({name: est[:, i] for i, name in enumerate(EST_COLUMNS)})
             if self.sensing is not None:
-                from .estimator.record import SENSING_COLUMNS
-
-                raw = np.array(self.sensing_rows, dtype=float).reshape(-1, len(SENSING_COLUMNS))
-                self._cache.update({name: raw[:, i] for i, name in enumerate(SENSING_COLUMNS)})
+                names = self.sensing_columns
+                raw = np.array(self.sensing_rows, dtype=float).reshape(-1, len(names))
+                self._cache.update({name: raw[:, i] for i, name in enumerate(names)})
         return self._cache
 
     def array(self, name: str) -> np.ndarray:

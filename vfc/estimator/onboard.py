@@ -12,6 +12,7 @@ import math
 
 import numpy as np
 
+from sim.frames import euler_from_quat
 from sim.layout import S_POS, S_QUAT, S_RATE, S_TIME, S_VEL
 from sim.sensors import SensorConfig, Sensors
 from sim.sensors.layout import B_ALT, B_PRESS, B_TEMP, I_ACC, I_GYRO, I_T, M_FIELD, N_BARO, N_IMU, N_MAG, N_RNG
@@ -440,10 +441,7 @@ def est_columns(raw: tuple) -> tuple:
     """The estimate and its 1-sigma for the trace's EST_COLUMNS (vfc.flight) from a `Sensing.trace_row`."""
     o, d = raw
     p, v, q = o[X_P:X_P + 3], o[X_V:X_V + 3], o[X_Q:X_Q + 4]
-    w, x, y, z = q
-    roll = math.atan2(2 * (y * z + w * x), 1 - 2 * (x * x + y * y))
-    pitch = -math.asin(max(-1.0, min(1.0, 2 * (x * z - w * y))))
-    yaw = math.atan2(2 * (x * y + w * z), 1 - 2 * (y * y + z * z))
+    roll, pitch, yaw = euler_from_quat(q)
     if d is not None:  # (Ekf.sigmas' figures, without its dict)
         sd = (math.sqrt(d[E_P] + d[E_P + 1]), math.sqrt(d[E_P + 2]), math.sqrt(d[E_V] + d[E_V + 1]),
               math.sqrt(d[E_TH] + d[E_TH + 1] + d[E_TH + 2]))

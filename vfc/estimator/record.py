@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 
+from sim.frames import euler_from_quat
 from sim.sensors.layout import (
     B_ALT, B_PRESS, B_T, B_TEMP, G_EPH, G_EPV, G_FIX, G_HDOP, G_LAT, G_LON, G_ALT, G_NED, G_SACC, G_SATS, G_T,
     G_TARR, G_VDOP, G_VEL, I_ACC, I_CLIP, I_GYRO, I_T, M_FIELD, M_T,
@@ -35,14 +36,6 @@ SENSING_COLUMNS = SAMPLE_COLUMNS + INNOVATION_COLUMNS
 NAN = math.nan
 
 
-def euler(q) -> tuple[float, float, float]:
-    """(roll, pitch, yaw) of a body-to-NED quaternion (w, x, y, z), 3-2-1."""
-    w, x, y, z = q
-    return (math.atan2(2 * (y * z + w * x), 1 - 2 * (x * x + y * y)),
-            -math.asin(max(-1.0, min(1.0, 2 * (x * z - w * y)))),
-            math.atan2(2 * (x * y + w * z), 1 - 2 * (y * y + z * z)))
-
-
 class SensingRecord:
     def __init__(self, sensing):
         self.s = sensing
@@ -62,7 +55,7 @@ class SensingRecord:
         biases, and ESTIMATOR_STATUS's flags, test ratios and accuracies."""
         e = self.s.ekf
         o, x = e.out.tolist(), e.X.tolist()
-        roll, pitch, yaw = euler(o[X_Q:X_Q + 4])
+        roll, pitch, yaw = euler_from_quat(o[X_Q:X_Q + 4])
         d = e.P.diagonal().tolist() if e.status.tilt_aligned else [NAN] * (E_BA + 3)
         sd = [math.sqrt(v) for v in d]
         st = self.s.estimator_status()
