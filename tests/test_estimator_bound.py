@@ -11,8 +11,15 @@ import numpy as np
 import pytest
 
 from sim.sensors.config import PROFILES
-from vfc.estimator.bound import (P_POS, AxisSensor, horizontal_floor, mean_climb_rate_floor, mean_rate_floor,
-                                 steady_floor, vertical_floor)
+from vfc.estimator.bound import (
+    P_POS,
+    AxisSensor,
+    horizontal_floor,
+    mean_climb_rate_floor,
+    mean_rate_floor,
+    steady_floor,
+    vertical_floor,
+)
 
 RTK, DEFAULT = PROFILES["rtk"], PROFILES["default"]
 Q_ACC = 4e-3  # m/s^2/sqrt(Hz), white
@@ -64,11 +71,13 @@ def ekf_errors():
             air = d["z"] < -0.3
             ev.append((d["est_vz"] - d["vz"])[air])
             eh += [(d["est_vx"] - d["vx"])[air], (d["est_vy"] - d["vy"])[air]]
-            n = int(round(1.0 / (d["t"][1] - d["t"][0])))
+            n = round(1.0 / (d["t"][1] - d["t"][0]))
             mean_err = np.convolve(d["est_vz"] - d["vz"], np.ones(n) / n, mode="valid")
-            descent = (d["t"][n - 1:] > 30.0) & air[n - 1:]  # (the L descends from 25.8 s to ~141 s)
+            land = max(e.seq for e in flight.ap.events if e.kind == "mission_current")  # the NAV_LAND item
+            t_land = next(e.t for e in flight.ap.events if e.kind == "mission_current" and e.seq == land)
+            descent = (d["t"][n - 1:] - 1.0 >= t_land) & air[n - 1:]  # whole seconds of the final descent
             e1.append(mean_err[descent])
-        rms = lambda xs: float(np.sqrt(np.mean(np.concatenate(xs) ** 2)))  # noqa: E731
+        rms = lambda xs: float(np.sqrt(np.mean(np.concatenate(xs) ** 2)))
         out[name] = {"v": rms(ev), "h": rms(eh), "mean_1s": rms(e1)}
     return out
 

@@ -93,7 +93,7 @@ def steady_floor(sensors: list[AxisSensor], accel_nd: float, accel_brw: float = 
         if s.gm_sigma > 0:
             h[k_gm] = 1.0
             k_gm += 1
-        rows.append((h, s.sigma ** 2, max(1, int(round(step_hz / s.rate_hz)))))
+        rows.append((h, s.sigma ** 2, max(1, round(step_hz / s.rate_hz))))
     period = math.lcm(*(e for _, _, e in rows))
     P = np.eye(n)
     if tilt:  # (a start of the order of a tilt and a gyro bias; the steady state does not depend on it)
@@ -131,7 +131,7 @@ def mean_rate_floor(sensors: list[AxisSensor], accel_nd: float, window_s: float 
     steps (exactly discretised, the accelerometer bias known) and each sample."""
     dt = 1.0 / step_hz
     F, Q = axis_model(dt, accel_nd)
-    n = int(round(span_s * step_hz)) + 1
+    n = round(span_s * step_hz) + 1
     band = np.zeros((4, 2 * n))  # information J[i, j] (j >= i, j - i <= 3) at band[3 - (j - i), j]: solveh_banded's form
 
     def add(i: int, j: int, v: float) -> None:
@@ -144,11 +144,11 @@ def mean_rate_floor(sensors: list[AxisSensor], accel_nd: float, window_s: float 
             for j in range(i, 4):
                 add(2 * k + i, 2 * k + j, Jw[i, j])
     for s in sensors:
-        for k in range(0, n, max(1, int(round(step_hz / s.rate_hz)))):
+        for k in range(0, n, max(1, round(step_hz / s.rate_hz))):
             add(2 * k + s.state, 2 * k + s.state, 1.0 / s.sigma ** 2)
     add(0, 0, 1e-6)  # (a vague prior on the first state: every later one is observed)
     add(1, 1, 1e-6)
-    w = int(round(window_s * step_hz))
+    w = round(window_s * step_hz)
     k1 = n // 2 + w // 2
     c = np.zeros(2 * n)
     c[2 * k1], c[2 * (k1 - w)] = 1.0 / window_s, -1.0 / window_s
