@@ -52,12 +52,13 @@ class Scheduler:
     def next_tick(self) -> int:
         return min(t.next_tick for t in self.tasks)
 
-    def run_due(self, tick: int) -> None:
-        """Run every task due at `tick` (the caller has advanced physics to it)."""
+    def run_due(self, tick: int, tasks: list[Task] | None = None) -> None:
+        """Run every task due at `tick` (the caller has advanced physics to it), in list order; of `tasks` only
+        if given (those left out stay due at `tick`)."""
         self.tick = tick
         t = tick * self.dt
         hz = float(self.physics_hz)
-        for task in self.tasks:
+        for task in self.tasks if tasks is None else tasks:
             if task.next_tick == tick:
                 task.fn(t)
                 task.count += 1

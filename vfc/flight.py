@@ -25,7 +25,7 @@ from sim.layout import P_ECAP, P_HAS_BATT, S_POWER, S_VOLT
 from .autopilot import Autopilot, LoopRates
 from .control.fastcall import FastCall
 from .control.inner import run_between, run_between_sensing
-from .clock import Pacer, Scheduler, Task
+from .clock import Pacer, Scheduler, Task, due_tick
 from .modes import Mode
 from .failures import Failures
 from .navigator import Est, Event
@@ -178,15 +178,17 @@ class Flight:
         # the attitude and rate tasks: run by these functions on Python ticks, and compiled in between
         self._inner_fns = (lambda t: self.ap.attitude_task(self.est()),
                            lambda t: self.ap.rate_task(self.est(), dt_rate))
+        # the position and trace tasks: the only ones the attitude and rate steps may be deferred past (run)
+        self._pos_fn, self._trace_fn = lambda t: self.ap.position_task(self.est(), dt_pos), lambda t: self._record()
         tasks = [
             Task("navigator", rates.navigator, lambda t: self.ap.navigator_task(self.est(), self._link_now())),
-            Task("position", rates.position, lambda t: self.ap.position_task(self.est(), dt_pos)),
+            Task("position", rates.position, self._pos_fn),
             Task("attitude", rates.attitude, self._inner_fns[0]),
             Task("rate", rates.rate, self._inner_fns[1]),
             Task("failures", rates.navigator, lambda t: self.failures.tick()),  # scripts and detectors
         ]
         if trace_hz > 0:
-            tasks.append(Task("trace", trace_hz, lambda t: self._record()))
+            tasks.append(Task("trace", trace_hz, self._trace_fn))
         self.scheduler = Scheduler(rates.physics, tasks)
         self.dt = self.scheduler.dt
         self._nav_dt = dt_nav
@@ -287,6 +289,11 @@ class Flight:
         Every tick where a Python task is due (navigator, position, trace, the MAVLink layer's)
         runs through the scheduler; the ticks in between, where only the attitude and rate loops
         are due, run compiled with the physics in `run_between` (the same steps, the same order).
+        At a Python tick where only the position task (before them) and the trace (after them, reading
+        none of their outputs) are due beside the attitude and rate tasks, their steps of that tick are left
+        to the start of the next compiled stretch (or run first thing if the flight goes on in Python): the
+        same steps on the same inputs, without a Python call each. Any other task due (the navigator, which
+        also asks `until`, the failure detectors, the MAVLink layer's) keeps them in the scheduler's order.
 
         The objects alive before the flight (the modules', numba's: ~170k) are out of the cyclic garbage
         collector's sight while it flies (gc.freeze, undone on return): a full collection of them stalls
@@ -317,7 +324,9 @@ class Flight:
         inner_ok = self._compiled_inner()
         sensing, failures = self.sensing, self.failures
         compiled = None
-        n_tasks, outer = -1, sch.tasks
+        n_tasks, outer, blockers = -1, sch.tasks, []
+        inner = [att, rate]
+        pending = False  # the attitude and rate steps of tick sch.tick left to the next compiled stretch
         counts = np.zeros((2, 2), dtype=np.int64)  # [count, next_tick] of the attitude and rate tasks
         c_att, c_rate = counts[0], counts[1]  # (views made once: cheaper than per call)
         u = np.zeros(4)
@@ -326,12 +335,20 @@ class Flight:
             # a stopped motor (failure injection) is applied to the plant's input, tick by tick in Python
             want = inner_ok and 0.0 not in motor_mask.tolist()  # (cheaper than .all() per tick)
             if want and sensing is not None:  # a battery reading fault changes the estimate's voltage
-                want = failures.battery is None and sensing.compiled_ok(rate.next_tick)
+                rate_next = rate.next_tick
+                if pending and rate_next == sch.tick:  # (its step of this tick still to come)
+                    rate_next = due_tick.py_func(rate.count + 1, hz, rate_hz)
+                want = failures.battery is None and sensing.compiled_ok(rate_next)
             if want != compiled:
                 compiled, n_tasks = want, -1
+            if pending and not compiled:  # on in Python: the steps left to the compiled stretch run here
+                sch.run_due(sch.tick, inner)
             if len(sch.tasks) != n_tasks:  # (a task may add one)
                 n_tasks = len(sch.tasks)
                 outer = [t for t in sch.tasks if not (compiled and (t is att or t is rate))]
+                # the tasks whose tick keeps the attitude and rate steps in the scheduler (see run)
+                blockers = [t for t in sch.tasks if not (t is att or t is rate or t.fn is self._pos_fn
+                                                         or t.fn is self._trace_fn)]
             k = min([t.next_tick for t in outer])
             if compiled:
                 c = ap.commander
@@ -364,7 +381,11 @@ class Flight:
             sch.tick = k
             if pacer is not None:
                 pacer.wait(k * dt)
-            sch.run_due(k)
+            pending = (compiled and (att.next_tick == k or rate.next_tick == k)
+                       and k not in [t.next_tick for t in blockers])
+            if pending:
+                self.est()  # (what the position task, else the attitude task, would do first: the IMU tick)
+            sch.run_due(k, outer if pending else None)
             if nav_task.count != last_nav:
                 last_nav = nav_task.count
                 if progress is not None:
