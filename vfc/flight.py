@@ -324,7 +324,7 @@ class Flight:
         inner_ok = self._compiled_inner()
         sensing, failures = self.sensing, self.failures
         compiled = None
-        n_tasks, outer, blockers = -1, sch.tasks, []
+        n_tasks, outer, blockers, k_block = -1, sch.tasks, [], 0
         inner = [att, rate]
         pending = False  # the attitude and rate steps of tick sch.tick left to the next compiled stretch
         counts = np.zeros((2, 2), dtype=np.int64)  # [count, next_tick] of the attitude and rate tasks
@@ -349,6 +349,7 @@ class Flight:
                 # the tasks whose tick keeps the attitude and rate steps in the scheduler (see run)
                 blockers = [t for t in sch.tasks if not (t is att or t is rate or t.fn is self._pos_fn
                                                          or t.fn is self._trace_fn)]
+                k_block = min([t.next_tick for t in blockers], default=math.inf)  # (the first tick one is due)
             k = min([t.next_tick for t in outer])
             if compiled:
                 c = ap.commander
@@ -381,11 +382,12 @@ class Flight:
             sch.tick = k
             if pacer is not None:
                 pacer.wait(k * dt)
-            pending = (compiled and (att.next_tick == k or rate.next_tick == k)
-                       and k not in [t.next_tick for t in blockers])
+            pending = compiled and k < k_block and (att.next_tick == k or rate.next_tick == k)
             if pending:
                 self.est()  # (what the position task, else the attitude task, would do first: the IMU tick)
             sch.run_due(k, outer if pending else None)
+            if not pending:  # (a blocker may have run)
+                k_block = min([t.next_tick for t in blockers], default=math.inf)
             if nav_task.count != last_nav:
                 last_nav = nav_task.count
                 if progress is not None:
