@@ -9,10 +9,13 @@ and the estimator's status agree.
 
 from __future__ import annotations
 
+import random
+
 import numpy as np
 import pytest
 
 from conftest import fly_args
+from vfc.estimator.onboard import Sensing
 from vfc.flight import Flight
 from vfc.fly import fly
 
@@ -48,3 +51,22 @@ def test_compiled_stretches_fly_the_python_ticks_flight(case, monkeypatch):
         assert a == b
         if case == "rtk-snatch":  # what this case is for: the snatch clipped and the filter saw it
             assert a["clipped"] >= 1 and a["bad_acc_vertical"] and a["last_range"] is not None
+
+
+def test_python_stretches_at_any_tick_fly_the_same_flight(monkeypatch):
+    """The compiled path refused at a random seventh of the ticks it is asked about: the flight goes on in
+    Python from there, and the attitude and rate steps a Python tick left to the compiled stretch (Flight.run)
+    run first thing instead (some 200 times here); the same flight, to the bit."""
+    mission, args = CASES["default"]
+    fast_report, fast = fly(fly_args(mission, **args))
+    ok, draw = Sensing.compiled_ok, random.Random(1).random
+    monkeypatch.setattr(Sensing, "compiled_ok", lambda self, tick: ok(self, tick) and draw() > 1 / 7)
+    mixed_report, mixed = fly(fly_args(mission, **args))
+    a, b = fast.trace.as_dict(), mixed.trace.as_dict()
+    assert len(fast.trace) == len(mixed.trace) > 12 * 50
+    for name in fast.trace.columns:
+        if name != "mode":
+            np.testing.assert_array_equal(a[name], b[name], err_msg=name)
+    assert {k: v for k, v in fast_report.items() if k not in TIMING} == \
+        {k: v for k, v in mixed_report.items() if k not in TIMING}
+    assert vars(fast.sensing.ekf.status) == vars(mixed.sensing.ekf.status)

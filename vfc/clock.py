@@ -53,8 +53,8 @@ class Scheduler:
         return min(t.next_tick for t in self.tasks)
 
     def run_due(self, tick: int, tasks: list[Task] | None = None) -> None:
-        """Run every task due at `tick` (the caller has advanced physics to it), in list order; of `tasks` only
-        if given (those left out stay due at `tick`)."""
+        """Run every task due at `tick` (the caller has advanced physics to it), in list order; only those of
+        `tasks` if given (the others stay due at `tick`)."""
         self.tick = tick
         t = tick * self.dt
         hz = float(self.physics_hz)

@@ -179,7 +179,8 @@ class Flight:
         self._inner_fns = (lambda t: self.ap.attitude_task(self.est()),
                            lambda t: self.ap.rate_task(self.est(), dt_rate))
         # the position and trace tasks: the only ones the attitude and rate steps may be deferred past (run)
-        self._pos_fn, self._trace_fn = lambda t: self.ap.position_task(self.est(), dt_pos), lambda t: self._record()
+        self._pos_fn = lambda t: self.ap.position_task(self.est(), dt_pos)
+        self._trace_fn = lambda t: self._record()
         tasks = [
             Task("navigator", rates.navigator, lambda t: self.ap.navigator_task(self.est(), self._link_now())),
             Task("position", rates.position, self._pos_fn),
@@ -349,7 +350,7 @@ class Flight:
                 # the tasks whose tick keeps the attitude and rate steps in the scheduler (see run)
                 blockers = [t for t in sch.tasks if not (t is att or t is rate or t.fn is self._pos_fn
                                                          or t.fn is self._trace_fn)]
-                k_block = min([t.next_tick for t in blockers], default=math.inf)  # (the first tick one is due)
+                k_block = min([t.next_tick for t in blockers], default=math.inf)  # (the first one due)
             k = min([t.next_tick for t in outer])
             if compiled:
                 c = ap.commander
