@@ -7,16 +7,18 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 import pytest
 
 from sim.sensors.config import PROFILES
+from studies import estimator_floor
 from vfc.estimator.bound import (
     P_POS,
     AxisSensor,
     horizontal_floor,
     mean_climb_rate_floor,
     mean_rate_floor,
+    p_exceeds,
+    p_speed_at_least,
     steady_floor,
     vertical_floor,
 )
@@ -56,30 +58,9 @@ def test_mean_rate_floor_is_the_analytic_smoother_over_a_short_window():
 
 @pytest.fixture(scope="module")
 def ekf_errors():
-    """The EKF's velocity errors RMS (vertical, horizontal per axis) in flight, and the 1 s mean climb-rate
-    error in the final descent, over two sensor seeds of the L mission on each profile (true state vs the
-    estimate the autopilot flies on)."""
-    from tests.conftest import fly_args
-    from vfc.fly import fly
-
-    out = {}
-    for name in ("rtk", "default"):
-        ev, eh, e1 = [], [], []
-        for seed in (1, 2):
-            _, flight = fly(fly_args("l-flight.plan", sensors=name, seed=seed))
-            d = {k: np.asarray(v) for k, v in flight.trace.as_dict().items()}
-            air = d["z"] < -0.3
-            ev.append((d["est_vz"] - d["vz"])[air])
-            eh += [(d["est_vx"] - d["vx"])[air], (d["est_vy"] - d["vy"])[air]]
-            n = round(1.0 / (d["t"][1] - d["t"][0]))
-            mean_err = np.convolve(d["est_vz"] - d["vz"], np.ones(n) / n, mode="valid")
-            land = max(e.seq for e in flight.ap.events if e.kind == "mission_current")  # the NAV_LAND item
-            t_land = next(e.t for e in flight.ap.events if e.kind == "mission_current" and e.seq == land)
-            descent = (d["t"][n - 1:] - 1.0 >= t_land) & air[n - 1:]  # whole seconds of the final descent
-            e1.append(mean_err[descent])
-        rms = lambda xs: float(np.sqrt(np.mean(np.concatenate(xs) ** 2)))
-        out[name] = {"v": rms(ev), "h": rms(eh), "mean_1s": rms(e1)}
-    return out
+    """The EKF's velocity errors in flight and its 1 s mean climb-rate error in the final descent, over two sensor
+    seeds of the L mission on each profile (studies/estimator_floor.py prints them)."""
+    return {name: estimator_floor.ekf_errors(name, range(1, 3)) for name in ("rtk", "default")}
 
 
 @pytest.mark.parametrize("name", ["rtk", "default"])
@@ -92,23 +73,16 @@ def test_the_ekf_is_within_a_fifth_of_the_floor_on_every_axis(ekf_errors, name):
     assert e["mean_1s"] >= mean_climb_rate_floor(cfg)  # the smoother knows more than any causal filter
 
 
-def _p_speed_at_least(limit: float, sd: tuple[float, float, float], n: int = 400_000) -> float:
-    """P(|v| >= limit) for v ~ N(0, diag(sd^2)) (seeded Monte Carlo): the chance at one instant for the most
-    favourable conditional mean, 0 (a centred Gaussian has the least mass outside a ball)."""
-    v = np.random.default_rng(8).standard_normal((n, 3)) * np.asarray(sd)
-    return float(np.mean(np.linalg.norm(v, axis=1) >= limit))
-
-
 def test_acceptance_6_settling_asks_for_steadier_than_the_sensors_allow():
     """Speed < 1 cm/s at every sample from 0.5 s after the stop until the next move (1-4 s), within 2 cm of the
     stop. Given everything it measured, the vehicle's true velocity is still as uncertain as the floor, so its
     chance of being at or above 1 cm/s at any one instant is at least this, whatever the autopilot does."""
     h, v = horizontal_floor(RTK), vertical_floor(RTK)
-    p = _p_speed_at_least(0.01, (h, h, v))
+    p = p_speed_at_least(0.01, (h, h, v))
     assert h > 0.005 and p > 0.2  # rtk: 5.2 mm/s per horizontal axis, 3.7 vertical: >= 1 cm/s a fifth of the time
     # default: the receiver's 0.5 m wander leaves the position 0.31 m uncertain: 2 cm of a point it cannot find
     assert horizontal_floor(DEFAULT, P_POS) > 10 * 0.02
-    assert _p_speed_at_least(0.01, (horizontal_floor(DEFAULT),) * 2 + (vertical_floor(DEFAULT),)) > 0.8
+    assert p_speed_at_least(0.01, (horizontal_floor(DEFAULT),) * 2 + (vertical_floor(DEFAULT),)) > 0.8
 
 
 def test_acceptance_4_descent_asks_for_steadier_than_the_sensors_allow():
@@ -117,8 +91,7 @@ def test_acceptance_4_descent_asks_for_steadier_than_the_sensors_allow():
     1.1 mm/s uncertain: whatever the autopilot does, each second exceeds the 1 mm/s margin with a chance of
     at least 1 - Phi(1 mm/s / floor), so on average at least that share of the descent's seconds do."""
     floor = mean_climb_rate_floor(RTK)
-    p_second = 0.5 * math.erfc(0.001 / floor / math.sqrt(2.0))
-    assert floor > 0.001 and p_second > 0.15
-    assert 110 * p_second > 15  # expected seconds above 1 cm/s in the descent (linearity of expectation)
+    p_second = p_exceeds(0.001, floor)
+    assert floor > 0.001 and p_second > 0.15  # (so over the ~110 s descent, > 15 s on average: linearity of expectation)
     # only averages over several seconds are known to 1 mm/s: the 5 s mean to 0.28 mm/s
     assert mean_climb_rate_floor(RTK, 5.0) < 0.3e-3

@@ -28,9 +28,11 @@ import numpy as np
 from scipy.linalg import expm, solveh_banded
 
 from sim.sensors.config import SensorConfig
+from sim.vehicle import isa_density
 
 P_POS, P_VEL = 0, 1  # the per-axis states the sensors see (then the accelerometer bias, tilt, gyro bias, wander)
-PA_PER_M = 11.5  # ISA dp/dh = rho g at the 488 m home field (1.17 kg/m^3 x 9.81 m/s^2), as EKF2_BARO_NOISE's
+G0 = 9.80665
+HOME_ALT_M = 488.0  # PX4 SITL's home field, as vfc flies from (the barometer's Pa per metre there)
 
 
 @dataclass(frozen=True)
@@ -95,12 +97,7 @@ def steady_floor(sensors: list[AxisSensor], accel_nd: float, accel_brw: float = 
             k_gm += 1
         rows.append((h, s.sigma ** 2, max(1, round(step_hz / s.rate_hz))))
     period = math.lcm(*(e for _, _, e in rows))
-    P = np.eye(n)
-    if tilt:  # (a start of the order of a tilt and a gyro bias; the steady state does not depend on it)
-        i = n - len(gm) - 2
-        P[i, i] = P[i + 1, i + 1] = 1e-4
-    for i, (sd, _) in enumerate(gm):
-        P[n - len(gm) + i, n - len(gm) + i] = sd * sd
+    P = np.eye(n)  # (any start: the recursion forgets it)
 
     def one_period(P):
         var = 0.0
@@ -155,11 +152,12 @@ def mean_rate_floor(sensors: list[AxisSensor], accel_nd: float, window_s: float 
     return math.sqrt(float(c @ solveh_banded(band, c)))
 
 
-def vertical_sensors(cfg: SensorConfig, wander: bool = True) -> list[AxisSensor]:
-    """cfg's height and climb-rate sensors: barometer (its white noise only, as height), GNSS height (with
-    the receiver's wander unless wander is False) and climb rate, and the range finder if fitted."""
+def vertical_sensors(cfg: SensorConfig, wander: bool = True, alt_m: float = HOME_ALT_M) -> list[AxisSensor]:
+    """cfg's height and climb-rate sensors: barometer (its white noise only, as height: ISA's rho g Pa per
+    metre at alt_m), GNSS height (with the receiver's wander unless wander is False) and climb rate, and the
+    range finder if fitted."""
     g = cfg.gnss
-    out = [AxisSensor(P_POS, cfg.baro.noise_pa / PA_PER_M, cfg.baro.rate_hz),
+    out = [AxisSensor(P_POS, cfg.baro.noise_pa / (isa_density(alt_m) * G0), cfg.baro.rate_hz),
            AxisSensor(P_POS, g.pos_white_v, g.rate_hz, g.pos_gm_sigma_v if wander else 0.0, g.pos_gm_tau),
            AxisSensor(P_VEL, g.vel_noise_v, g.rate_hz)]
     if cfg.rng.enabled:
@@ -172,7 +170,7 @@ def vertical_floor(cfg: SensorConfig, state: int = P_VEL) -> float:
     return steady_floor(vertical_sensors(cfg), cfg.imu.accel_noise, cfg.imu.accel_bias_rw, state)
 
 
-def horizontal_floor(cfg: SensorConfig, state: int = P_VEL, gravity: float = 9.80665) -> float:
+def horizontal_floor(cfg: SensorConfig, state: int = P_VEL, gravity: float = G0) -> float:
     """The floor on one horizontal axis' velocity (or position) error with cfg's GNSS position (white and
     wander) and velocity, the tilt error about the other axis tipping the thrust by g per radian. The
     accelerometer's bias is taken as known: level and unturning, it cannot be told from a tilt (both tip
@@ -187,3 +185,15 @@ def mean_climb_rate_floor(cfg: SensorConfig, window_s: float = 1.0) -> float:
     """The floor on knowing the vertical speed averaged over window_s with cfg's sensors, from the samples
     before and after the window (the receiver's wander left out)."""
     return mean_rate_floor(vertical_sensors(cfg, wander=False), cfg.imu.accel_noise, window_s)
+
+
+def p_speed_at_least(limit: float, sd: tuple[float, float, float], n: int = 400_000, seed: int = 8) -> float:
+    """P(|v| >= limit) for v ~ N(0, diag(sd^2)) (seeded Monte Carlo): a velocity known to these 1-sigmas at
+    best, at the most favourable conditional mean, 0 (a centred Gaussian has the least mass outside a ball)."""
+    v = np.random.default_rng(seed).standard_normal((n, 3)) * np.asarray(sd)
+    return float(np.mean(np.linalg.norm(v, axis=1) >= limit))
+
+
+def p_exceeds(margin: float, sd: float) -> float:
+    """P(x > margin) for x ~ N(0, sd^2): the chance a quantity known to sd at best strays past a one-sided margin."""
+    return 0.5 * math.erfc(margin / sd / math.sqrt(2.0))
