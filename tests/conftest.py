@@ -2,6 +2,9 @@
 
 import argparse
 import math
+import os
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -52,3 +55,17 @@ def compiled_code_cached():
     a `vfc run` subprocess: on a fresh clone the compile takes about 30 s, which a subprocess would spend
     inside its first paced tick and miss the test's heartbeat deadline."""
     fly(fly_args("hover.plan", sensors="default", timeout=1.0))
+
+
+DEMO_SPEED = 10.0
+
+
+@pytest.fixture(scope="session")
+def demo_run(tmp_path_factory):
+    """One `vfc demo --speed 10` for the suite (the 135 s L in about 14 s): tests/test_ground_logging.py checks
+    its report, log and plots, tests/test_vehicle_time.py that its time axes are the vehicle's at that speed."""
+    out = tmp_path_factory.mktemp("demo")
+    res = subprocess.run([sys.executable, "-m", "vfc.cli", "demo", "--speed", f"{DEMO_SPEED:g}", "--instance", "170",
+                          "--output-dir", str(out)], capture_output=True, text=True, timeout=240,
+                         env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    return res, out

@@ -106,9 +106,8 @@ def test_vehicle_side_logs_carry_the_internal_channels(tmp_path):
     assert abs(span - 126.9) < 1.0  # log time is simulated time, though it flew in about a second
 
 
-def test_vfc_demo_flies_reports_and_leaves_the_log_and_plots(tmp_path):
-    res = subprocess.run([sys.executable, "-m", "vfc.cli", "demo", "--output-dir", str(tmp_path), "--instance", "48",
-                          "--speed", "8"], capture_output=True, text=True, timeout=240)
+def test_vfc_demo_flies_reports_and_leaves_the_log_and_plots(demo_run):
+    res, tmp_path = demo_run  # (conftest: `vfc demo --speed 10`, shared with test_vehicle_time)
     assert res.returncode == 0, res.stdout[-3000:] + res.stderr[-3000:]
     assert "passed, 0 failed" in res.stdout
     # it flies ideal unless told (every other command flies `default`) and says why, in one line

@@ -130,7 +130,8 @@ DEMO_POINTS = {"early": lambda s: s["wall"] > 1.0,
 
 @pytest.mark.parametrize("point,instance", [("early", 150), ("mid-flight", 151), ("landing", 152)])
 def test_vfc_demo_interrupted(tmp_path, point, instance):
-    run = Interrupted([*VFC, "demo", "--instance", str(instance), "--output-dir", str(tmp_path), "--progress"],
+    speed = ["--speed", "10"] if point == "landing" else []  # (the landing's 60 s in 6 s; the others at the default)
+    run = Interrupted([*VFC, "demo", "--instance", str(instance), "--output-dir", str(tmp_path), "--progress", *speed],
                       DEMO_POINTS[point])
     assert run.sent and run.rc in INTERRUPTED, (run.stdout[-1500:], run.err[-1500:])
     assert len(run.lines) == 1 and "Traceback" not in run.err, run.err
@@ -158,7 +159,8 @@ GROUND_POINTS = {"early": lambda s: s["wall"] > 1.0,
 
 @pytest.mark.parametrize("point,instance", [("early", 153), ("mid-flight", 154), ("landing", 155)])
 def test_ground_fly_interrupted_says_what_the_vehicle_does(tmp_path, point, instance):
-    with VehicleProcess(instance, speed=5.0) as vehicle:
+    # (the landing at 10x; mid-flight at 5x leaves the second `ground fly` time to find the vehicle airborne)
+    with VehicleProcess(instance, speed=10.0 if point == "landing" else 5.0) as vehicle:
         log = tmp_path / "g.mcap"
         run = _ground_fly(vehicle, log, GROUND_POINTS[point])
         assert run.sent and run.rc in INTERRUPTED, (run.stdout[-1500:], run.err[-1500:])

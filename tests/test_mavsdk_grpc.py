@@ -239,17 +239,33 @@ def check_flight_telemetry(rec: Record, mission, start_tol_m: float = 0.05, grou
 
 # ---- the tests ----------------------------------------------------------------------------------
 async def follow_to_disarm(plugin, rec) -> None:
-    """Record mission_progress until the mission (or mission_raw) plugin says it is finished, then wait
-    for the landing (in_air False) and the auto-disarm."""
+    """Record mission_progress until it reaches the last item, wait for the plugin to say the mission is
+    finished, then for the landing (in_air False) and the auto-disarm.
+
+    MAVSDK's progress comes from MISSION_ITEM_REACHED and "finished" from the MISSION_CURRENT after it
+    (mission_state COMPLETE; PX4 sends them in that order too), so the last progress event may come
+    before MAVSDK has read the COMPLETE: poll for it rather than wait for an event that never comes."""
 
     async def follow():
         async for p in plugin.mission_progress():
             if not rec.progress or rec.progress[-1] != (p.current, p.total):
                 rec.progress.append((p.current, p.total))
-            if p.current == p.total and await plugin.is_mission_finished():
+            if p.current == p.total:
                 return
 
-    await asyncio.wait_for(follow(), 60)
+    try:
+        await asyncio.wait_for(follow(), 60)
+    except asyncio.TimeoutError:
+        raise AssertionError(f"mission_progress did not reach the last item in 60 s: {rec.progress}") from None
+
+    async def finished():
+        while not await plugin.is_mission_finished():
+            await asyncio.sleep(0.05)
+
+    try:
+        await asyncio.wait_for(finished(), 5)
+    except asyncio.TimeoutError:
+        raise AssertionError(f"progress {rec.progress[-1]} but is_mission_finished False for 5 s") from None
     await until(lambda: rec.in_air and rec.in_air[-1] is False, 20, "in_air False (landed)")
     await until(lambda: rec.armed and rec.armed[-1] is False, 10, "the auto-disarm")
 

@@ -1,14 +1,11 @@
-"""Issue 11 acceptance 1: every time axis is the vehicle's. `vfc demo --speed 5` flies the 135 s L mission in
-about 27 s of wall time; its log, its plots and `ground log info` still read 135 s, the landing plot spans the
+"""Issue 11 acceptance 1: every time axis is the vehicle's. `vfc demo --speed 10` flies the 135 s L mission in
+about 14 s of wall time; its log, its plots and `ground log info` still read 135 s, the landing plot spans the
 vehicle's ~111 s descent, and every message's log_time is the vehicle's time_boot_ms (on the Unix epoch)."""
 
 from __future__ import annotations
 
-import os
-import subprocess
-import sys
-
 import pytest
+from conftest import DEMO_SPEED
 from pymavlink.dialects.v20 import common as mav
 
 from logs.info import log_info
@@ -17,11 +14,8 @@ from logs.reader import LogReader
 
 
 @pytest.fixture(scope="module")
-def demo(tmp_path_factory):
-    out = tmp_path_factory.mktemp("demo5x")
-    res = subprocess.run([sys.executable, "-m", "vfc.cli", "demo", "--speed", "5", "--instance", "170",
-                          "--output-dir", str(out)], capture_output=True, text=True, timeout=240,
-                         env={**os.environ, "PYTHONUNBUFFERED": "1"})
+def demo(demo_run):
+    res, out = demo_run  # (conftest: `vfc demo --speed 10`, shared with test_ground_logging)
     assert res.returncode == 0, res.stdout[-2000:] + res.stderr[-2000:]
     return out / "demo.mcap"
 
@@ -31,9 +25,9 @@ def test_log_info_and_the_landing_plot_read_vehicle_time(demo):
     assert 130.0 < info["duration_s"] < 150.0  # the 135 s flight, plus the connect and the final disarm
     with LogReader(demo) as r:
         wall = (max(f.publish_time for f in r.frames()) - min(f.publish_time for f in r.frames())) * 1e-9
-        assert wall < 0.4 * info["duration_s"]  # it really was flown at 5x
+        assert wall < 0.2 * info["duration_s"]  # it really was flown at 10x
         sync = r.metadata["time_sync"]  # the speed factor the station observed, per sender
-        assert float(sync["171/1.vehicle_s_per_wall_s"]) == pytest.approx(5.0, rel=0.1)
+        assert float(sync["171/1.vehicle_s_per_wall_s"]) == pytest.approx(DEMO_SPEED, rel=0.1)
         data = plot_data(r)
     a, b = data["landing"]["window_s"]
     assert 100.0 < b - a < 125.0  # the ~111 s of NAV_LAND (1 m at 0.9 cm/s and the fast part), not ~22 s

@@ -20,6 +20,7 @@ from .layout import G_TARR, I_ACC, I_GYRO
 KINDS = ("off", "stuck", "offset", "slow", "intermittent", "delayed")
 # parts of one sensor's sample that can fail on their own: name -> (sensor, value slots)
 SUBSENSORS = {"gyro": ("imu", (I_GYRO, I_GYRO + 3)), "accel": ("imu", (I_ACC, I_ACC + 3))}
+_PARTS = {owner: tuple(p for p, (o, _) in SUBSENSORS.items() if o == owner) for owner, _ in SUBSENSORS.values()}
 
 
 @dataclass
@@ -54,6 +55,12 @@ class FaultTable:
 
     def apply(self, sensor: str, sample: np.ndarray, values: tuple[int, int]) -> np.ndarray | None:
         """The sample as the faulty sensor would deliver it (slot 0, the time, is never touched)."""
+        if not self.faults:  # (no fault anywhere: what _one does for each part, without the lookups)
+            last = self.last
+            last[sensor] = sample
+            for part in _PARTS.get(sensor, ()):
+                last[part] = sample
+            return sample
         out: np.ndarray | None = self._one(sensor, sample, sample, values)
         for part, (owner, slots) in SUBSENSORS.items():
             if owner == sensor and out is not None:

@@ -201,15 +201,16 @@ class Sensors:
         t = float(x[S_TIME])
         out = Samples()
         cfg, sc = self.cfg, self.sched
-        if due(sc, SC_BARO, t, cfg.baro.rate_hz):
+        nxt = sc.tolist()  # (due's first test in Python: a compiled call costs more than the comparison)
+        if t + 1e-9 >= nxt[SC_BARO] and due(sc, SC_BARO, t, cfg.baro.rate_hz):
             w_drift = self.streams["baro"].take(1)[0]
             s = baro_step(t, x[S_POS + 2], sc, self.baro_prm, w_drift, self.streams["baro"].take(1)[0])
             out.baro = self.faults.apply("baro", s, BARO_VALUES)
-        if due(sc, SC_MAG, t, cfg.mag.rate_hz):
+        if t + 1e-9 >= nxt[SC_MAG] and due(sc, SC_MAG, t, cfg.mag.rate_hz):
             s = mag_sample(t, x[S_QUAT:S_QUAT + 4], self.earth_field, self.mag_offset, self.mag_noise,
                            self.streams["mag"].take(3))
             out.mag = self.faults.apply("mag", s, MAG_VALUES)
-        if cfg.rng.enabled and due(sc, SC_RNG, t, cfg.rng.rate_hz):
+        if cfg.rng.enabled and t + 1e-9 >= nxt[SC_RNG] and due(sc, SC_RNG, t, cfg.rng.rate_hz):
             r = self.rng_prm
             s = range_sample(t, x[S_QUAT:S_QUAT + 4], x[S_POS + 2], r[0], r[1], r[2], r[3],
                              self.streams["rng"].take(1)[0])

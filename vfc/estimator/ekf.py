@@ -146,7 +146,7 @@ class Ekf:
         self.vert = new_vert()      # the newest vertical innovations they read (core.V_*)
         self._mask = ALL_STATES.copy()  # fusion gain mask (accel bias axes out while inhibited), in place
         self._hgt_resets = 0        # health[H_RESETS] already counted in status.resets
-        self._acc_last = np.full(3, math.nan)  # the previous accelerometer sample and how often it repeated
+        self._acc_last = [math.nan] * 3  # the previous accelerometer sample and how often it repeated
         self._acc_same = 0
         self._warm_up()
 
@@ -317,10 +317,11 @@ class Ekf:
         """PX4's stale-data check on the accelerometer (ACC_STALE_COUNT identical samples running). Only the
         Python IMU tick runs it: a sample can repeat only under an injected fault, which keeps the compiled
         ticks off (Sensing.compiled_ok), and noise never repeats all three axes."""
-        same = bool(np.array_equal(acc, self._acc_last))
+        a = acc.tolist()  # (a list compare: a tenth of np.array_equal's cost, and NaN never equals)
+        same = a == self._acc_last
         self._acc_same = self._acc_same + 1 if same else 0
         if not same:
-            self._acc_last[:] = acc
+            self._acc_last = a
         self.status.accel_stale = self._acc_same >= ACC_STALE_COUNT
         return self.status.accel_stale
 
