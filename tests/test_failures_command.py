@@ -164,7 +164,7 @@ def test_imu_off_in_flight_crashes_and_the_link_reports_it(unit, instance):
     """Acceptance 5's network half: gyro or accelerometer OFF at 5 m over MAVLink; the crash is announced,
     HEARTBEAT's system_status turns EMERGENCY, and the vehicle keeps answering (heartbeats and a command)."""
     gcs = Gcs()
-    vehicle = Vehicle(instance, gcs.port, speed="2", extra=("--sensors", "default"))
+    vehicle = Vehicle(instance, gcs.port, speed="4", extra=("--sensors", "default"))  # (no wall-clock figure here)
     s = vehicle.sysid
     try:
         gcs.wait_vehicle(s)
