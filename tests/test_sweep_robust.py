@@ -28,9 +28,9 @@ vehicle = "slung"
 [fixed]
 load_alpha = 0.0
 sensors = "ideal"  # airborne starts need perfect sensing
-[axes]
-load_mass = [0.3, 1.0]
-load_beta = [-0.5, -1.571, -3.14]
+[axes]  # 15 runs of 0.1-0.2 s: a kill or a Ctrl-C after the first few lands mid-study with a second to spare
+load_mass = [0.3, 0.6, 1.0]
+load_beta = [-0.5, -1.0, -1.571, -2.3, -3.14]
 [[cases]]
 name = "unflyable"
 mission = "unsupported.waypoints"
@@ -106,7 +106,7 @@ def test_killed_worker_loses_no_run_and_duplicates_none(spec, killed_worker):
 
 def test_interrupted_sweep_resumes_flying_only_the_missing_runs(spec, killed_worker, tmp_path):
     out = tmp_path / "out"
-    cmd = [BIN / "vfc", "sweep", spec, "-o", out, "--workers", "1", "--quiet"]
+    cmd = [BIN / "vfc", "sweep", spec, "-o", out, "--workers", "1", "--quiet", "--no-figures"]  # (journal and table)
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         wait_for(lambda: len(journal_lines(out)) >= 3, 120, "three finished runs", proc)
@@ -157,7 +157,9 @@ def test_a_run_whose_worker_keeps_dying_is_retried_a_bounded_number_of_times_the
             kills = 0
             t_end = time.monotonic() + 180
             while sweep.poll() is None and time.monotonic() < t_end:
-                busy = [w for w, keys in c.processing().items() if f"vfc-run-{victim.key}" in keys]
+                # the worker flying the victim alone: a death counts against every task processing on the
+                # worker, and the other run may be assigned there for a moment too
+                busy = [w for w, keys in c.processing().items() if list(keys) == [f"vfc-run-{victim.key}"]]
                 if busy:
                     pid = c.run(os.getpid, workers=busy)[busy[0]]
                     time.sleep(0.1)  # inside the flight
