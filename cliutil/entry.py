@@ -4,24 +4,20 @@ still importing is one line and exit 130 too, not a traceback; a closed pipe (`|
 from __future__ import annotations
 
 import os
-import signal
 import sys
 
 from . import EXIT_INTERRUPTED
+from .ctrlc import HeldCtrlC
 
 
 def _run(prog: str, module: str, heavy: tuple[str, ...] = ()) -> int:
     # While the libraries import, Ctrl-C only sets a flag: some of them catch everything (bare `except:`),
     # which would swallow a KeyboardInterrupt and go on as if nothing had been pressed.
-    pressed = []
-    old = signal.signal(signal.SIGINT, lambda *_: pressed.append(1))
-    try:
+    with HeldCtrlC() as held:
         main = __import__(module, fromlist=["main"]).main
         for name in heavy:  # what main() would import first, imported here under the flag
             __import__(name)
-    finally:
-        signal.signal(signal.SIGINT, old)
-    if pressed:
+    if held.pressed:
         print(f"{prog}: interrupted while starting; nothing was done", file=sys.stderr)
         return EXIT_INTERRUPTED
     try:

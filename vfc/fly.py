@@ -9,14 +9,13 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import signal
 import sys
-import threading
 import time
 from dataclasses import replace
 from pathlib import Path
 
 from cliutil import EXIT_INTERRUPTED, EXIT_USAGE, EXIT_VERDICT
+from cliutil.ctrlc import HeldCtrlC
 from cliutil.paths import OutputError, check_output, commit, discard, temp_name
 from ground import plancheck
 from ground.missionfile import MissionFileError, load
@@ -228,27 +227,6 @@ class Progress:
             sys.stderr.write("\n")
 
 
-class _Interrupt:
-    """SIGINT turned into a flag the flight loop checks at the navigator rate, so Ctrl-C stops the flight at
-    a tick boundary and everything recorded so far is still written (main thread only)."""
-
-    def __init__(self):
-        self.at: float | None = None
-        self._old = None
-
-    def __enter__(self) -> "_Interrupt":
-        if threading.current_thread() is threading.main_thread():
-            self._old = signal.signal(signal.SIGINT, self._handle)
-        return self
-
-    def _handle(self, _signum, _frame) -> None:
-        self.at = math.nan if self.at is None else self.at
-
-    def __exit__(self, *exc) -> None:
-        if self._old is not None:
-            signal.signal(signal.SIGINT, self._old)
-
-
 def _to_go(flight: Flight, item=None) -> str:
     """Time left in the current phase: a timed hold (NAV_LOITER_TIME), the navigator's trajectory segment (a
     leg, a circle), or a descent (altitude over sink rate)."""
@@ -284,12 +262,11 @@ def fly(args: argparse.Namespace) -> tuple[dict, Flight]:
     progress = Progress(len(plan.items), getattr(args, "progress", False) or sys.stderr.isatty(), plan.items)
     pacer = None if math.isinf(args.speed) else Pacer(args.speed)
     ended_with_land = plan.items[-1].command in (mi.NAV_LAND, mi.NAV_RETURN_TO_LAUNCH)
-    stop = _Interrupt()
+    stop = HeldCtrlC()  # Ctrl-C stops the flight at a navigator tick; everything recorded is still written
 
     def finished(f: Flight) -> bool:
         progress(f)
-        if stop.at is not None:
-            stop.at = f.t
+        if stop.pressed:
             return True
         if f.crashed and f.ap.commander.landed:
             return True
@@ -312,13 +289,13 @@ def fly(args: argparse.Namespace) -> tuple[dict, Flight]:
         try:
             flight.run(until=finished, t_max=args.timeout, pacer=pacer)
         except KeyboardInterrupt:  # a second Ctrl-C, or one outside the main thread's handler
-            stop.at = flight.t
+            stop.pressed = True
     wall = flight.wall_s  # every second flown, the ground wait for the estimator included (sim_time_s's)
     progress.close()
     report = evaluate(flight, args.mission, plan.items, wall, plan.judged_by)
     report["sensors"] = sensor_name(flight.params)  # the profile flown
-    if stop.at is not None:
-        report["interrupted_at_s"] = round(float(stop.at), 3)
+    if stop.pressed:  # (the flight stops at once: its time is the interrupt's)
+        report["interrupted_at_s"] = round(float(flight.t), 3)
     if flight.failures.injected or getattr(args, "fail", None):
         report["failures"] = flight.failures.summary()
         report["outcome"] = flight.failures.outcome()

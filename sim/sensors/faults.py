@@ -62,9 +62,9 @@ class FaultTable:
                 last[part] = sample
             return sample
         out: np.ndarray | None = self._one(sensor, sample, sample, values)
-        for part, (owner, slots) in SUBSENSORS.items():
-            if owner == sensor and out is not None:
-                out = self._one(part, sample, out, slots)
+        for part in _PARTS.get(sensor, ()):
+            if out is not None:
+                out = self._one(part, sample, out, SUBSENSORS[part][1])
         return out
 
     def _one(self, key: str, raw: np.ndarray, sample: np.ndarray, values: tuple[int, int]) -> np.ndarray | None:

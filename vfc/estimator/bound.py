@@ -30,8 +30,9 @@ from scipy.linalg import expm, solveh_banded
 from sim.sensors.config import SensorConfig
 from sim.vehicle import isa_density
 
+from .ekf import G0
+
 P_POS, P_VEL = 0, 1  # the per-axis states the sensors see (then the accelerometer bias, tilt, gyro bias, wander)
-G0 = 9.80665
 HOME_ALT_M = 488.0  # PX4 SITL's home field, as vfc flies from (the barometer's Pa per metre there)
 
 

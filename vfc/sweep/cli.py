@@ -3,37 +3,19 @@
 from __future__ import annotations
 
 import argparse
-import contextlib
 import json
 import os
 import shutil
-import signal
 import sys
-import threading
 import time
 from pathlib import Path
+
+from cliutil.ctrlc import HeldCtrlC
 
 from .spec import SpecError, load_study, vfc_version
 from .table import CSV, JOURNAL, PARQUET, Journal, write_tables
 
 TABLE_EVERY_S = 5.0  # rewrite table.csv/.parquet from the journal this often while runs finish
-
-
-@contextlib.contextmanager
-def _ctrl_c_after():
-    """Hold a Ctrl-C until the block is done, then raise it: a finished run goes into the journal and the
-    results together, so an interrupted sweep's table holds exactly what its journal does."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    got: list[int] = []
-    old = signal.signal(signal.SIGINT, lambda signum, _frame: got.append(signum))
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGINT, old)
-    if got:
-        raise KeyboardInterrupt
 
 
 class ProgressBar:
@@ -124,10 +106,12 @@ def sweep(args: argparse.Namespace, out_stream=sys.stdout) -> int:
         for row in rows:
             row["inputs"] = run_of[row["key"]].inputs
             row["vfc_version"] = vfc_version()
-        with _ctrl_c_after():
-            journal.append(rows)
+        with HeldCtrlC() as held:  # (a finished run goes into the journal and the results together: an
+            journal.append(rows)  # interrupted sweep's table holds exactly what its journal does)
             for row in rows:
                 results[row["key"]] = row
+        if held.pressed:
+            raise KeyboardInterrupt
         flown[0] += len(rows)
         flown_keys.update(r["key"] for r in rows)
         bar.update(rows)
